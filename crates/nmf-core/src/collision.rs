@@ -1,0 +1,215 @@
+//! Gripper collision checks against an object and the table, each in two forms:
+//! **exact** (parry3d boxes against the mesh; for labels and validation) and **fast**
+//! (the gripper's spheres against an [`SdfGrid`]; for planning). The fast checks are
+//! conservative: they never report "free" where the exact check reports a collision.
+//! Touching counts as a collision in both.
+
+use nalgebra::Point3;
+use parry3d_f64::math::Pose3;
+use parry3d_f64::query;
+
+use crate::{Gripper, Object, Pose, SdfGrid, bridge};
+
+/// Height of the table top in the world frame (m); the table fills z ≤ 0.
+pub const TABLE_HEIGHT: f64 = 0.0;
+
+/// Collision checks of one gripper; the object and the grid are passed per call so one
+/// checker serves many objects.
+#[derive(Clone, Debug)]
+pub struct CollisionChecker {
+    gripper: Gripper,
+}
+
+impl CollisionChecker {
+    pub fn new(gripper: Gripper) -> Self {
+        CollisionChecker { gripper }
+    }
+
+    pub fn gripper(&self) -> &Gripper {
+        &self.gripper
+    }
+
+    /// Whether the gripper at `pose` (gripper frame in the object frame) intersects the
+    /// solid object: a box crosses the surface, or lies wholly inside (its centre is
+    /// inside). A box wholly enclosing the object crosses every triangle, so that case
+    /// is caught by the first test.
+    pub fn collides_exact(&self, object: &Object, pose: &Pose) -> bool {
+        let mesh = object.trimesh();
+        self.gripper
+            .boxes()
+            .iter()
+            .zip(self.gripper.cuboids())
+            .any(|(b, cuboid)| {
+                let box_pose = pose * b.pose;
+                let hit = query::intersection_test(
+                    &bridge::pose(&box_pose),
+                    cuboid,
+                    &Pose3::IDENTITY,
+                    mesh,
+                )
+                // Cuboid–mesh is supported; should it ever not be, say "collides".
+                .ok()
+                .is_none_or(|r| r.intersecting);
+                hit || object.contains(&Point3::from(box_pose.translation.vector))
+            })
+    }
+
+    /// Conservative version of [`collides_exact`] on the object's grid: a collision is
+    /// reported when any sphere's centre has a distance lower bound within its radius.
+    ///
+    /// [`collides_exact`]: CollisionChecker::collides_exact
+    #[inline]
+    pub fn collides_fast(&self, grid: &SdfGrid, pose: &Pose) -> bool {
+        let (c, r) = self.gripper.bounding_sphere();
+        if grid.lower_bound(&(pose * c)) > r {
+            return false;
+        }
+        self.gripper
+            .spheres()
+            .iter()
+            .any(|s| grid.lower_bound(&(pose * Point3::from(s.center))) <= s.radius)
+    }
+
+    /// Whether the gripper at `pose` (gripper frame in the world frame) reaches into the
+    /// table: the lowest corner of some box is at or below the table top.
+    pub fn hits_table_exact(&self, pose: &Pose) -> bool {
+        let r = pose.rotation.to_rotation_matrix();
+        let row = r.matrix().row(2);
+        self.gripper.boxes().iter().any(|b| {
+            let box_pose = pose * b.pose;
+            let reach: f64 = (0..3).map(|k| row[k].abs() * b.half_extents[k]).sum();
+            box_pose.translation.z - reach <= TABLE_HEIGHT
+        })
+    }
+
+    /// Sphere version of [`hits_table_exact`] (conservative, as the spheres cover the
+    /// boxes).
+    ///
+    /// [`hits_table_exact`]: CollisionChecker::hits_table_exact
+    #[inline]
+    pub fn hits_table_fast(&self, pose: &Pose) -> bool {
+        self.gripper
+            .spheres()
+            .iter()
+            .any(|s| (pose * Point3::from(s.center)).z - s.radius <= TABLE_HEIGHT)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::se3::random_pose;
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// Gripper pointing straight down (+z of the gripper = −z of the object) with its TCP
+    /// at `tcp`.
+    fn top_down(tcp: Vector3<f64>) -> Pose {
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        Isometry3::from_parts(Translation3::from(tcp), rot) * Gripper::tcp().inverse()
+    }
+
+    #[test]
+    fn a_top_grasp_is_free_and_a_deep_one_hits_the_palm() {
+        let o = Object::builtin("box_a").unwrap(); // 0.05 × 0.05 × 0.12
+        let grid = SdfGrid::build(&o, 0.004, 0.05).unwrap();
+        let c = CollisionChecker::new(Gripper::default());
+        let grasp = top_down(Vector3::new(0.0, 0.0, 0.04));
+        assert!(
+            (grasp * Point3::new(0.0, 0.0, crate::gripper::TCP_Z) - Point3::new(0.0, 0.0, 0.04))
+                .norm()
+                < 1e-12
+        );
+        assert!(!c.collides_exact(&o, &grasp));
+        assert!(!c.collides_fast(&grid, &grasp));
+        let deep = top_down(Vector3::new(0.0, 0.0, 0.0));
+        assert!(c.collides_exact(&o, &deep));
+        assert!(c.collides_fast(&grid, &deep));
+        // Turned 90° about the approach axis the fingers still straddle the square box.
+        let turned = grasp * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.5707963);
+        assert!(!c.collides_exact(&o, &turned));
+        // A closed gripper at the same place crushes the box.
+        let closed = CollisionChecker::new(Gripper::franka(0.03).unwrap());
+        assert!(closed.collides_exact(&o, &grasp));
+        assert!(closed.collides_fast(&grid, &grasp));
+        // Far away: free.
+        let far = Isometry3::translation(1.0, 0.0, 0.0);
+        assert!(!c.collides_exact(&o, &far) && !c.collides_fast(&grid, &far));
+    }
+
+    #[test]
+    fn a_gripper_box_inside_a_large_object_collides() {
+        let o = Object::builtin("box_b").unwrap(); // 0.06 × 0.14 × 0.20
+        let c = CollisionChecker::new(Gripper::franka(0.0).unwrap());
+        // Only the fingers (z 0.058..0.112) are inside; the palm is above the box.
+        let pose = Isometry3::translation(0.0, 0.0, 0.1 - 0.112 + 0.0001);
+        assert!(c.collides_exact(&o, &pose));
+    }
+
+    #[test]
+    fn fast_checks_are_conservative() {
+        let c = CollisionChecker::new(Gripper::default());
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        for name in crate::object::BUILTIN_OBJECTS {
+            let o = Object::builtin(name).unwrap();
+            let grid = SdfGrid::build(&o, 0.004, 0.05).unwrap();
+            let (mut exact_hits, mut fast_only) = (0, 0);
+            let n = 3000;
+            for _ in 0..n {
+                // Gripper TCPs in and around the object, any orientation.
+                let tcp = random_pose(&mut rng, [-0.15; 3], [0.15; 3]);
+                let pose = tcp * Gripper::tcp().inverse();
+                let exact = c.collides_exact(&o, &pose);
+                let fast = c.collides_fast(&grid, &pose);
+                assert!(
+                    fast || !exact,
+                    "{name}: fast says free, exact collides at {pose}"
+                );
+                exact_hits += exact as usize;
+                fast_only += (fast && !exact) as usize;
+            }
+            // Both outcomes occur, and the fast check is not wildly pessimistic.
+            assert!(
+                exact_hits > n / 10 && exact_hits < n * 9 / 10,
+                "{name}: {exact_hits}"
+            );
+            assert!(
+                fast_only < (n - exact_hits) / 2,
+                "{name}: {fast_only} false alarms"
+            );
+        }
+    }
+
+    #[test]
+    fn table_checks() {
+        let c = CollisionChecker::new(Gripper::default());
+        let above = top_down(Vector3::new(0.0, 0.0, 0.03));
+        assert!(!c.hits_table_exact(&above) && !c.hits_table_fast(&above));
+        let low = top_down(Vector3::new(0.0, 0.0, 0.0));
+        assert!(c.hits_table_exact(&low) && c.hits_table_fast(&low));
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut hits = 0;
+        for _ in 0..5000 {
+            let pose = random_pose(&mut rng, [-0.1, -0.1, -0.05], [0.1, 0.1, 0.25]);
+            let exact = c.hits_table_exact(&pose);
+            assert!(c.hits_table_fast(&pose) || !exact);
+            hits += exact as usize;
+            // The exact check agrees with the corners of the boxes.
+            let lowest = c
+                .gripper()
+                .boxes()
+                .iter()
+                .flat_map(|b| {
+                    let h = b.half_extents;
+                    (0..8).map(move |k| {
+                        let s = |bit: i32| if k & (1 << bit) != 0 { 1.0 } else { -1.0 };
+                        (pose * b.pose * Point3::new(s(0) * h[0], s(1) * h[1], s(2) * h[2])).z
+                    })
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(exact, lowest <= TABLE_HEIGHT);
+        }
+        assert!(hits > 500 && hits < 4500, "{hits}");
+    }
+}

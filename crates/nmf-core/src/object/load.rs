@@ -1,0 +1,193 @@
+//! Reading OBJ (tobj) and STL (stl_io, ASCII or binary) into raw triangles. Validation
+//! happens afterwards, the same for every source, in `Object::from_triangles`.
+
+use std::fs::File;
+use std::io::BufReader;
+use std::path::Path;
+
+use nalgebra::Point3;
+
+use crate::{Error, Result};
+
+type RawMesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
+
+pub(super) fn read_mesh(path: &Path) -> Result<RawMesh> {
+    let name = path.display().to_string();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let file = File::open(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        error: source,
+    })?;
+    let mut reader = BufReader::new(file);
+    match ext.as_deref() {
+        Some("obj") => read_obj(&name, &mut reader),
+        Some("stl") => read_stl(&name, &mut reader),
+        _ => Err(Error::mesh(
+            name,
+            "unknown mesh format (expected a .obj or .stl file, or a built-in object name)",
+        )),
+    }
+}
+
+fn read_obj(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
+    let options = tobj::LoadOptions {
+        triangulate: true,
+        single_index: true,
+        ..Default::default()
+    };
+    // Materials do not matter for geometry; a missing .mtl must not fail the load.
+    let (models, _materials) =
+        tobj::load_obj_buf(reader, &options, |_| Err(tobj::LoadError::OpenFileFailed))
+            .map_err(|e| Error::mesh(name, format!("malformed OBJ: {e}")))?;
+    let mut vertices = Vec::new();
+    let mut triangles = Vec::new();
+    for m in &models {
+        let base = vertices.len() as u32;
+        let mesh = &m.mesh;
+        vertices.extend(
+            mesh.positions
+                .chunks_exact(3)
+                .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)),
+        );
+        triangles.extend(
+            mesh.indices
+                .chunks_exact(3)
+                .map(|t| [base + t[0], base + t[1], base + t[2]]),
+        );
+    }
+    if triangles.is_empty() {
+        return Err(Error::mesh(name, "the OBJ file has no faces"));
+    }
+    Ok((vertices, triangles))
+}
+
+fn read_stl(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
+    let mesh = stl_io::read_stl(reader).map_err(|e| {
+        let detail = if e.kind() == std::io::ErrorKind::UnexpectedEof {
+            "the file is empty or truncated".to_string()
+        } else {
+            e.to_string()
+        };
+        Error::mesh(name, format!("malformed STL: {detail}"))
+    })?;
+    if mesh.faces.is_empty() {
+        return Err(Error::mesh(name, "the STL file has no triangles"));
+    }
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+        .collect();
+    let triangles = mesh
+        .faces
+        .iter()
+        .map(|f| f.vertices.map(|i| i as u32))
+        .collect();
+    Ok((vertices, triangles))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::Object;
+    use std::io::Write;
+
+    fn write(dir: &tempfile::TempDir, name: &str, bytes: &[u8]) -> std::path::PathBuf {
+        let p = dir.path().join(name);
+        std::fs::File::create(&p).unwrap().write_all(bytes).unwrap();
+        p
+    }
+
+    const CUBE_OBJ: &str = "\
+mtllib missing.mtl
+v -0.02 -0.02 -0.02\nv 0.02 -0.02 -0.02\nv -0.02 0.02 -0.02\nv 0.02 0.02 -0.02
+v -0.02 -0.02 0.02\nv 0.02 -0.02 0.02\nv -0.02 0.02 0.02\nv 0.02 0.02 0.02
+f 1 5 7 3\nf 2 4 8 6\nf 1 2 6 5\nf 3 7 8 4\nf 1 3 4 2\nf 5 6 8 7
+";
+
+    #[test]
+    fn obj_quads_load_as_a_watertight_cube() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(&dir, "cube.obj", CUBE_OBJ.as_bytes());
+        let o = Object::load(&p, 1.0).unwrap();
+        assert_eq!(o.triangles().len(), 12);
+        assert!(o.is_watertight(), "{:?}", o.warnings());
+        assert!((o.volume() - 0.04f64.powi(3)).abs() < 1e-9);
+        // Millimetres with a scale.
+        let mm = CUBE_OBJ.replace("0.02", "20");
+        let p = write(&dir, "mm.obj", mm.as_bytes());
+        assert!(
+            Object::load(&p, 1.0)
+                .unwrap_err()
+                .to_string()
+                .contains("in metres")
+        );
+        assert!((Object::load(&p, 0.001).unwrap().extents().x - 0.04).abs() < 1e-6);
+    }
+
+    #[test]
+    fn stl_ascii_and_binary_load() {
+        let dir = tempfile::tempdir().unwrap();
+        let cube = Object::builtin("box_d").unwrap();
+        let tris: Vec<stl_io::Triangle> = cube
+            .triangles()
+            .iter()
+            .map(|t| {
+                let v = t.map(|i| {
+                    let p = cube.vertices()[i as usize];
+                    stl_io::Vector::new([p.x as f32, p.y as f32, p.z as f32])
+                });
+                stl_io::Triangle {
+                    normal: stl_io::Vector::new([0.0, 0.0, 0.0]),
+                    vertices: v,
+                }
+            })
+            .collect();
+        let mut bin = Vec::new();
+        stl_io::write_stl(&mut bin, tris.iter()).unwrap();
+        let p = write(&dir, "cube.STL", &bin);
+        let o = Object::load(&p, 1.0).unwrap();
+        assert!(
+            o.is_watertight() && o.warnings().is_empty(),
+            "{:?}",
+            o.warnings()
+        );
+        assert!((o.volume() - cube.volume()).abs() < 1e-8);
+
+        let mut ascii = String::from("solid cube\n");
+        for t in &tris {
+            ascii += "facet normal 0 0 0\nouter loop\n";
+            for v in &t.vertices {
+                ascii += &format!("vertex {} {} {}\n", v[0], v[1], v[2]);
+            }
+            ascii += "endloop\nendfacet\n";
+        }
+        ascii += "endsolid cube\n";
+        let p = write(&dir, "cube_ascii.stl", ascii.as_bytes());
+        assert!(Object::load(&p, 1.0).unwrap().is_watertight());
+    }
+
+    #[test]
+    fn bad_files_are_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = |name: &str, bytes: &[u8]| {
+            let p = write(&dir, name, bytes);
+            let e = Object::load(&p, 1.0).unwrap_err().to_string();
+            assert!(e.contains(name), "{e}");
+            e
+        };
+        assert!(err("empty.stl", b"").contains("empty"));
+        assert!(err("bad.obj", b"v 0 0 zero\nf 1 2 3\n").contains("malformed OBJ"));
+        assert!(err("nofaces.obj", b"v 0 0 0\nv 1 0 0\n").contains("no faces"));
+        assert!(err("range.obj", b"v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nf 1 2 7\n").contains("OBJ"));
+        assert!(err("mesh.ply", b"ply\n").contains("unknown mesh format"));
+        let missing = dir.path().join("missing.obj");
+        let e = Object::load(&missing, 1.0).unwrap_err().to_string();
+        assert!(
+            e.contains("missing.obj") && e.contains("No such file"),
+            "{e}"
+        );
+    }
+}

@@ -1,0 +1,336 @@
+//! `nmf`: the command-line front end of Neural Motion Fields. A thin layer: argument
+//! parsing, configuration, output. Results go to stdout (human text, or one JSON
+//! document with `--json`); logs, warnings and progress go to stderr.
+
+mod config;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use nmf_core::object::{BUILTIN_OBJECTS, BuiltinInfo, PlyFormat};
+use nmf_core::{Gripper, Object};
+use serde::Serialize;
+use serde_json::json;
+
+use config::{Config, DEFAULT_TOML};
+
+#[derive(Parser)]
+#[command(
+    name = "nmf",
+    version,
+    about = "Neural Motion Fields: reactive grasping with learned path-length and collision fields",
+    long_about = None
+)]
+struct Cli {
+    /// Configuration file (TOML; `nmf config` prints every field with its default).
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Print results as one JSON document on stdout instead of text.
+    #[arg(long, global = true)]
+    json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the default configuration with every field documented, or check a file.
+    Config {
+        /// Validate this configuration file and print the configuration it gives.
+        #[arg(long, value_name = "FILE")]
+        check: Option<PathBuf>,
+    },
+    /// Describe the gripper (Franka hand) and optionally export its model as JSON.
+    Gripper {
+        /// Opening between the finger pads in metres (default: the config's
+        /// gripper.opening).
+        #[arg(long)]
+        opening: Option<f64>,
+        /// Write keypoints, TCP, collision boxes, spheres and finger pads to this file.
+        #[arg(long, value_name = "FILE")]
+        export: Option<PathBuf>,
+    },
+    /// Built-in objects and mesh files.
+    #[command(subcommand)]
+    Objects(ObjectsCommand),
+}
+
+#[derive(Subcommand)]
+enum ObjectsCommand {
+    /// List the built-in objects with their sizes.
+    List,
+    /// Load an object (built-in name or OBJ/STL path), validate it and describe it.
+    Info(ObjectArg),
+    /// Write an area-weighted surface sample (points and normals, object frame) as PLY.
+    Sample {
+        #[command(flatten)]
+        object: ObjectArg,
+        /// Number of points (default: the config's object.cloud_points).
+        #[arg(long)]
+        points: Option<usize>,
+        /// Random seed (default: the config's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output PLY file.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// PLY encoding.
+        #[arg(long, value_enum, default_value_t = Encoding::Binary)]
+        format: Encoding,
+    },
+}
+
+#[derive(Args)]
+struct ObjectArg {
+    /// A built-in object (box_a, box_b, box_c, box_d, bowl) or a path to an OBJ/STL mesh.
+    object: String,
+    /// Multiply mesh coordinates by this factor (0.001 for a mesh in millimetres).
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Encoding {
+    Ascii,
+    Binary,
+}
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
+        .format_timestamp(None)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let config = match &cli.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    let out = Output { json: cli.json };
+    match cli.command {
+        Command::Config { check } => match check {
+            None if out.json => out.json_doc(&config),
+            None => {
+                print!("{DEFAULT_TOML}");
+                Ok(())
+            }
+            Some(path) => {
+                let checked = Config::load(&path)?;
+                out.emit(&checked, || {
+                    format!(
+                        "{} is valid; the configuration it gives:\n\n{}",
+                        path.display(),
+                        toml::to_string(&checked).unwrap_or_default()
+                    )
+                })
+            }
+        },
+        Command::Gripper { opening, export } => gripper(
+            &out,
+            opening.unwrap_or(config.gripper.opening),
+            export.as_deref(),
+        ),
+        Command::Objects(ObjectsCommand::List) => objects_list(&out),
+        Command::Objects(ObjectsCommand::Info(arg)) => objects_info(&out, &arg),
+        Command::Objects(ObjectsCommand::Sample {
+            object,
+            points,
+            seed,
+            out: path,
+            format,
+        }) => {
+            let points = points.unwrap_or(config.object.cloud_points);
+            let seed = seed.unwrap_or(config.seed);
+            objects_sample(&out, &object, points, seed, &path, format)
+        }
+    }
+}
+
+/// Where results go: text for people, or one JSON document.
+struct Output {
+    json: bool,
+}
+
+impl Output {
+    fn emit<T: Serialize>(&self, value: &T, text: impl FnOnce() -> String) -> Result<()> {
+        if self.json {
+            self.json_doc(value)
+        } else {
+            println!("{}", text());
+            Ok(())
+        }
+    }
+
+    fn json_doc<T: Serialize>(&self, value: &T) -> Result<()> {
+        println!("{}", serde_json::to_string_pretty(value)?);
+        Ok(())
+    }
+}
+
+fn load_object(arg: &ObjectArg) -> Result<Object> {
+    let object = Object::resolve(&arg.object, arg.scale)?;
+    for w in object.warnings() {
+        log::warn!("{}: {w}", object.name());
+    }
+    Ok(object)
+}
+
+fn gripper(out: &Output, opening: f64, export: Option<&Path>) -> Result<()> {
+    let g = Gripper::franka(opening)?;
+    let model = g.export();
+    if let Some(path) = export {
+        let text = serde_json::to_string_pretty(&model)?;
+        nmf_core::io::write_atomically(path, |w| w.write_all(text.as_bytes()))?;
+        log::info!("wrote {}", path.display());
+    }
+    let summary = json!({
+        "opening": model.opening,
+        "max_opening": model.max_opening,
+        "tcp": model.tcp,
+        "keypoints": model.keypoints,
+        "boxes": model.boxes,
+        "spheres": model.spheres.len(),
+        "bounding_sphere_radius": g.bounding_sphere().1,
+        "export": export.map(|p| p.display().to_string()),
+    });
+    out.emit(&summary, || {
+        let mut s = format!(
+            "Franka hand, opening {:.4} m (max {:.2} m); frame: origin at the flange, +z approach, fingers close along x\n",
+            model.opening, model.max_opening
+        );
+        s += &format!("TCP: z = {} m\nkeypoints M:\n", nmf_core::gripper::TCP_Z);
+        for k in model.keypoints {
+            s += &format!("  ({:+.4}, {:+.4}, {:+.4})\n", k[0], k[1], k[2]);
+        }
+        s += "collision boxes (centre; half extents):\n";
+        for b in &model.boxes {
+            let c = b.pose.translation.vector;
+            let h = b.half_extents;
+            s += &format!(
+                "  {:<13} ({:+.4}, {:+.4}, {:+.4}); ({:.4}, {:.4}, {:.4})\n",
+                b.name, c.x, c.y, c.z, h[0], h[1], h[2]
+            );
+        }
+        s += &format!("spheres: {} covering the boxes", model.spheres.len());
+        if let Some(p) = export {
+            s += &format!("\nwrote {}", p.display());
+        }
+        s
+    })
+}
+
+fn size_of(o: &Object) -> [f64; 3] {
+    o.extents().into()
+}
+
+fn objects_list(out: &Output) -> Result<()> {
+    let mut rows = Vec::new();
+    for info in BuiltinInfo::all() {
+        let o = Object::builtin(info.name)?;
+        rows.push(json!({
+            "name": info.name,
+            "size": size_of(&o),
+            "volume": o.volume(),
+            "description": info.description,
+        }));
+    }
+    out.emit(&json!({ "objects": rows }), || {
+        let mut s = format!("{:<7} {:<23} description\n", "name", "size x × y × z (m)");
+        for r in &rows {
+            let e = &r["size"];
+            s += &format!(
+                "{:<7} {:<23} {}\n",
+                r["name"].as_str().unwrap_or_default(),
+                format!(
+                    "{:.3} × {:.3} × {:.3}",
+                    e[0].as_f64().unwrap_or(0.0),
+                    e[1].as_f64().unwrap_or(0.0),
+                    e[2].as_f64().unwrap_or(0.0)
+                ),
+                r["description"].as_str().unwrap_or_default()
+            );
+        }
+        s += "Any OBJ or STL mesh (in metres, or with --scale) can be given by path instead.";
+        s
+    })
+}
+
+fn objects_info(out: &Output, arg: &ObjectArg) -> Result<()> {
+    let o = load_object(arg)?;
+    let (lo, hi) = o.bounds();
+    let doc = json!({
+        "name": o.name(),
+        "builtin": BUILTIN_OBJECTS.contains(&arg.object.as_str()),
+        "vertices": o.vertices().len(),
+        "triangles": o.triangles().len(),
+        "size": size_of(&o),
+        "bounds": [[lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]],
+        "area": o.area(),
+        "volume": o.volume(),
+        "watertight": o.is_watertight(),
+        "warnings": o.warnings(),
+    });
+    out.emit(&doc, || {
+        let e = o.extents();
+        format!(
+            "{}\n  {} vertices, {} triangles\n  size {:.4} × {:.4} × {:.4} m, area {:.5} m², volume {:.3e} m³\n  watertight: {}{}",
+            o.name(),
+            o.vertices().len(),
+            o.triangles().len(),
+            e.x,
+            e.y,
+            e.z,
+            o.area(),
+            o.volume(),
+            if o.is_watertight() { "yes" } else { "no" },
+            o.warnings().iter().map(|w| format!("\n  warning: {w}")).collect::<String>()
+        )
+    })
+}
+
+fn objects_sample(
+    out: &Output,
+    arg: &ObjectArg,
+    points: usize,
+    seed: u64,
+    path: &Path,
+    encoding: Encoding,
+) -> Result<()> {
+    if points == 0 {
+        bail!("--points must be at least 1");
+    }
+    let o = load_object(arg)?;
+    let sample = o.sample_surface(points, seed)?;
+    let format = match encoding {
+        Encoding::Ascii => PlyFormat::Ascii,
+        Encoding::Binary => PlyFormat::BinaryLittleEndian,
+    };
+    sample
+        .write_ply(path, format)
+        .with_context(|| format!("cannot write the sample of {}", o.name()))?;
+    let doc = json!({
+        "object": o.name(),
+        "points": sample.len(),
+        "seed": seed,
+        "format": match encoding { Encoding::Ascii => "ascii", Encoding::Binary => "binary_little_endian" },
+        "out": path.display().to_string(),
+    });
+    out.emit(&doc, || {
+        format!(
+            "wrote {} surface points with normals of {} (seed {seed}) to {}",
+            sample.len(),
+            o.name(),
+            path.display()
+        )
+    })
+}

@@ -1,0 +1,195 @@
+//! The `nmf` binary end to end: outputs, JSON documents, and clear non-zero exits (never
+//! a panic) on bad input.
+
+use assert_cmd::Command;
+use std::path::Path;
+
+fn nmf() -> Command {
+    Command::cargo_bin("nmf").unwrap()
+}
+
+/// Runs `nmf args…` expecting failure; returns stderr, checked for a clean error.
+fn fails(args: &[&str]) -> String {
+    let out = nmf().args(args).output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{args:?} should fail with exit code 1"
+    );
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(out.stdout.is_empty());
+    err
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = nmf().arg("--json").args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON document")
+}
+
+#[test]
+fn every_command_has_help() {
+    for args in [
+        vec!["--help"],
+        vec!["config", "--help"],
+        vec!["gripper", "--help"],
+        vec!["objects", "--help"],
+        vec!["objects", "list", "--help"],
+        vec!["objects", "info", "--help"],
+        vec!["objects", "sample", "--help"],
+    ] {
+        let out = nmf().args(&args).output().unwrap();
+        assert!(out.status.success(), "{args:?}");
+        assert!(String::from_utf8(out.stdout).unwrap().contains("Usage"));
+    }
+}
+
+#[test]
+fn config_prints_a_valid_documented_default() {
+    let out = nmf().arg("config").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("# ") && text.contains("opening = 0.08"));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nmf.toml");
+    std::fs::write(&path, &text).unwrap();
+    let doc = json(&["config", "--check", path.to_str().unwrap()]);
+    assert_eq!(doc["gripper"]["opening"], 0.08);
+    assert_eq!(doc["object"]["cloud_points"], 1024);
+}
+
+#[test]
+fn bad_configs_name_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let unknown = write("unknown.toml", "[sdf]\nresolutoin = 0.01\n");
+    let e = fails(&["--config", &unknown, "objects", "list"]);
+    assert!(
+        e.contains("resolutoin") && e.contains("unknown.toml"),
+        "{e}"
+    );
+    let range = write("range.toml", "[gripper]\nopening = 0.5\n");
+    assert!(fails(&["config", "--check", &range]).contains("gripper.opening"));
+    let missing = dir.path().join("missing.toml");
+    assert!(
+        fails(&["--config", missing.to_str().unwrap(), "objects", "list"]).contains("missing.toml")
+    );
+}
+
+#[test]
+fn gripper_export_rebuilds_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("gripper.json");
+    let doc = json(&["gripper", "--export", path.to_str().unwrap()]);
+    assert_eq!(doc["opening"], 0.08);
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(model["keypoints"].as_array().unwrap().len(), 6);
+    assert_eq!(model["tcp"][2][3], 0.1034);
+    assert_eq!(model["boxes"].as_array().unwrap().len(), 3);
+    assert_eq!(
+        model["spheres"].as_array().unwrap().len(),
+        doc["spheres"].as_u64().unwrap() as usize
+    );
+    let narrow = json(&["gripper", "--opening", "0.02"]);
+    assert_eq!(narrow["opening"], 0.02);
+    assert!(fails(&["gripper", "--opening", "0.2"]).contains("opening"));
+}
+
+#[test]
+fn objects_list_and_info() {
+    let doc = json(&["objects", "list"]);
+    let names: Vec<&str> = doc["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["box_a", "box_b", "box_c", "box_d", "bowl"]);
+    let info = json(&["objects", "info", "bowl"]);
+    assert_eq!(info["watertight"], true);
+    assert!(info["warnings"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn sample_is_deterministic_and_atomic() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, seed: &str, format: &str| {
+        let p = dir.path().join(name);
+        let args = [
+            "objects", "sample", "box_b", "--points", "256", "--seed", seed, "--format", format,
+            "--out",
+        ];
+        nmf().args(args).arg(&p).assert().success();
+        std::fs::read(&p).unwrap()
+    };
+    let a = run("a.ply", "7", "binary");
+    assert_eq!(a, run("b.ply", "7", "binary"));
+    assert_ne!(a, run("c.ply", "8", "binary"));
+    let ascii = String::from_utf8(run("d.ply", "7", "ascii")).unwrap();
+    assert_eq!(ascii.lines().count(), 11 + 256);
+    // Nothing but the finished files is left behind.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 4);
+    let doc = json(&[
+        "objects",
+        "sample",
+        "bowl",
+        "--points",
+        "10",
+        "--out",
+        dir.path().join("e.ply").to_str().unwrap(),
+    ]);
+    assert_eq!(doc["points"], 10);
+    // An unwritable destination is an error, not a partial file.
+    let bad = Path::new("/nonexistent-dir/cloud.ply").to_str().unwrap();
+    assert!(fails(&["objects", "sample", "bowl", "--out", bad]).contains("nonexistent-dir"));
+    assert!(
+        fails(&["objects", "sample", "bowl", "--points", "0", "--out", bad]).contains("points")
+    );
+}
+
+#[test]
+fn bad_meshes_fail_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str, bytes: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let malformed = path("broken.obj", b"v 0 0 0\nv 1 0 zero\nf 1 2 3\n");
+    assert!(fails(&["objects", "info", &malformed]).contains("broken.obj: malformed OBJ"));
+    let empty = path("empty.stl", b"");
+    assert!(fails(&["objects", "info", &empty]).contains("empty.stl"));
+    let missing = dir.path().join("nothere.stl");
+    let e = fails(&[
+        "objects",
+        "sample",
+        missing.to_str().unwrap(),
+        "--out",
+        "x.ply",
+    ]);
+    assert!(e.contains("nothere.stl"), "{e}");
+    assert!(fails(&["objects", "info", "teapot"]).contains("built-ins"));
+    // Open meshes load with a warning on stderr.
+    let open = path(
+        "open.obj",
+        b"v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\n",
+    );
+    let out = nmf().args(["objects", "info", &open]).output().unwrap();
+    assert!(out.status.success());
+    assert!(
+        String::from_utf8(out.stderr)
+            .unwrap()
+            .contains("not watertight")
+    );
+}
