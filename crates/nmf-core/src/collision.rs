@@ -127,7 +127,8 @@ mod tests {
         assert!(c.collides_exact(&o, &deep));
         assert!(c.collides_fast(&grid, &deep));
         // Turned 90° about the approach axis the fingers still straddle the square box.
-        let turned = grasp * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.5707963);
+        let turned = grasp
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
         assert!(!c.collides_exact(&o, &turned));
         // A closed gripper at the same place crushes the box.
         let closed = CollisionChecker::new(Gripper::franka(0.03).unwrap());

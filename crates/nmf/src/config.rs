@@ -34,7 +34,7 @@ resolution = 0.004
 padding = 0.05
 "#;
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     pub seed: u64,
@@ -60,17 +60,6 @@ pub struct ObjectConfig {
 pub struct SdfConfig {
     pub resolution: f64,
     pub padding: f64,
-}
-
-impl Default for Config {
-    fn default() -> Self {
-        Config {
-            seed: 0,
-            gripper: GripperConfig::default(),
-            object: ObjectConfig::default(),
-            sdf: SdfConfig::default(),
-        }
-    }
 }
 
 impl Default for GripperConfig {

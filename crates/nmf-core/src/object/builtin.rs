@@ -4,6 +4,8 @@
 
 use nalgebra::Point3;
 
+use super::RawMesh;
+
 /// Names of the built-in objects.
 pub const BUILTIN_OBJECTS: [&str; 5] = ["box_a", "box_b", "box_c", "box_d", "bowl"];
 
@@ -63,7 +65,7 @@ impl BuiltinInfo {
     }
 }
 
-pub(super) fn mesh(name: &str) -> Option<(Vec<Point3<f64>>, Vec<[u32; 3]>)> {
+pub(super) fn mesh(name: &str) -> Option<RawMesh> {
     if name == "bowl" {
         return Some(bowl());
     }
@@ -73,7 +75,7 @@ pub(super) fn mesh(name: &str) -> Option<(Vec<Point3<f64>>, Vec<[u32; 3]>)> {
         .map(|&(_, size, _)| cuboid(size))
 }
 
-fn cuboid(size: [f64; 3]) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+fn cuboid(size: [f64; 3]) -> RawMesh {
     let h = size.map(|s| s / 2.0);
     // Vertex i has coordinate +h on axis k when bit k of i is set.
     let vertices = (0..8)
@@ -108,7 +110,7 @@ fn bowl_outer_radius(z: f64) -> f64 {
 /// A closed surface of revolution about z: the profile runs from the outer base centre
 /// out to the base edge, up the outer wall, over the rim, down the inner wall and in to
 /// the inner base centre.
-fn bowl() -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+fn bowl() -> RawMesh {
     let outer = bowl_outer_radius;
     let mut profile = vec![(BOWL_BASE_RADIUS, 0.0)];
     for i in 1..=BOWL_PROFILE_STEPS {

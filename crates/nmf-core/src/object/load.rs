@@ -7,9 +7,8 @@ use std::path::Path;
 
 use nalgebra::Point3;
 
+use super::RawMesh;
 use crate::{Error, Result};
-
-type RawMesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
 
 pub(super) fn read_mesh(path: &Path) -> Result<RawMesh> {
     let name = path.display().to_string();

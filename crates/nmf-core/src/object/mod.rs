@@ -22,6 +22,9 @@ use crate::{Error, Result};
 /// certainly in other units (millimetres, say) and `scale` should be given.
 pub const MIN_EXTENT: f64 = 0.005;
 pub const MAX_EXTENT: f64 = 1.5;
+/// Vertices and triangles (vertex indices) before validation.
+type RawMesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
+
 /// Triangles with less area than this (m²) are degenerate and dropped.
 const DEGENERATE_AREA: f64 = 1e-12;
 
@@ -145,7 +148,7 @@ impl Object {
         }
         let (lo, hi) = bounds(&vertices);
         let extent = (hi - lo).max();
-        if extent < MIN_EXTENT || extent > MAX_EXTENT {
+        if !(MIN_EXTENT..=MAX_EXTENT).contains(&extent) {
             return Err(Error::mesh(
                 name,
                 format!(
@@ -293,7 +296,7 @@ fn signed_volume(v: &[Point3<f64>], tris: &[[u32; 3]]) -> f64 {
 
 /// Merges vertices with identical coordinates (STL repeats them per triangle; OBJ may
 /// split them by normal or texture coordinate) so that topology can be checked.
-fn weld(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+fn weld(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> RawMesh {
     let mut index: HashMap<[u64; 3], u32> = HashMap::with_capacity(vertices.len());
     let mut out = Vec::with_capacity(vertices.len());
     // Adding 0.0 turns −0.0 into +0.0 so both weld together.
