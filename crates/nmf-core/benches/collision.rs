@@ -25,7 +25,7 @@ fn poses(seed: u64) -> Vec<Pose> {
 fn collision(c: &mut Criterion) {
     let checker = CollisionChecker::new(Gripper::default());
     let poses = poses(1);
-    for name in ["box_a", "bowl"] {
+    for name in nmf_core::object::BUILTIN_OBJECTS {
         let object = Object::builtin(name).unwrap();
         let grid = SdfGrid::build(&object, 0.004, 0.05).unwrap();
         let mut g = c.benchmark_group(format!("collision/{name}"));

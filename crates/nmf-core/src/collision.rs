@@ -4,10 +4,11 @@
 //! conservative: they never report "free" where the exact check reports a collision.
 //! Touching counts as a collision in both.
 
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use parry3d_f64::math::Pose3;
 use parry3d_f64::query;
 
+use crate::gripper::Sphere;
 use crate::{Gripper, Object, Pose, SdfGrid, bridge};
 
 /// Height of the table top in the world frame (m); the table fills z ≤ 0.
@@ -60,14 +61,18 @@ impl CollisionChecker {
     /// [`collides_exact`]: CollisionChecker::collides_exact
     #[inline]
     pub fn collides_fast(&self, grid: &SdfGrid, pose: &Pose) -> bool {
-        let (c, r) = self.gripper.bounding_sphere();
-        if grid.lower_bound(&(pose * c)) > r {
+        // Rotate with the matrix (9 multiply-adds a point) rather than the quaternion.
+        let r = pose.rotation.to_rotation_matrix();
+        let t = pose.translation.vector;
+        let free =
+            |s: &Sphere| grid.is_clear(&Point3::from(r * Vector3::from(s.center) + t), s.radius);
+        if free(&self.gripper.bounding_sphere()) {
             return false;
         }
-        self.gripper
-            .spheres()
-            .iter()
-            .any(|s| grid.lower_bound(&(pose * Point3::from(s.center))) <= s.radius)
+        let spheres = self.gripper.spheres();
+        self.gripper.sphere_clusters().iter().any(|c| {
+            !free(&c.bound) && spheres[c.first..c.first + c.count].iter().any(|s| !free(s))
+        })
     }
 
     /// Whether the gripper at `pose` (gripper frame in the world frame) reaches into the
@@ -88,10 +93,20 @@ impl CollisionChecker {
     /// [`hits_table_exact`]: CollisionChecker::hits_table_exact
     #[inline]
     pub fn hits_table_fast(&self, pose: &Pose) -> bool {
+        let r = pose.rotation.to_rotation_matrix();
+        let row = r.matrix().row(2);
+        let t = pose.translation.vector.z;
+        let low = |s: &Sphere| {
+            row.dot(&Vector3::from(s.center).transpose()) + t - s.radius <= TABLE_HEIGHT
+        };
+        if !low(&self.gripper.bounding_sphere()) {
+            return false;
+        }
+        let spheres = self.gripper.spheres();
         self.gripper
-            .spheres()
+            .sphere_clusters()
             .iter()
-            .any(|s| (pose * Point3::from(s.center)).z - s.radius <= TABLE_HEIGHT)
+            .any(|c| low(&c.bound) && spheres[c.first..c.first + c.count].iter().any(low))
     }
 }
 

@@ -22,7 +22,10 @@ const MAX_NODES: usize = 64_000_000;
 pub struct SdfGrid {
     origin: Point3<f64>,
     spacing: f64,
+    inv_spacing: f64,
     dims: [usize; 3],
+    /// Index of the last node per axis, as a float for the bounds test.
+    last_node: [f64; 3],
     values: Vec<f32>,
     object_lo: Point3<f64>,
     object_hi: Point3<f64>,
@@ -81,7 +84,9 @@ impl SdfGrid {
         Ok(SdfGrid {
             origin,
             spacing,
+            inv_spacing: 1.0 / spacing,
             dims,
+            last_node: dims.map(|d| (d - 1) as f64),
             values,
             object_lo: lo,
             object_hi: hi,
@@ -131,32 +136,56 @@ impl SdfGrid {
         }
     }
 
+    /// Whether the exact signed distance at `p` is certainly above `radius`, i.e. a
+    /// ball of that radius about `p` is free. Tries the object's bounding box first (no
+    /// grid access, no square root), which settles most far-away queries.
+    #[inline]
+    pub fn is_clear(&self, p: &Point3<f64>, radius: f64) -> bool {
+        let d = (self.object_lo - p)
+            .sup(&(p - self.object_hi))
+            .sup(&Vector3::zeros());
+        if d.norm_squared() > radius * radius {
+            return true;
+        }
+        self.lower_bound(p) > radius
+    }
+
     #[inline]
     fn lookup(&self, p: &Point3<f64>) -> Option<f64> {
-        let f = (p - self.origin) / self.spacing;
-        let mut idx = [0usize; 3];
-        let mut t = [0f64; 3];
-        for k in 0..3 {
-            let fk = f[k];
-            let max = (self.dims[k] - 1) as f64;
-            // A NaN coordinate is in no range and is rejected here as well.
-            if !(0.0..=max).contains(&fk) {
-                return None;
-            }
-            let i = (fk.floor() as usize).min(self.dims[k] - 2);
-            idx[k] = i;
-            t[k] = fk - i as f64;
+        // Written out per axis with one slice bound check: this is the inner loop of
+        // every fast collision check (see benches/collision.rs).
+        let fx = (p.x - self.origin.x) * self.inv_spacing;
+        let fy = (p.y - self.origin.y) * self.inv_spacing;
+        let fz = (p.z - self.origin.z) * self.inv_spacing;
+        // Comparisons with NaN are false, so a NaN coordinate is rejected here too.
+        let inside = fx >= 0.0
+            && fy >= 0.0
+            && fz >= 0.0
+            && fx <= self.last_node[0]
+            && fy <= self.last_node[1]
+            && fz <= self.last_node[2];
+        if !inside {
+            return None;
         }
-        let (nx, layer) = (self.dims[0], self.dims[0] * self.dims[1]);
-        let base = idx[0] + idx[1] * nx + idx[2] * layer;
-        let v = |o: usize| self.values[base + o] as f64;
-        let c00 = v(0) + (v(1) - v(0)) * t[0];
-        let c10 = v(nx) + (v(nx + 1) - v(nx)) * t[0];
-        let c01 = v(layer) + (v(layer + 1) - v(layer)) * t[0];
-        let c11 = v(layer + nx) + (v(layer + nx + 1) - v(layer + nx)) * t[0];
-        let c0 = c00 + (c10 - c00) * t[1];
-        let c1 = c01 + (c11 - c01) * t[1];
-        Some(c0 + (c1 - c0) * t[2])
+        let [nx, ny, nz] = self.dims;
+        // Non-negative, so truncation is floor; the last node belongs to the last cell.
+        // Through i32 because float → i32 is one instruction and float → usize several
+        // (axes have far fewer than 2³¹ nodes).
+        let ix = (fx as i32 as usize).min(nx - 2);
+        let iy = (fy as i32 as usize).min(ny - 2);
+        let iz = (fz as i32 as usize).min(nz - 2);
+        let (tx, ty, tz) = (fx - ix as f64, fy - iy as f64, fz - iz as f64);
+        let layer = nx * ny;
+        let base = ix + iy * nx + iz * layer;
+        let v = &self.values[base..base + layer + nx + 2];
+        let lerp = |a: f32, b: f32, t: f64| a as f64 + (b as f64 - a as f64) * t;
+        let c00 = lerp(v[0], v[1], tx);
+        let c10 = lerp(v[nx], v[nx + 1], tx);
+        let c01 = lerp(v[layer], v[layer + 1], tx);
+        let c11 = lerp(v[layer + nx], v[layer + nx + 1], tx);
+        let c0 = c00 + (c10 - c00) * ty;
+        let c1 = c01 + (c11 - c01) * ty;
+        Some(c0 + (c1 - c0) * tz)
     }
 
     fn box_distance(&self, p: &Point3<f64>) -> f64 {

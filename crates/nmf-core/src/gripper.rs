@@ -82,8 +82,35 @@ pub struct Gripper {
     boxes: Vec<GripperBox>,
     cuboids: Vec<Cuboid>,
     spheres: Vec<Sphere>,
-    bounding_center: Point3<f64>,
-    bounding_radius: f64,
+    clusters: Vec<SphereCluster>,
+    bounding: Sphere,
+}
+
+/// A group of consecutive spheres (`spheres[first..first + count]`) with a sphere that
+/// contains them all: the fast check skips the whole group when that one is free.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct SphereCluster {
+    pub bound: Sphere,
+    pub first: usize,
+    pub count: usize,
+}
+
+/// The smallest sphere about the centroid of `spheres` that contains them all.
+fn enclosing(spheres: &[Sphere]) -> Sphere {
+    let n = spheres.len() as f64;
+    let c = spheres
+        .iter()
+        .map(|s| Vector3::from(s.center))
+        .sum::<Vector3<f64>>()
+        / n;
+    let radius = spheres
+        .iter()
+        .map(|s| (Vector3::from(s.center) - c).norm() + s.radius)
+        .fold(0.0, f64::max);
+    Sphere {
+        center: c.into(),
+        radius,
+    }
 }
 
 impl Default for Gripper {
@@ -131,22 +158,32 @@ impl Gripper {
             .iter()
             .map(|b| Cuboid::new(crate::bridge::vector(&Vector3::from(b.half_extents))))
             .collect();
-        let mut spheres = cover_box(&boxes[0], PALM_TILING);
-        spheres.extend(cover_box(&boxes[1], FINGER_TILING));
-        spheres.extend(cover_box(&boxes[2], FINGER_TILING));
-        // One sphere around all spheres, for a cheap "far from everything" early exit.
-        let bounding_center = Point3::new(0.0, 0.0, FINGER_TIP_Z / 2.0);
-        let bounding_radius = spheres
-            .iter()
-            .map(|s| (Point3::from(s.center) - bounding_center).norm() + s.radius)
-            .fold(0.0, f64::max);
+        // Clusters: the fingers, and the palm in three blocks of two sphere columns
+        // (cover_box emits the spheres of one x column together).
+        let palm = cover_box(&boxes[0], PALM_TILING);
+        let column = PALM_TILING[1] * PALM_TILING[2];
+        let mut groups: Vec<Vec<Sphere>> =
+            palm.chunks(2 * column).map(<[Sphere]>::to_vec).collect();
+        groups.push(cover_box(&boxes[1], FINGER_TILING));
+        groups.push(cover_box(&boxes[2], FINGER_TILING));
+        let mut spheres = Vec::new();
+        let mut clusters = Vec::new();
+        for g in groups {
+            clusters.push(SphereCluster {
+                bound: enclosing(&g),
+                first: spheres.len(),
+                count: g.len(),
+            });
+            spheres.extend(g);
+        }
+        let bounding = enclosing(&spheres);
         Ok(Gripper {
             opening,
             boxes,
             cuboids,
             spheres,
-            bounding_center,
-            bounding_radius,
+            clusters,
+            bounding,
         })
     }
 
@@ -181,11 +218,19 @@ impl Gripper {
         &self.spheres
     }
 
-    /// A sphere (centre, radius) in the gripper frame that contains all of [`spheres`].
+    /// A sphere in the gripper frame that contains all of [`spheres`].
     ///
     /// [`spheres`]: Gripper::spheres
-    pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
-        (self.bounding_center, self.bounding_radius)
+    pub fn bounding_sphere(&self) -> Sphere {
+        self.bounding
+    }
+
+    /// The spheres in groups, each with an enclosing sphere (a two-level sphere tree
+    /// under [`bounding_sphere`]).
+    ///
+    /// [`bounding_sphere`]: Gripper::bounding_sphere
+    pub fn sphere_clusters(&self) -> &[SphereCluster] {
+        &self.clusters
     }
 
     /// The two finger pads (left finger at +x first).
@@ -322,10 +367,20 @@ mod tests {
                     );
                 }
             }
-            let (c, r) = g.bounding_sphere();
-            for s in g.spheres() {
-                assert!((Point3::from(s.center) - c).norm() + s.radius <= r + 1e-12);
+            let contains = |outer: &Sphere, s: &Sphere| {
+                (Point3::from(s.center) - Point3::from(outer.center)).norm() + s.radius
+                    <= outer.radius + 1e-12
+            };
+            let b = g.bounding_sphere();
+            let mut counted = 0;
+            for c in g.sphere_clusters() {
+                assert_eq!(c.first, counted);
+                counted += c.count;
+                for s in &g.spheres()[c.first..c.first + c.count] {
+                    assert!(contains(&c.bound, s) && contains(&b, s));
+                }
             }
+            assert_eq!(counted, g.spheres().len());
         }
     }
 

@@ -200,7 +200,7 @@ fn gripper(out: &Output, opening: f64, export: Option<&Path>) -> Result<()> {
         "keypoints": model.keypoints,
         "boxes": model.boxes,
         "spheres": model.spheres.len(),
-        "bounding_sphere_radius": g.bounding_sphere().1,
+        "bounding_sphere_radius": g.bounding_sphere().radius,
         "export": export.map(|p| p.display().to_string()),
     });
     out.emit(&summary, || {
