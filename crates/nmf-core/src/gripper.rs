@@ -13,6 +13,8 @@ use parry3d_f64::shape::Cuboid;
 use serde::Serialize;
 
 use crate::se3::{Pose, pose_to_matrix};
+use crate::spheres::{self, enclosing};
+pub use crate::spheres::Sphere;
 use crate::{Error, Result};
 
 /// Largest opening between the finger pads (m).
@@ -57,13 +59,6 @@ pub struct GripperBox {
     pub half_extents: [f64; 3],
 }
 
-/// A sphere of the fast collision model, in the gripper frame.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Sphere {
-    pub center: [f64; 3],
-    pub radius: f64,
-}
-
 /// A finger pad: the part of a finger's inner face that may touch a grasped object.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct FingerPad {
@@ -93,24 +88,6 @@ pub struct SphereCluster {
     pub bound: Sphere,
     pub first: usize,
     pub count: usize,
-}
-
-/// The smallest sphere about the centroid of `spheres` that contains them all.
-fn enclosing(spheres: &[Sphere]) -> Sphere {
-    let n = spheres.len() as f64;
-    let c = spheres
-        .iter()
-        .map(|s| Vector3::from(s.center))
-        .sum::<Vector3<f64>>()
-        / n;
-    let radius = spheres
-        .iter()
-        .map(|s| (Vector3::from(s.center) - c).norm() + s.radius)
-        .fold(0.0, f64::max);
-    Sphere {
-        center: c.into(),
-        radius,
-    }
 }
 
 impl Default for Gripper {
@@ -287,31 +264,8 @@ fn ser_pose<S: serde::Serializer>(p: &Pose, s: S) -> std::result::Result<S::Ok, 
     pose_to_matrix(p).serialize(s)
 }
 
-fn cover_box(b: &GripperBox, n: [usize; 3]) -> Vec<Sphere> {
-    let h = Vector3::from(b.half_extents);
-    let cell = Vector3::new(
-        2.0 * h.x / n[0] as f64,
-        2.0 * h.y / n[1] as f64,
-        2.0 * h.z / n[2] as f64,
-    );
-    let radius = cell.norm() / 2.0;
-    let mut out = Vec::with_capacity(n[0] * n[1] * n[2]);
-    for i in 0..n[0] {
-        for j in 0..n[1] {
-            for k in 0..n[2] {
-                let local = Point3::new(
-                    -h.x + (i as f64 + 0.5) * cell.x,
-                    -h.y + (j as f64 + 0.5) * cell.y,
-                    -h.z + (k as f64 + 0.5) * cell.z,
-                );
-                out.push(Sphere {
-                    center: (b.pose * local).coords.into(),
-                    radius,
-                });
-            }
-        }
-    }
-    out
+fn cover_box(b: &GripperBox, tiling: [usize; 3]) -> Vec<Sphere> {
+    spheres::cover_box(b.half_extents, &b.pose, tiling)
 }
 
 #[cfg(test)]

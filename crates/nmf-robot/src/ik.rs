@@ -1,0 +1,140 @@
+//! Inverse kinematics by damped least squares with joint-limit clamping and seeded random
+//! restarts.
+
+use nalgebra::{Matrix6, Vector6};
+use nmf_core::Pose;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::Robot;
+
+/// Settings of [`Robot::ik`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct IkOptions {
+    /// Largest accepted TCP position error (m).
+    pub position_tolerance: f64,
+    /// Largest accepted TCP rotation error (rad).
+    pub rotation_tolerance: f64,
+    /// Iterations per attempt.
+    pub max_iterations: usize,
+    /// Damping λ of (J Jᵀ + λ² I)⁻¹.
+    pub damping: f64,
+    /// Largest joint change per iteration (rad or m).
+    pub max_step: f64,
+    /// Attempts from random configurations after the seeded one fails.
+    pub restarts: usize,
+    /// Seed of the random restarts.
+    pub seed: u64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        IkOptions {
+            position_tolerance: 1e-3,
+            rotation_tolerance: 0.5f64.to_radians(),
+            max_iterations: 150,
+            damping: 0.02,
+            max_step: 0.3,
+            restarts: 20,
+            seed: 0,
+        }
+    }
+}
+
+/// The outcome of [`Robot::ik`]: on failure, `q` is the best configuration found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IkResult {
+    pub success: bool,
+    pub q: Vec<f64>,
+    /// TCP position error (m) and rotation error (rad) of `q`.
+    pub position_error: f64,
+    pub rotation_error: f64,
+    /// Iterations over all attempts.
+    pub iterations: usize,
+}
+
+impl Robot {
+    /// A configuration within the joint limits whose TCP reaches `target` (world frame)
+    /// within the tolerances, starting from `seed_q` and then, if that fails, from
+    /// random configurations (seeded by `options.seed`, so the result is reproducible).
+    /// Starting from a nearby solution gives a nearby solution.
+    pub fn ik(&self, target: &Pose, seed_q: &[f64], options: &IkOptions) -> IkResult {
+        let mut q = seed_q.to_vec();
+        self.clamp(&mut q);
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+        let mut best: Option<IkResult> = None;
+        let mut iterations = 0;
+        for attempt in 0..=options.restarts {
+            if attempt > 0 {
+                q = self.random_configuration(&mut rng);
+            }
+            let r = self.dls(target, q.clone(), options);
+            iterations += r.iterations;
+            let better = best.as_ref().is_none_or(|b| {
+                r.position_error + r.rotation_error * 0.1 < b.position_error + b.rotation_error * 0.1
+            });
+            let done = r.success;
+            if better || done {
+                best = Some(r);
+            }
+            if done {
+                break;
+            }
+        }
+        let mut best = best.expect("at least one attempt");
+        best.iterations = iterations;
+        best
+    }
+
+    /// A configuration uniform within the joint limits (±π for unlimited joints).
+    pub fn random_configuration(&self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        self.joints
+            .iter()
+            .map(|j| {
+                let lo = if j.lower.is_finite() { j.lower } else { -std::f64::consts::PI };
+                let hi = if j.upper.is_finite() { j.upper } else { std::f64::consts::PI };
+                rng.random_range(lo..=hi)
+            })
+            .collect()
+    }
+
+    fn dls(&self, target: &Pose, mut q: Vec<f64>, o: &IkOptions) -> IkResult {
+        let result = |q: Vec<f64>, e: &Vector6<f64>, iterations, success| IkResult {
+            success,
+            position_error: e.fixed_rows::<3>(0).norm(),
+            rotation_error: e.fixed_rows::<3>(3).norm(),
+            q,
+            iterations,
+        };
+        let mut e = self.pose_error(target, &q);
+        for it in 0..o.max_iterations {
+            if e.fixed_rows::<3>(0).norm() <= o.position_tolerance && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance {
+                return result(q, &e, it, true);
+            }
+            let j = self.jacobian(&q);
+            let jjt = &j * j.transpose() + Matrix6::identity() * (o.damping * o.damping);
+            let Some(y) = jjt.lu().solve(&e) else { break };
+            let mut dq = j.transpose() * y;
+            let largest = dq.amax();
+            if largest > o.max_step {
+                dq *= o.max_step / largest;
+            }
+            for (v, d) in q.iter_mut().zip(dq.iter()) {
+                *v += d;
+            }
+            self.clamp(&mut q);
+            e = self.pose_error(target, &q);
+        }
+        let success = e.fixed_rows::<3>(0).norm() <= o.position_tolerance && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance;
+        result(q, &e, o.max_iterations, success)
+    }
+
+    /// TCP error towards `target`: translation, then the rotation vector (axis · angle)
+    /// taking the current orientation to the target's, both in the world frame.
+    fn pose_error(&self, target: &Pose, q: &[f64]) -> Vector6<f64> {
+        let tcp = self.tcp(q);
+        let dp = target.translation.vector - tcp.translation.vector;
+        let dr = (target.rotation * tcp.rotation.inverse()).scaled_axis();
+        Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+    }
+}

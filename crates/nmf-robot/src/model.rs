@@ -1,0 +1,384 @@
+//! Loading a serial chain from URDF (urdf-rs). Fixed joints are folded into the next
+//! movable joint, and every movable joint is re-expressed in a frame whose z axis is its
+//! axis, so kinematics only ever rotates about (or slides along) z.
+
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nmf_core::Pose;
+use nmf_core::spheres::{Sphere, cover_box, cover_cylinder};
+
+use crate::collision::SphereModel;
+use crate::{Error, Result};
+
+/// The Franka Panda with the Franka hand (see the comments in the file for where each
+/// figure comes from). Its tip is `nmf_tcp`, the grasp centre of nmf's gripper frame.
+pub const PANDA_URDF: &str = include_str!("../assets/panda.urdf");
+
+/// The Panda's "ready" configuration (franka_ros): arm up, hand pointing down.
+pub const PANDA_HOME: [f64; 7] = [
+    0.0,
+    -std::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+];
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about the joint axis (URDF revolute, or continuous with infinite limits).
+    Revolute,
+    /// Translation along the joint axis.
+    Prismatic,
+}
+
+/// A movable joint of the chain.
+#[derive(Clone, Debug)]
+pub struct Joint {
+    pub name: String,
+    pub kind: JointKind,
+    /// Position limits (rad or m); ±∞ for a continuous joint.
+    pub lower: f64,
+    pub upper: f64,
+    /// Velocity limit (rad/s or m/s) from the URDF.
+    pub velocity: f64,
+    /// This joint's z-aligned frame relative to the previous joint's (after its motion),
+    /// or to the base for the first joint.
+    pub(crate) origin: Pose,
+}
+
+/// A link of the chain, riding on the frame of a movable joint.
+#[derive(Clone, Debug)]
+pub struct Link {
+    pub name: String,
+    /// Index of the movable joint that moves this link; `None` for links fixed to the base.
+    pub(crate) joint: Option<usize>,
+    /// The link frame relative to that joint's frame (or the base).
+    pub(crate) offset: Pose,
+}
+
+/// A serial-chain robot.
+#[derive(Clone, Debug)]
+pub struct Robot {
+    name: String,
+    pub(crate) joints: Vec<Joint>,
+    pub(crate) links: Vec<Link>,
+    pub(crate) base: Pose,
+    pub(crate) spheres: SphereModel,
+    warnings: Vec<String>,
+}
+
+impl Robot {
+    /// The built-in Panda, with nmf-core's open-gripper spheres on `nmf_gripper`.
+    pub fn panda() -> Robot {
+        let mut robot = Robot::from_urdf_str(PANDA_URDF, "panda.urdf (built-in)", Some("nmf_tcp"))
+            .expect("the built-in Panda URDF is valid");
+        let gripper = nmf_core::Gripper::default();
+        robot
+            .attach_spheres("nmf_gripper", gripper.spheres())
+            .expect("the built-in Panda has nmf_gripper");
+        robot
+    }
+
+    /// Loads a URDF file; `tip` names the last link of the chain (needed when the tree
+    /// branches).
+    pub fn from_urdf_file(path: &Path, tip: Option<&str>) -> Result<Robot> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::urdf(&name, e.to_string()))?;
+        Robot::from_urdf_str(&text, &name, tip)
+    }
+
+    /// Parses URDF text; `source_name` is used in messages.
+    pub fn from_urdf_str(text: &str, source_name: &str, tip: Option<&str>) -> Result<Robot> {
+        let urdf = urdf_rs::read_from_string(text)
+            .map_err(|e| Error::urdf(source_name, format!("malformed URDF: {e}")))?;
+        build(&urdf, source_name, tip)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Number of movable joints (degrees of freedom).
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// The movable joints in chain order.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+
+    /// The links of the chain from the root to the tip.
+    pub fn links(&self) -> &[Link] {
+        &self.links
+    }
+
+    /// Name of the tip link, whose frame is the TCP.
+    pub fn tip(&self) -> &str {
+        &self.links[self.links.len() - 1].name
+    }
+
+    /// Pose of the robot base (the URDF root) in the world frame.
+    pub fn base(&self) -> &Pose {
+        &self.base
+    }
+
+    pub fn set_base(&mut self, base: Pose) {
+        self.base = base;
+    }
+
+    /// What loading skipped or doubted (unsupported collision geometry, ignored branches).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// Index of the link called `name`.
+    pub fn link_index(&self, name: &str) -> Option<usize> {
+        self.links.iter().position(|l| l.name == name)
+    }
+
+    /// Adds collision spheres (in the link's frame) to a link and recomputes the
+    /// self-collision pairs.
+    pub fn attach_spheres(&mut self, link: &str, spheres: &[Sphere]) -> Result<()> {
+        let i = self
+            .link_index(link)
+            .ok_or_else(|| Error::param("link", format!("no link named {link:?} in the chain")))?;
+        let mut per_link = self.spheres.per_link_local();
+        per_link[i].extend_from_slice(spheres);
+        self.spheres = SphereModel::new(&self.links, per_link);
+        Ok(())
+    }
+
+    /// Whether every joint value is finite and within its limits.
+    pub fn within_limits(&self, q: &[f64]) -> bool {
+        q.len() == self.dof()
+            && q.iter()
+                .zip(&self.joints)
+                .all(|(v, j)| v.is_finite() && *v >= j.lower && *v <= j.upper)
+    }
+
+    /// Checks the length and finiteness of a configuration.
+    pub fn check_configuration(&self, q: &[f64]) -> Result<()> {
+        if q.len() != self.dof() {
+            return Err(Error::param(
+                "configuration",
+                format!("{} values given, the robot has {} joints", q.len(), self.dof()),
+            ));
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(Error::param(
+                "configuration",
+                format!("joint {} ({}) is not finite", i + 1, self.joints[i].name),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Clamps a configuration into the joint limits.
+    pub fn clamp(&self, q: &mut [f64]) {
+        for (v, j) in q.iter_mut().zip(&self.joints) {
+            *v = v.clamp(j.lower, j.upper);
+        }
+    }
+}
+
+fn pose_of(o: &urdf_rs::Pose) -> Pose {
+    Isometry3::from_parts(
+        Translation3::new(o.xyz[0], o.xyz[1], o.xyz[2]),
+        UnitQuaternion::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]),
+    )
+}
+
+fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
+    if urdf.links.is_empty() {
+        return Err(Error::urdf(src, "the URDF has no links"));
+    }
+    let link_names: HashSet<&str> = urdf.links.iter().map(|l| l.name.as_str()).collect();
+    let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
+    let mut children: HashMap<&str, Vec<&str>> = HashMap::new();
+    for j in &urdf.joints {
+        for end in [&j.parent.link, &j.child.link] {
+            if !link_names.contains(end.as_str()) {
+                return Err(Error::urdf(
+                    src,
+                    format!("joint {:?} refers to a missing link {:?}", j.name, end),
+                ));
+            }
+        }
+        if parent_joint.insert(&j.child.link, j).is_some() {
+            return Err(Error::urdf(
+                src,
+                format!("link {:?} is the child of two joints", j.child.link),
+            ));
+        }
+        children.entry(&j.parent.link).or_default().push(&j.child.link);
+    }
+    let roots: Vec<&str> = urdf
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .filter(|n| !parent_joint.contains_key(n))
+        .collect();
+    if roots.len() != 1 {
+        return Err(Error::urdf(
+            src,
+            format!("expected one root link, found {}: {roots:?}", roots.len()),
+        ));
+    }
+    let tip = match tip {
+        Some(t) if link_names.contains(t) => t,
+        Some(t) => return Err(Error::urdf(src, format!("tip link {t:?} is not in the URDF"))),
+        None => {
+            let leaves: Vec<&str> = urdf
+                .links
+                .iter()
+                .map(|l| l.name.as_str())
+                .filter(|n| !children.contains_key(n))
+                .collect();
+            if leaves.len() != 1 {
+                return Err(Error::urdf(
+                    src,
+                    format!("the chain branches; name the tip link (one of {leaves:?})"),
+                ));
+            }
+            leaves[0]
+        }
+    };
+    // Walk up from the tip to the root (cycles are impossible: one parent each, one root,
+    // but guard the walk anyway).
+    let mut path = Vec::new();
+    let mut at = tip;
+    while let Some(j) = parent_joint.get(at) {
+        path.push(*j);
+        at = &j.parent.link;
+        if path.len() > urdf.joints.len() {
+            return Err(Error::urdf(src, "the joints form a cycle"));
+        }
+    }
+    path.reverse();
+
+    let geometry: HashMap<&str, &urdf_rs::Link> = urdf.links.iter().map(|l| (l.name.as_str(), l)).collect();
+    let mut warnings = Vec::new();
+    let mut joints = Vec::new();
+    let mut links = vec![Link {
+        name: at.to_string(),
+        joint: None,
+        offset: Pose::identity(),
+    }];
+    let mut current: Option<usize> = None;
+    let mut acc = Pose::identity();
+    for j in &path {
+        let origin = pose_of(&j.origin);
+        let kind = match j.joint_type {
+            urdf_rs::JointType::Fixed => None,
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Some(JointKind::Revolute),
+            urdf_rs::JointType::Prismatic => Some(JointKind::Prismatic),
+            ref other => {
+                return Err(Error::urdf(
+                    src,
+                    format!("joint {:?} has unsupported type {other:?} (serial chains of revolute, continuous, prismatic and fixed joints only)", j.name),
+                ));
+            }
+        };
+        match kind {
+            None => acc *= origin,
+            Some(kind) => {
+                let axis = Vector3::from(j.axis.xyz.0);
+                let n = axis.norm();
+                if !(n.is_finite() && n > 1e-9) {
+                    return Err(Error::urdf(src, format!("joint {:?} has a zero axis", j.name)));
+                }
+                let axis = axis / n;
+                let align = UnitQuaternion::rotation_between(&Vector3::z(), &axis)
+                    .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+                let (lower, upper) = if j.joint_type == urdf_rs::JointType::Continuous {
+                    (f64::NEG_INFINITY, f64::INFINITY)
+                } else {
+                    (j.limit.lower, j.limit.upper)
+                };
+                if !(lower.is_finite() || j.joint_type == urdf_rs::JointType::Continuous) || lower > upper {
+                    return Err(Error::urdf(
+                        src,
+                        format!("joint {:?} has invalid limits {lower} .. {upper}", j.name),
+                    ));
+                }
+                joints.push(Joint {
+                    name: j.name.clone(),
+                    kind,
+                    lower,
+                    upper,
+                    velocity: j.limit.velocity,
+                    origin: acc * origin * Isometry3::from_parts(Translation3::identity(), align),
+                });
+                current = Some(joints.len() - 1);
+                acc = Isometry3::from_parts(Translation3::identity(), align.inverse());
+            }
+        }
+        links.push(Link {
+            name: j.child.link.clone(),
+            joint: current,
+            offset: acc,
+        });
+    }
+    if joints.is_empty() {
+        return Err(Error::urdf(src, format!("the chain from {at:?} to {tip:?} has no movable joint")));
+    }
+    let in_chain: HashSet<&str> = links.iter().map(|l| l.name.as_str()).collect();
+    let off_chain = urdf.links.iter().filter(|l| !in_chain.contains(l.name.as_str())).count();
+    if off_chain > 0 {
+        warnings.push(format!("{off_chain} links off the chain to {tip:?} are ignored"));
+    }
+    let per_link = links
+        .iter()
+        .map(|l| link_spheres(geometry[l.name.as_str()], &mut warnings))
+        .collect();
+    let spheres = SphereModel::new(&links, per_link);
+    Ok(Robot {
+        name: urdf.name.clone(),
+        joints,
+        links,
+        base: Pose::identity(),
+        spheres,
+        warnings,
+    })
+}
+
+/// Collision spheres of a link (link frame) from its URDF collision geometry: spheres as
+/// they are, cylinders and capsules by [`cover_cylinder`], boxes by [`cover_box`] in
+/// near-cubic cells. Meshes are skipped with a warning.
+fn link_spheres(link: &urdf_rs::Link, warnings: &mut Vec<String>) -> Vec<Sphere> {
+    let mut out = Vec::new();
+    for c in &link.collision {
+        let pose = pose_of(&c.origin);
+        match &c.geometry {
+            urdf_rs::Geometry::Sphere { radius } => out.push(Sphere {
+                center: pose.translation.vector.into(),
+                radius: *radius,
+            }),
+            urdf_rs::Geometry::Cylinder { radius, length } => out.extend(cover_cylinder(*radius, *length, &pose)),
+            urdf_rs::Geometry::Capsule { radius, length } => {
+                out.extend(cover_cylinder(*radius, *length, &pose));
+                for z in [-length / 2.0, length / 2.0] {
+                    out.push(Sphere {
+                        center: (pose * nalgebra::Point3::new(0.0, 0.0, z)).coords.into(),
+                        radius: *radius,
+                    });
+                }
+            }
+            urdf_rs::Geometry::Box { size } => {
+                let smallest = size.iter().cloned().fold(f64::INFINITY, f64::min).max(1e-3);
+                let tiling = size.0.map(|s| (s / smallest).round().max(1.0) as usize);
+                out.extend(cover_box(size.0.map(|s| s / 2.0), &pose, tiling));
+            }
+            urdf_rs::Geometry::Mesh { filename, .. } => warnings.push(format!(
+                "link {:?}: mesh collision geometry ({filename}) is not used; give spheres, cylinders, capsules or boxes",
+                link.name
+            )),
+        }
+    }
+    out
+}
