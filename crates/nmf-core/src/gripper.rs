@@ -13,8 +13,8 @@ use parry3d_f64::shape::Cuboid;
 use serde::Serialize;
 
 use crate::se3::{Pose, pose_to_matrix};
-use crate::spheres::{self, enclosing};
 pub use crate::spheres::Sphere;
+use crate::spheres::{self, enclosing};
 use crate::{Error, Result};
 
 /// Largest opening between the finger pads (m).

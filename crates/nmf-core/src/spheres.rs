@@ -66,7 +66,11 @@ pub fn cover_cylinder(radius: f64, length: f64, pose: &Pose) -> Vec<Sphere> {
 /// The smallest sphere about the centroid of `spheres` that contains them all.
 pub fn enclosing(spheres: &[Sphere]) -> Sphere {
     let n = spheres.len().max(1) as f64;
-    let c = spheres.iter().map(|s| Vector3::from(s.center)).sum::<Vector3<f64>>() / n;
+    let c = spheres
+        .iter()
+        .map(|s| Vector3::from(s.center))
+        .sum::<Vector3<f64>>()
+        / n;
     let radius = spheres
         .iter()
         .map(|s| (Vector3::from(s.center) - c).norm() + s.radius)
@@ -104,8 +108,20 @@ mod tests {
                 // Points on the mantle and on the caps.
                 let a = rng.random_range(0.0..std::f64::consts::TAU);
                 let z = rng.random_range(-length / 2.0..=length / 2.0);
-                let rr = if rng.random::<bool>() { radius } else { radius * rng.random::<f64>().sqrt() };
-                let zz = if rr < radius { if rng.random::<bool>() { length / 2.0 } else { -length / 2.0 } } else { z };
+                let rr = if rng.random::<bool>() {
+                    radius
+                } else {
+                    radius * rng.random::<f64>().sqrt()
+                };
+                let zz = if rr < radius {
+                    if rng.random::<bool>() {
+                        length / 2.0
+                    } else {
+                        -length / 2.0
+                    }
+                } else {
+                    z
+                };
                 let p = pose * Point3::new(rr * a.cos(), rr * a.sin(), zz);
                 assert!(covered(&spheres, &p), "r {radius} l {length}: {p}");
             }

@@ -10,7 +10,9 @@ use rand_chacha::ChaCha8Rng;
 
 fn configurations(robot: &Robot, n: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n).map(|_| robot.random_configuration(&mut rng)).collect()
+    (0..n)
+        .map(|_| robot.random_configuration(&mut rng))
+        .collect()
 }
 
 fn fk(c: &mut Criterion) {
@@ -27,7 +29,9 @@ fn fk(c: &mut Criterion) {
         }
         let mut out = TcpBatch::default();
         g.throughput(Throughput::Elements(n as u64));
-        g.bench_function(format!("tcp_batch/{n}"), |b| b.iter(|| robot.tcp_batch(&q, n, &mut out)));
+        g.bench_function(format!("tcp_batch/{n}"), |b| {
+            b.iter(|| robot.tcp_batch(&q, n, &mut out))
+        });
     }
     let qs = configurations(&robot, 1000, 2);
     g.throughput(Throughput::Elements(1000));
@@ -39,17 +43,28 @@ fn fk(c: &mut Criterion) {
 
 fn ik(c: &mut Criterion) {
     let robot = Robot::panda();
-    let targets: Vec<_> = configurations(&robot, 200, 3).iter().map(|q| robot.tcp(q)).collect();
+    let targets: Vec<_> = configurations(&robot, 200, 3)
+        .iter()
+        .map(|q| robot.tcp(q))
+        .collect();
     let options = IkOptions::default();
     let home = nmf_robot::PANDA_HOME;
     let mut g = c.benchmark_group("ik/panda");
     g.throughput(Throughput::Elements(targets.len() as u64));
     g.sample_size(10);
     g.bench_function("random_reachable_from_home/200", |b| {
-        b.iter(|| targets.iter().filter(|t| robot.ik(t, &home, &options).success).count())
+        b.iter(|| {
+            targets
+                .iter()
+                .filter(|t| robot.ik(t, &home, &options).success)
+                .count()
+        })
     });
     g.finish();
-    let ok = targets.iter().filter(|t| robot.ik(t, &home, &options).success).count();
+    let ok = targets
+        .iter()
+        .filter(|t| robot.ik(t, &home, &options).success)
+        .count();
     println!("ik/panda success rate: {ok}/{} from home", targets.len());
 }
 

@@ -132,14 +132,18 @@ impl Robot {
 
     /// Whether any self-collision pair of links has overlapping spheres at `q`.
     pub fn self_collides(&self, world: &WorldSpheres) -> bool {
-        self.spheres.pairs.iter().any(|&(a, b)| self.spheres.overlap(world, a, b))
+        self.spheres
+            .pairs
+            .iter()
+            .any(|&(a, b)| self.spheres.overlap(world, a, b))
     }
 
     /// Whether a moving link's sphere reaches down to the table top (z ≤ `table_height`
     /// in the world frame). Links fixed to the base stand on the table and are skipped.
     pub fn hits_table(&self, world: &WorldSpheres, table_height: f64) -> bool {
         let m = &self.spheres;
-        (0..m.len()).any(|i| m.joint[i].is_some() && world.centers[i].z - m.radius[i] <= table_height)
+        (0..m.len())
+            .any(|i| m.joint[i].is_some() && world.centers[i].z - m.radius[i] <= table_height)
     }
 
     /// Whether any sphere may touch the object whose grid is `grid` and whose pose in the

@@ -71,7 +71,8 @@ impl Robot {
             let r = self.dls(target, q.clone(), options);
             iterations += r.iterations;
             let better = best.as_ref().is_none_or(|b| {
-                r.position_error + r.rotation_error * 0.1 < b.position_error + b.rotation_error * 0.1
+                r.position_error + r.rotation_error * 0.1
+                    < b.position_error + b.rotation_error * 0.1
             });
             let done = r.success;
             if better || done {
@@ -91,8 +92,16 @@ impl Robot {
         self.joints
             .iter()
             .map(|j| {
-                let lo = if j.lower.is_finite() { j.lower } else { -std::f64::consts::PI };
-                let hi = if j.upper.is_finite() { j.upper } else { std::f64::consts::PI };
+                let lo = if j.lower.is_finite() {
+                    j.lower
+                } else {
+                    -std::f64::consts::PI
+                };
+                let hi = if j.upper.is_finite() {
+                    j.upper
+                } else {
+                    std::f64::consts::PI
+                };
                 rng.random_range(lo..=hi)
             })
             .collect()
@@ -108,7 +117,9 @@ impl Robot {
         };
         let mut e = self.pose_error(target, &q);
         for it in 0..o.max_iterations {
-            if e.fixed_rows::<3>(0).norm() <= o.position_tolerance && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance {
+            if e.fixed_rows::<3>(0).norm() <= o.position_tolerance
+                && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance
+            {
                 return result(q, &e, it, true);
             }
             let j = self.jacobian(&q);
@@ -125,7 +136,8 @@ impl Robot {
             self.clamp(&mut q);
             e = self.pose_error(target, &q);
         }
-        let success = e.fixed_rows::<3>(0).norm() <= o.position_tolerance && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance;
+        let success = e.fixed_rows::<3>(0).norm() <= o.position_tolerance
+            && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance;
         result(q, &e, o.max_iterations, success)
     }
 

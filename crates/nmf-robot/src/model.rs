@@ -166,7 +166,11 @@ impl Robot {
         if q.len() != self.dof() {
             return Err(Error::param(
                 "configuration",
-                format!("{} values given, the robot has {} joints", q.len(), self.dof()),
+                format!(
+                    "{} values given, the robot has {} joints",
+                    q.len(),
+                    self.dof()
+                ),
             ));
         }
         if let Some(i) = q.iter().position(|v| !v.is_finite()) {
@@ -215,7 +219,10 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
                 format!("link {:?} is the child of two joints", j.child.link),
             ));
         }
-        children.entry(&j.parent.link).or_default().push(&j.child.link);
+        children
+            .entry(&j.parent.link)
+            .or_default()
+            .push(&j.child.link);
     }
     let roots: Vec<&str> = urdf
         .links
@@ -231,7 +238,12 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
     }
     let tip = match tip {
         Some(t) if link_names.contains(t) => t,
-        Some(t) => return Err(Error::urdf(src, format!("tip link {t:?} is not in the URDF"))),
+        Some(t) => {
+            return Err(Error::urdf(
+                src,
+                format!("tip link {t:?} is not in the URDF"),
+            ));
+        }
         None => {
             let leaves: Vec<&str> = urdf
                 .links
@@ -261,7 +273,8 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
     }
     path.reverse();
 
-    let geometry: HashMap<&str, &urdf_rs::Link> = urdf.links.iter().map(|l| (l.name.as_str(), l)).collect();
+    let geometry: HashMap<&str, &urdf_rs::Link> =
+        urdf.links.iter().map(|l| (l.name.as_str(), l)).collect();
     let mut warnings = Vec::new();
     let mut joints = Vec::new();
     let mut links = vec![Link {
@@ -275,12 +288,17 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
         let origin = pose_of(&j.origin);
         let kind = match j.joint_type {
             urdf_rs::JointType::Fixed => None,
-            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Some(JointKind::Revolute),
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                Some(JointKind::Revolute)
+            }
             urdf_rs::JointType::Prismatic => Some(JointKind::Prismatic),
             ref other => {
                 return Err(Error::urdf(
                     src,
-                    format!("joint {:?} has unsupported type {other:?} (serial chains of revolute, continuous, prismatic and fixed joints only)", j.name),
+                    format!(
+                        "joint {:?} has unsupported type {other:?} (serial chains of revolute, continuous, prismatic and fixed joints only)",
+                        j.name
+                    ),
                 ));
             }
         };
@@ -290,17 +308,24 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
                 let axis = Vector3::from(j.axis.xyz.0);
                 let n = axis.norm();
                 if !(n.is_finite() && n > 1e-9) {
-                    return Err(Error::urdf(src, format!("joint {:?} has a zero axis", j.name)));
+                    return Err(Error::urdf(
+                        src,
+                        format!("joint {:?} has a zero axis", j.name),
+                    ));
                 }
                 let axis = axis / n;
-                let align = UnitQuaternion::rotation_between(&Vector3::z(), &axis)
-                    .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+                let align =
+                    UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
+                        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+                    });
                 let (lower, upper) = if j.joint_type == urdf_rs::JointType::Continuous {
                     (f64::NEG_INFINITY, f64::INFINITY)
                 } else {
                     (j.limit.lower, j.limit.upper)
                 };
-                if !(lower.is_finite() || j.joint_type == urdf_rs::JointType::Continuous) || lower > upper {
+                if !(lower.is_finite() || j.joint_type == urdf_rs::JointType::Continuous)
+                    || lower > upper
+                {
                     return Err(Error::urdf(
                         src,
                         format!("joint {:?} has invalid limits {lower} .. {upper}", j.name),
@@ -325,12 +350,21 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
         });
     }
     if joints.is_empty() {
-        return Err(Error::urdf(src, format!("the chain from {at:?} to {tip:?} has no movable joint")));
+        return Err(Error::urdf(
+            src,
+            format!("the chain from {at:?} to {tip:?} has no movable joint"),
+        ));
     }
     let in_chain: HashSet<&str> = links.iter().map(|l| l.name.as_str()).collect();
-    let off_chain = urdf.links.iter().filter(|l| !in_chain.contains(l.name.as_str())).count();
+    let off_chain = urdf
+        .links
+        .iter()
+        .filter(|l| !in_chain.contains(l.name.as_str()))
+        .count();
     if off_chain > 0 {
-        warnings.push(format!("{off_chain} links off the chain to {tip:?} are ignored"));
+        warnings.push(format!(
+            "{off_chain} links off the chain to {tip:?} are ignored"
+        ));
     }
     let per_link = links
         .iter()

@@ -18,7 +18,11 @@ fn panda_fk_at_zero_matches_the_dh_table() {
     let robot = Robot::panda();
     assert_eq!(robot.dof(), 7);
     let tcp = robot.tcp(&[0.0; 7]);
-    close(tcp.translation.vector, Vector3::new(0.088, 0.0, 1.033 - 0.107 - 0.1034), 1e-12);
+    close(
+        tcp.translation.vector,
+        Vector3::new(0.088, 0.0, 1.033 - 0.107 - 0.1034),
+        1e-12,
+    );
     // Gripper z (approach) points down; gripper x = Rx(180°)·Rz(45°)·x = (cos45, −sin45, 0).
     close(tcp.rotation * Vector3::z(), -Vector3::z(), 1e-12);
     let s = std::f64::consts::FRAC_1_SQRT_2;
@@ -38,16 +42,32 @@ fn panda_fk_at_home_matches_planar_geometry() {
     // the TCP at (0.306890, 0, 0.486880), approach straight down, fingers along world y.
     let robot = Robot::panda();
     let h = std::f64::consts::FRAC_1_SQRT_2;
-    let j7 = Vector3::new(-0.316 * h + 0.0825 * h + 0.384 + 0.088, 0.0, 0.333 + 0.316 * h + 0.0825 * h + 0.0825);
+    let j7 = Vector3::new(
+        -0.316 * h + 0.0825 * h + 0.384 + 0.088,
+        0.0,
+        0.333 + 0.316 * h + 0.0825 * h + 0.0825,
+    );
     let tcp = robot.tcp(&PANDA_HOME);
-    close(tcp.translation.vector, j7 - Vector3::new(0.0, 0.0, 0.107 + 0.1034), 1e-12);
-    close(tcp.translation.vector, Vector3::new(0.306890, 0.0, 0.486880), 1e-5);
+    close(
+        tcp.translation.vector,
+        j7 - Vector3::new(0.0, 0.0, 0.107 + 0.1034),
+        1e-12,
+    );
+    close(
+        tcp.translation.vector,
+        Vector3::new(0.306890, 0.0, 0.486880),
+        1e-5,
+    );
     close(tcp.rotation * Vector3::z(), -Vector3::z(), 1e-12);
     close(tcp.rotation * Vector3::x(), -Vector3::y(), 1e-12);
     // All link frames: the flange link is where the TCP is, 0.1034 higher.
     let frames = robot.link_frames(&PANDA_HOME);
     let flange = frames[robot.link_index("panda_link8").unwrap()];
-    close(flange.translation.vector, tcp.translation.vector + Vector3::new(0.0, 0.0, 0.1034), 1e-12);
+    close(
+        flange.translation.vector,
+        tcp.translation.vector + Vector3::new(0.0, 0.0, 0.1034),
+        1e-12,
+    );
     assert_eq!(frames.len(), robot.links().len());
     assert_eq!(robot.tip(), "nmf_tcp");
 }
@@ -57,7 +77,9 @@ fn batched_fk_equals_single_fk() {
     let robot = Robot::panda();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let n = 5000;
-    let qs: Vec<Vec<f64>> = (0..n).map(|_| robot.random_configuration(&mut rng)).collect();
+    let qs: Vec<Vec<f64>> = (0..n)
+        .map(|_| robot.random_configuration(&mut rng))
+        .collect();
     let mut q = vec![0.0; 7 * n];
     for (i, c) in qs.iter().enumerate() {
         for (j, v) in c.iter().enumerate() {
@@ -128,7 +150,11 @@ fn a_planar_arm_loads_and_moves_as_computed_by_hand() {
     );
     let tcp = robot.tcp(&q);
     close(tcp.translation.vector, want, 1e-12);
-    assert!((tcp.rotation.angle_to(&UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a[2]))) < 1e-12);
+    assert!(
+        (tcp.rotation
+            .angle_to(&UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a[2])))
+            < 1e-12
+    );
     // The tool sphere follows the tip.
     let mut world = WorldSpheres::default();
     robot.world_spheres(&q, &mut world);
@@ -150,14 +176,26 @@ fn a_prismatic_joint_slides_along_its_axis() {
     </robot>"#;
     let robot = Robot::from_urdf_str(urdf, "slider.urdf", None).unwrap();
     // The axis is the origin's x, which the 90° yaw turns to world y.
-    close(robot.tcp(&[0.25]).translation.vector, Vector3::new(0.0, 0.25, 0.5), 1e-12);
+    close(
+        robot.tcp(&[0.25]).translation.vector,
+        Vector3::new(0.0, 0.25, 0.5),
+        1e-12,
+    );
     let jac = robot.jacobian(&[0.25]);
-    close(jac.fixed_view::<3, 1>(0, 0).into_owned(), Vector3::y(), 1e-12);
+    close(
+        jac.fixed_view::<3, 1>(0, 0).into_owned(),
+        Vector3::y(),
+        1e-12,
+    );
 }
 
 #[test]
 fn bad_urdfs_are_clear_errors() {
-    let err = |text: &str, tip: Option<&str>| Robot::from_urdf_str(text, "arm.urdf", tip).unwrap_err().to_string();
+    let err = |text: &str, tip: Option<&str>| {
+        Robot::from_urdf_str(text, "arm.urdf", tip)
+            .unwrap_err()
+            .to_string()
+    };
     assert!(err("<robot name=\"x\"><link name=", None).contains("arm.urdf: malformed URDF"));
     let missing = r#"<robot name="x"><link name="a"/>
       <joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit lower="0" upper="1" velocity="1" effort="1"/></joint></robot>"#;
@@ -175,7 +213,12 @@ fn bad_urdfs_are_clear_errors() {
     assert!(err(&floating, None).contains("unsupported type"));
     let bad_limits = PLANAR.replace("lower=\"-2\" upper=\"2\"", "lower=\"2\" upper=\"-2\"");
     assert!(err(&bad_limits, None).contains("invalid limits"));
-    assert!(Robot::from_urdf_file(std::path::Path::new("/no/such/robot.urdf"), None).unwrap_err().to_string().contains("/no/such/robot.urdf"));
+    assert!(
+        Robot::from_urdf_file(std::path::Path::new("/no/such/robot.urdf"), None)
+            .unwrap_err()
+            .to_string()
+            .contains("/no/such/robot.urdf")
+    );
 }
 
 #[test]
@@ -192,10 +235,16 @@ fn ik_reaches_random_reachable_poses() {
             ok += 1;
             assert!(robot.within_limits(&r.q));
             let reached = robot.tcp(&r.q);
-            assert!((reached.translation.vector - target.translation.vector).norm() <= options.position_tolerance);
+            assert!(
+                (reached.translation.vector - target.translation.vector).norm()
+                    <= options.position_tolerance
+            );
             assert!(reached.rotation.angle_to(&target.rotation) <= options.rotation_tolerance);
         } else {
-            assert!(r.position_error > options.position_tolerance || r.rotation_error > options.rotation_tolerance);
+            assert!(
+                r.position_error > options.position_tolerance
+                    || r.rotation_error > options.rotation_tolerance
+            );
         }
     }
     assert!(ok >= 990, "{ok}/{n}");
@@ -214,7 +263,11 @@ fn ik_along_a_path_is_continuous() {
         let qt: Vec<f64> = qa.iter().zip(&qb).map(|(a, b)| a + (b - a) * t).collect();
         let r = robot.ik(&robot.tcp(&qt), &q, &options);
         assert!(r.success);
-        let jump = r.q.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let jump =
+            r.q.iter()
+                .zip(&q)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
         // The path moves each joint by at most 0.03 rad a step; the solution follows.
         assert!(jump < 0.1, "step {s}: jump {jump}");
         q = r.q;
@@ -227,12 +280,19 @@ fn panda_collision_model() {
     let mut world = WorldSpheres::default();
     // Home: free of itself and of the table.
     robot.world_spheres(&PANDA_HOME, &mut world);
-    assert!(!robot.self_collides(&world), "{:?}", robot.colliding_pairs(&PANDA_HOME));
+    assert!(
+        !robot.self_collides(&world),
+        "{:?}",
+        robot.colliding_pairs(&PANDA_HOME)
+    );
     assert!(!robot.hits_table(&world, 0.0));
     // Folded into itself: the elbow fully bent brings the hand back onto the upper arm.
     let folded = [0.0, 0.3, 0.0, -3.0, 0.0, 0.5, 0.0];
     robot.world_spheres(&folded, &mut world);
-    assert!(robot.self_collides(&world), "folded config does not collide");
+    assert!(
+        robot.self_collides(&world),
+        "folded config does not collide"
+    );
     // Reaching forward and down through the table top.
     let through = [0.0, 1.7, 0.0, -0.1, 0.0, 1.5, 0.0];
     assert!(robot.tcp(&through).translation.z < 0.0);
@@ -240,17 +300,21 @@ fn panda_collision_model() {
     assert!(robot.hits_table(&world, 0.0));
     // The hand carries nmf-core's gripper spheres.
     let hand = robot.link_index("nmf_gripper").unwrap();
-    assert_eq!(robot.spheres().link_spheres(hand), nmf_core::Gripper::default().spheres());
-    // Against an object: a cube between the open fingers at the TCP is a grasp, not a
-    // collision; pushed up into the palm it is hit; far away it is free.
-    let object = nmf_core::Object::builtin("box_d").unwrap();
-    let grid = nmf_core::SdfGrid::build(&object, 0.005, 0.05).unwrap();
+    assert_eq!(
+        robot.spheres().link_spheres(hand),
+        nmf_core::Gripper::default().spheres()
+    );
+    // Against an object: box_a (0.05 × 0.05 × 0.12) standing between the open fingers,
+    // its top 15 mm above the TCP, is a grasp, not a collision; pushed up into the palm
+    // it is hit; far away it is free.
+    let object = nmf_core::Object::builtin("box_a").unwrap();
+    let grid = nmf_core::SdfGrid::build(&object, 0.004, 0.05).unwrap();
     robot.world_spheres(&PANDA_HOME, &mut world);
     let tcp = robot.tcp(&PANDA_HOME).translation.vector;
-    let grasp = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z);
+    let grasp = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z - 0.045);
     assert!(!robot.hits_object(&world, &grasp, &grid));
-    let palm = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z + 0.04);
+    let palm = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z + 0.01);
     assert!(robot.hits_object(&world, &palm, &grid));
-    let far = nalgebra::Isometry3::translation(-0.6, 0.6, 0.0325);
+    let far = nalgebra::Isometry3::translation(-0.6, 0.6, 0.06);
     assert!(!robot.hits_object(&world, &far, &grid));
 }
