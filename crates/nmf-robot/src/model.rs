@@ -68,6 +68,7 @@ pub struct Robot {
     pub(crate) links: Vec<Link>,
     pub(crate) base: Pose,
     pub(crate) spheres: SphereModel,
+    home: Vec<f64>,
     warnings: Vec<String>,
 }
 
@@ -80,6 +81,7 @@ impl Robot {
         robot
             .attach_spheres("nmf_gripper", gripper.spheres())
             .expect("the built-in Panda has nmf_gripper");
+        robot.home = PANDA_HOME.to_vec();
         robot
     }
 
@@ -129,6 +131,12 @@ impl Robot {
 
     pub fn set_base(&mut self, base: Pose) {
         self.base = base;
+    }
+
+    /// The default seed of IK and start of motions: the Panda's ready pose for the
+    /// built-in robot, the middle of each joint's range (0 if unlimited) otherwise.
+    pub fn home(&self) -> &[f64] {
+        &self.home
     }
 
     /// What loading skipped or doubted (unsupported collision geometry, ignored branches).
@@ -371,12 +379,23 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
         .map(|l| link_spheres(geometry[l.name.as_str()], &mut warnings))
         .collect();
     let spheres = SphereModel::new(&links, per_link);
+    let home = joints
+        .iter()
+        .map(|j| {
+            if j.lower.is_finite() {
+                (j.lower + j.upper) / 2.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
     Ok(Robot {
         name: urdf.name.clone(),
         joints,
         links,
         base: Pose::identity(),
         spheres,
+        home,
         warnings,
     })
 }

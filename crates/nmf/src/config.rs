@@ -32,6 +32,37 @@ cloud_points = 1024
 resolution = 0.004
 # Margin (m) by which the grid extends past the object's bounding box on every side.
 padding = 0.05
+
+[robot]
+# URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
+# empty for the built-in Franka Panda with the Franka hand.
+urdf = ""
+# Tip link, whose frame is the TCP; empty for the chain's only leaf (built-in: nmf_tcp).
+tip = ""
+# Link that carries the open gripper's collision spheres; empty for nmf_gripper when the
+# chain has that link (the built-in Panda does), else none.
+gripper_link = ""
+# Pose of the robot base in the world frame: x, y, z, qw, qx, qy, qz. The table top is
+# the plane z = 0 of the world.
+base = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+# Joint acceleration limits (rad/s² or m/s²), one per joint; Franka's datasheet ddq_max.
+acceleration_limits = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
+# Joint jerk limits (rad/s³ or m/s³), one per joint; Franka's datasheet dddq_max.
+jerk_limits = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]
+
+[ik]
+# Largest accepted TCP position error (m).
+position_tolerance = 0.001
+# Largest accepted TCP rotation error (degrees).
+rotation_tolerance_deg = 0.5
+# Damped-least-squares iterations per attempt.
+max_iterations = 150
+# Damping λ of the least-squares step (J Jᵀ + λ² I)⁻¹.
+damping = 0.02
+# Largest joint change per iteration (rad or m).
+max_step = 0.3
+# Attempts from random configurations after the seeded attempt fails.
+restarts = 20
 "#;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -41,6 +72,72 @@ pub struct Config {
     pub gripper: GripperConfig,
     pub object: ObjectConfig,
     pub sdf: SdfConfig,
+    pub robot: RobotConfig,
+    pub ik: IkConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    pub urdf: String,
+    pub tip: String,
+    pub gripper_link: String,
+    pub base: [f64; 7],
+    pub acceleration_limits: Vec<f64>,
+    pub jerk_limits: Vec<f64>,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        RobotConfig {
+            urdf: String::new(),
+            tip: String::new(),
+            gripper_link: String::new(),
+            base: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            acceleration_limits: vec![15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0],
+            jerk_limits: vec![7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0],
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IkConfig {
+    pub position_tolerance: f64,
+    pub rotation_tolerance_deg: f64,
+    pub max_iterations: usize,
+    pub damping: f64,
+    pub max_step: f64,
+    pub restarts: usize,
+}
+
+impl Default for IkConfig {
+    fn default() -> Self {
+        let o = nmf_robot::IkOptions::default();
+        IkConfig {
+            position_tolerance: o.position_tolerance,
+            rotation_tolerance_deg: o.rotation_tolerance.to_degrees(),
+            max_iterations: o.max_iterations,
+            damping: o.damping,
+            max_step: o.max_step,
+            restarts: o.restarts,
+        }
+    }
+}
+
+impl IkConfig {
+    /// The solver options, with `seed` for its random restarts.
+    pub fn options(&self, seed: u64) -> nmf_robot::IkOptions {
+        nmf_robot::IkOptions {
+            position_tolerance: self.position_tolerance,
+            rotation_tolerance: self.rotation_tolerance_deg.to_radians(),
+            max_iterations: self.max_iterations,
+            damping: self.damping,
+            max_step: self.max_step,
+            restarts: self.restarts,
+            seed,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -127,6 +224,54 @@ impl Config {
             |v| (0.0..=1.0).contains(&v),
             "0 ..= 1",
         )?;
+        let b = &self.robot.base;
+        if !b.iter().all(|v| v.is_finite()) || b[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12 {
+            bail!(
+                "robot.base = {b:?} is not a pose (x, y, z, then a non-zero quaternion qw, qx, qy, qz)"
+            );
+        }
+        for (key, limits) in [
+            ("robot.acceleration_limits", &self.robot.acceleration_limits),
+            ("robot.jerk_limits", &self.robot.jerk_limits),
+        ] {
+            if let Some(v) = limits.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                bail!("{key} holds {v}; every limit must be a positive number");
+            }
+        }
+        let ik = &self.ik;
+        check(
+            "ik.position_tolerance",
+            ik.position_tolerance,
+            |v| v > 0.0 && v <= 0.1,
+            "(0, 0.1]",
+        )?;
+        check(
+            "ik.rotation_tolerance_deg",
+            ik.rotation_tolerance_deg,
+            |v| v > 0.0 && v <= 45.0,
+            "(0, 45]",
+        )?;
+        check(
+            "ik.damping",
+            ik.damping,
+            |v| (0.0..=10.0).contains(&v),
+            "0 ..= 10",
+        )?;
+        check(
+            "ik.max_step",
+            ik.max_step,
+            |v| v > 0.0 && v <= 10.0,
+            "(0, 10]",
+        )?;
+        if !(1..=100_000).contains(&ik.max_iterations) {
+            bail!(
+                "ik.max_iterations = {} is out of range 1 ..= 100000",
+                ik.max_iterations
+            );
+        }
+        if ik.restarts > 10_000 {
+            bail!("ik.restarts = {} is out of range 0 ..= 10000", ik.restarts);
+        }
         Ok(())
     }
 }
@@ -177,5 +322,8 @@ mod tests {
         assert!(err("[object]\ncloud_points = 0\n").contains("object.cloud_points"));
         assert!(err("[object]\ncloud_points = -3\n").contains("cloud_points"));
         assert!(err("[sdf]\npadding = \"wide\"\n").contains("padding"));
+        assert!(err("[robot]\nbase = [0, 0, 0, 0, 0, 0, 0]\n").contains("robot.base"));
+        assert!(err("[robot]\njerk_limits = [1, -2]\n").contains("robot.jerk_limits"));
+        assert!(err("[ik]\nrestarts = 100000\n").contains("ik.restarts"));
     }
 }

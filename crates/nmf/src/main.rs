@@ -3,6 +3,7 @@
 //! document with `--json`); logs, warnings and progress go to stderr.
 
 mod config;
+mod robot;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -55,6 +56,9 @@ enum Command {
     /// Built-in objects and mesh files.
     #[command(subcommand)]
     Objects(ObjectsCommand),
+    /// The robot arm: description, forward and inverse kinematics.
+    #[command(subcommand)]
+    Robot(robot::RobotCommand),
 }
 
 #[derive(Subcommand)]
@@ -103,7 +107,7 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
@@ -111,14 +115,16 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+/// Runs the command; returns the exit status (0, or a command's documented status).
+fn run(cli: Cli) -> Result<u8> {
     let config = match &cli.config {
         Some(path) => Config::load(path)?,
         None => Config::default(),
     };
     let out = Output { json: cli.json };
+    let done = |r: Result<()>| r.map(|()| 0);
     match cli.command {
-        Command::Config { check } => match check {
+        Command::Config { check } => done(match check {
             None if out.json => out.json_doc(&config),
             None => {
                 print!("{DEFAULT_TOML}");
@@ -134,14 +140,14 @@ fn run(cli: Cli) -> Result<()> {
                     )
                 })
             }
-        },
-        Command::Gripper { opening, export } => gripper(
+        }),
+        Command::Gripper { opening, export } => done(gripper(
             &out,
             opening.unwrap_or(config.gripper.opening),
             export.as_deref(),
-        ),
-        Command::Objects(ObjectsCommand::List) => objects_list(&out),
-        Command::Objects(ObjectsCommand::Info(arg)) => objects_info(&out, &arg),
+        )),
+        Command::Objects(ObjectsCommand::List) => done(objects_list(&out)),
+        Command::Objects(ObjectsCommand::Info(arg)) => done(objects_info(&out, &arg)),
         Command::Objects(ObjectsCommand::Sample {
             object,
             points,
@@ -151,8 +157,9 @@ fn run(cli: Cli) -> Result<()> {
         }) => {
             let points = points.unwrap_or(config.object.cloud_points);
             let seed = seed.unwrap_or(config.seed);
-            objects_sample(&out, &object, points, seed, &path, format)
+            done(objects_sample(&out, &object, points, seed, &path, format))
         }
+        Command::Robot(command) => robot::run(&out, &config, command),
     }
 }
 

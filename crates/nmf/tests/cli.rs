@@ -193,3 +193,72 @@ fn bad_meshes_fail_cleanly() {
             .contains("not watertight")
     );
 }
+
+#[test]
+fn robot_fk_and_ik() {
+    // The Panda's ready pose puts the TCP at (0.30689, 0, 0.48688) (see nmf-robot's tests).
+    let fk = json(&[
+        "robot",
+        "fk",
+        "--q",
+        "0,-0.7853981633974483,0,-2.356194490192345,0,1.5707963267948966,0.7853981633974483",
+    ]);
+    let p = &fk["tcp"]["position"];
+    assert!(
+        (p[0].as_f64().unwrap() - 0.30689).abs() < 1e-5
+            && (p[2].as_f64().unwrap() - 0.48688).abs() < 1e-5
+    );
+    assert_eq!(fk["tcp"]["quaternion"].as_array().unwrap().len(), 4);
+    assert_eq!(fk["tcp"]["matrix"][3][3], 1.0);
+    // IK to a pose in front of the robot, gripper pointing down.
+    let ik = json(&["robot", "ik", "--pose", "0.45,0.1,0.25,0,1,0,0"]);
+    assert_eq!(ik["success"], true);
+    assert!(ik["position_error"].as_f64().unwrap() <= 1e-3);
+    assert_eq!(ik["q"].as_array().unwrap().len(), 7);
+    // Unreachable: an explicit failure with status 3 and the best attempt.
+    let out = nmf()
+        .args(["--json", "robot", "ik", "--pose", "3,0,0,1,0,0,0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["success"], false);
+    // Bad input.
+    assert!(fails(&["robot", "fk", "--q", "1,2"]).contains("7 joints"));
+    assert!(fails(&["robot", "ik", "--pose", "1,2,3"]).contains("7 numbers"));
+    assert!(fails(&["robot", "ik", "--pose", "0.4,0,0.3,0,0,0,0"]).contains("quaternion"));
+}
+
+#[test]
+fn robot_info_and_bad_urdfs() {
+    let info = json(&["robot", "info"]);
+    assert_eq!(info["dof"], 7);
+    assert_eq!(info["tip"], "nmf_tcp");
+    assert_eq!(info["joints"][3]["upper"], -0.0698);
+    assert_eq!(info["joints"][1]["jerk"], 3750.0);
+    assert!(info["spheres"].as_u64().unwrap() > 44);
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let planar = write(
+        "planar.urdf",
+        r#"<robot name="planar"><link name="a"/><link name="b"/>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0.3 0 0"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>"#,
+    );
+    let small = json(&["robot", "info", &planar]);
+    assert_eq!(small["dof"], 1);
+    let fk = json(&["robot", "fk", "--urdf", &planar, "--q", "0.5"]);
+    assert!((fk["tcp"]["position"][0].as_f64().unwrap() - 0.3).abs() < 1e-12);
+    let broken = write("broken.urdf", "<robot name=\"x\"><link");
+    assert!(fails(&["robot", "info", &broken]).contains("broken.urdf: malformed URDF"));
+    let missing = write(
+        "missing.urdf",
+        r#"<robot name="x"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="zz"/></joint></robot>"#,
+    );
+    assert!(fails(&["robot", "info", &missing]).contains("missing link"));
+    assert!(fails(&["robot", "info", "/no/such.urdf"]).contains("/no/such.urdf"));
+}
