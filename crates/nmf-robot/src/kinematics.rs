@@ -1,10 +1,15 @@
 //! Forward kinematics (one configuration, or a batch in structure-of-arrays form) and the
 //! geometric Jacobian at the TCP.
 
+// The lane kernels index several arrays by the lane in lock-step; that is the shape the
+// vectoriser wants, so clippy's iterator suggestion is declined here.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Matrix3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 use nmf_core::Pose;
 use rayon::prelude::*;
 
+use crate::sincos::sin_cos_lanes;
 use crate::{JointKind, Robot};
 
 /// Configurations per rayon task in [`Robot::tcp_batch`]: large enough to amortise the
@@ -51,14 +56,6 @@ impl Frame {
         Frame {
             r: *p.rotation.to_rotation_matrix().matrix(),
             t: p.translation.vector,
-        }
-    }
-
-    #[inline(always)]
-    fn then(&self, o: &Frame) -> Frame {
-        Frame {
-            r: self.r * o.r,
-            t: self.r * o.t + self.t,
         }
     }
 }
@@ -128,49 +125,116 @@ impl Robot {
         assert_eq!(q.len(), dof * n, "tcp_batch: q must hold dof × n values");
         out.rotation.resize(n, [0.0; 9]);
         out.position.resize(n, [0.0; 3]);
-        let origins: Vec<Frame> = self.joints.iter().map(|j| Frame::of(&j.origin)).collect();
-        let kinds: Vec<JointKind> = self.joints.iter().map(|j| j.kind).collect();
-        let base = Frame::of(&self.base);
-        let tip = Frame::of(&self.tip_offset());
+        let chain = LaneChain {
+            origins: self.joints.iter().map(|j| Frame::of(&j.origin)).collect(),
+            kinds: self.joints.iter().map(|j| j.kind).collect(),
+            base: Frame::of(&self.base),
+            tip: Frame::of(&self.tip_offset()),
+        };
         out.rotation
             .par_chunks_mut(BATCH_CHUNK)
             .zip(out.position.par_chunks_mut(BATCH_CHUNK))
             .enumerate()
             .for_each(|(c, (rot, pos))| {
                 let start = c * BATCH_CHUNK;
-                for (i, (r_out, p_out)) in rot.iter_mut().zip(pos.iter_mut()).enumerate() {
-                    let idx = start + i;
-                    let mut f = base;
-                    for k in 0..dof {
-                        f = f.then(&origins[k]);
-                        let v = q[k * n + idx];
-                        match kinds[k] {
-                            JointKind::Revolute => {
-                                // f · Rz(v): only the first two columns change.
-                                let (s, co) = v.sin_cos();
-                                let c0 = f.r.column(0).into_owned();
-                                let c1 = f.r.column(1).into_owned();
-                                f.r.set_column(0, &(c0 * co + c1 * s));
-                                f.r.set_column(1, &(c1 * co - c0 * s));
-                            }
-                            JointKind::Prismatic => f.t += f.r.column(2) * v,
-                        }
-                    }
-                    let f = f.then(&tip);
-                    *r_out = [
-                        f.r[(0, 0)],
-                        f.r[(0, 1)],
-                        f.r[(0, 2)],
-                        f.r[(1, 0)],
-                        f.r[(1, 1)],
-                        f.r[(1, 2)],
-                        f.r[(2, 0)],
-                        f.r[(2, 1)],
-                        f.r[(2, 2)],
-                    ];
-                    *p_out = [f.t.x, f.t.y, f.t.z];
+                for (g, (r, p)) in rot.chunks_mut(LANES).zip(pos.chunks_mut(LANES)).enumerate() {
+                    chain.tcp_lanes(q, n, start + g * LANES, r, p);
                 }
             });
+    }
+}
+
+/// Configurations evaluated together in [`LaneChain::tcp_lanes`]; the lane loops are
+/// written for the compiler to vectorise.
+const LANES: usize = 8;
+
+/// The chain in the form the batched kernel reads.
+struct LaneChain {
+    origins: Vec<Frame>,
+    kinds: Vec<JointKind>,
+    base: Frame,
+    tip: Frame,
+}
+
+/// `LANES` frames, structure-of-arrays: `r[3 * row + col][lane]`, `t[row][lane]`.
+struct Lanes {
+    r: [[f64; LANES]; 9],
+    t: [[f64; LANES]; 3],
+}
+
+impl Lanes {
+    #[inline(always)]
+    fn splat(f: &Frame) -> Lanes {
+        Lanes {
+            r: std::array::from_fn(|e| [f.r[(e / 3, e % 3)]; LANES]),
+            t: std::array::from_fn(|i| [f.t[i]; LANES]),
+        }
+    }
+
+    /// `self ← self · o` for a frame `o` shared by all lanes.
+    #[inline(always)]
+    fn then(&mut self, o: &Frame) {
+        let r = self.r;
+        for i in 0..3 {
+            for l in 0..LANES {
+                self.t[i][l] +=
+                    r[3 * i][l] * o.t[0] + r[3 * i + 1][l] * o.t[1] + r[3 * i + 2][l] * o.t[2];
+            }
+            for j in 0..3 {
+                for l in 0..LANES {
+                    self.r[3 * i + j][l] = r[3 * i][l] * o.r[(0, j)]
+                        + r[3 * i + 1][l] * o.r[(1, j)]
+                        + r[3 * i + 2][l] * o.r[(2, j)];
+                }
+            }
+        }
+    }
+}
+
+impl LaneChain {
+    /// TCP poses of configurations `start .. start + rot.len()` (at most `LANES`).
+    #[inline]
+    fn tcp_lanes(
+        &self,
+        q: &[f64],
+        n: usize,
+        start: usize,
+        rot: &mut [[f64; 9]],
+        pos: &mut [[f64; 3]],
+    ) {
+        let count = rot.len();
+        let mut f = Lanes::splat(&self.base);
+        for (k, (o, kind)) in self.origins.iter().zip(&self.kinds).enumerate() {
+            f.then(o);
+            let row = &q[k * n + start..k * n + start + count];
+            let mut v = [0.0; LANES];
+            v[..count].copy_from_slice(row);
+            match kind {
+                JointKind::Revolute => {
+                    // f · Rz(v): only the first two columns change.
+                    let (s, c) = sin_cos_lanes(&v);
+                    for i in 0..3 {
+                        for l in 0..LANES {
+                            let (c0, c1) = (f.r[3 * i][l], f.r[3 * i + 1][l]);
+                            f.r[3 * i][l] = c0 * c[l] + c1 * s[l];
+                            f.r[3 * i + 1][l] = c1 * c[l] - c0 * s[l];
+                        }
+                    }
+                }
+                JointKind::Prismatic => {
+                    for i in 0..3 {
+                        for l in 0..LANES {
+                            f.t[i][l] += f.r[3 * i + 2][l] * v[l];
+                        }
+                    }
+                }
+            }
+        }
+        f.then(&self.tip);
+        for l in 0..count {
+            rot[l] = std::array::from_fn(|e| f.r[e][l]);
+            pos[l] = [f.t[0][l], f.t[1][l], f.t[2][l]];
+        }
     }
 }
 

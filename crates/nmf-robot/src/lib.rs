@@ -12,6 +12,7 @@ mod error;
 mod ik;
 mod kinematics;
 mod model;
+mod sincos;
 
 pub use collision::{SphereModel, WorldSpheres};
 pub use error::{Error, Result};

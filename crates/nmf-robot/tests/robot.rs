@@ -76,7 +76,8 @@ fn panda_fk_at_home_matches_planar_geometry() {
 fn batched_fk_equals_single_fk() {
     let robot = Robot::panda();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let n = 5000;
+    // Not a multiple of the chunk or lane sizes, so partial groups are exercised.
+    let n = 5003;
     let qs: Vec<Vec<f64>> = (0..n)
         .map(|_| robot.random_configuration(&mut rng))
         .collect();
