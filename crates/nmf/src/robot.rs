@@ -147,31 +147,28 @@ pub fn load(config: &Config, urdf: Option<&Path>, tip: Option<&str>) -> Result<R
         .map(Path::to_path_buf)
         .or_else(|| (!rc.urdf.is_empty()).then(|| PathBuf::from(&rc.urdf)));
     let tip = tip.or((!rc.tip.is_empty()).then_some(rc.tip.as_str()));
+    // Robot::panda() comes with the gripper spheres and the ready pose as home.
+    let builtin = path.is_none() && tip.is_none();
     let mut robot = match (&path, tip) {
         (None, None) => Robot::panda(),
         (None, Some(t)) => Robot::from_urdf_str(PANDA_URDF, "panda.urdf (built-in)", Some(t))?,
         (Some(p), t) => Robot::from_urdf_file(p, t)?,
     };
-    let gripper_link = if rc.gripper_link.is_empty() {
-        "nmf_gripper"
-    } else {
-        rc.gripper_link.as_str()
-    };
-    let attached = robot
-        .spheres()
-        .range(robot.link_index(gripper_link).unwrap_or(0))
-        .len();
-    match robot.link_index(gripper_link) {
-        // Robot::panda() carries them already.
-        Some(_) if path.is_none() && tip.is_none() && attached > 0 => {}
-        Some(_) => robot.attach_spheres(gripper_link, Gripper::default().spheres())?,
-        None if !rc.gripper_link.is_empty() => {
+    if !builtin {
+        let explicit = !rc.gripper_link.is_empty();
+        let link = if explicit {
+            rc.gripper_link.as_str()
+        } else {
+            "nmf_gripper"
+        };
+        if robot.link_index(link).is_some() {
+            robot.attach_spheres(link, Gripper::default().spheres())?;
+        } else if explicit {
             bail!(
-                "robot.gripper_link = {gripper_link:?} is not a link of the chain to {:?}",
+                "robot.gripper_link = {link:?} is not a link of the chain to {:?}",
                 robot.tip()
-            )
+            );
         }
-        None => {}
     }
     let b = rc.base;
     robot.set_base(pose_from_parts(
