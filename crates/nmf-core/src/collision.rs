@@ -155,12 +155,15 @@ mod tests {
     }
 
     #[test]
-    fn a_gripper_box_inside_a_large_object_collides() {
-        let o = Object::builtin("box_b").unwrap(); // 0.06 × 0.14 × 0.20
-        let c = CollisionChecker::new(Gripper::franka(0.0).unwrap());
-        // Only the fingers (z 0.058..0.112) are inside; the palm is above the box.
-        let pose = Isometry3::translation(0.0, 0.0, 0.1 - 0.112 + 0.0001);
+    fn a_gripper_wholly_inside_a_large_object_collides() {
+        // No gripper box touches the surface of a 0.4 m cube around it: only the
+        // inside test can catch this.
+        let o = Object::cuboid("big", [0.4; 3]).unwrap();
+        let c = CollisionChecker::new(Gripper::default());
+        let pose = Isometry3::translation(0.0, 0.0, -0.05);
         assert!(c.collides_exact(&o, &pose));
+        let grid = SdfGrid::build(&o, 0.01, 0.05).unwrap();
+        assert!(c.collides_fast(&grid, &pose));
     }
 
     #[test]

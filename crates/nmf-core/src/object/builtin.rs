@@ -16,7 +16,8 @@ pub struct BuiltinInfo {
     pub description: &'static str,
 }
 
-/// Box side lengths (x, y, z) in metres.
+/// Box side lengths (x, y, z) in metres. Two sides of each are within the opening, so
+/// each box is graspable from above whichever face it lies on most often (its largest).
 const BOXES: [(&str, [f64; 3], &str); 4] = [
     (
         "box_a",
@@ -25,13 +26,13 @@ const BOXES: [(&str, [f64; 3], &str); 4] = [
     ),
     (
         "box_b",
-        [0.06, 0.14, 0.20],
-        "cereal-box slab, graspable across x (0.06 m)",
+        [0.04, 0.065, 0.18],
+        "long slab, graspable across x (0.04 m) or y (0.065 m)",
     ),
     (
         "box_c",
-        [0.035, 0.16, 0.11],
-        "thin book, graspable across x (0.035 m)",
+        [0.03, 0.065, 0.11],
+        "thin book, graspable across x (0.03 m) or y (0.065 m)",
     ),
     (
         "box_d",
@@ -75,7 +76,7 @@ pub(super) fn mesh(name: &str) -> Option<RawMesh> {
         .map(|&(_, size, _)| cuboid(size))
 }
 
-fn cuboid(size: [f64; 3]) -> RawMesh {
+pub(super) fn cuboid(size: [f64; 3]) -> RawMesh {
     let h = size.map(|s| s / 2.0);
     // Vertex i has coordinate +h on axis k when bit k of i is set.
     let vertices = (0..8)

@@ -22,8 +22,8 @@ use crate::{Error, Result};
 /// certainly in other units (millimetres, say) and `scale` should be given.
 pub const MIN_EXTENT: f64 = 0.005;
 pub const MAX_EXTENT: f64 = 1.5;
-/// Vertices and triangles (vertex indices) before validation.
-type RawMesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
+/// Vertices and triangles (vertex indices).
+pub type RawMesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
 
 /// Triangles with less area than this (m²) are degenerate and dropped.
 const DEGENERATE_AREA: f64 = 1e-12;
@@ -54,6 +54,12 @@ impl Object {
     /// A built-in object by name (see [`BUILTIN_OBJECTS`]).
     pub fn builtin(name: &str) -> Result<Object> {
         let (vertices, triangles) = builtin::mesh(name).ok_or_else(|| not_builtin(name))?;
+        Object::from_triangles(name, vertices, triangles)
+    }
+
+    /// A box of side lengths `size` (m) centred on the origin, called `name`.
+    pub fn cuboid(name: &str, size: [f64; 3]) -> Result<Object> {
+        let (vertices, triangles) = builtin::cuboid(size);
         Object::from_triangles(name, vertices, triangles)
     }
 
@@ -254,6 +260,63 @@ impl Object {
             .is_inside
     }
 
+    /// The centre of mass of the solid at uniform density (divergence theorem over the
+    /// triangles; meaningful for watertight meshes, the area centroid otherwise).
+    pub fn center_of_mass(&self) -> Point3<f64> {
+        let mut volume = 0.0;
+        let mut moment = Vector3::zeros();
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| self.vertices[i as usize].coords);
+            let v = a.dot(&b.cross(&c)) / 6.0;
+            volume += v;
+            moment += (a + b + c) * (v / 4.0);
+        }
+        if self.watertight && volume.abs() > 1e-15 {
+            return Point3::from(moment / volume);
+        }
+        let mut area = 0.0;
+        let mut sum = Vector3::zeros();
+        for t in &self.triangles {
+            let w = triangle_area(&self.vertices, t);
+            let [a, b, c] = t.map(|i| self.vertices[i as usize].coords);
+            area += w;
+            sum += (a + b + c) * (w / 3.0);
+        }
+        Point3::from(sum / area)
+    }
+
+    /// The convex hull of the vertices: points and outward-facing triangles.
+    pub fn convex_hull(&self) -> Result<RawMesh> {
+        let points: Vec<_> = self.vertices.iter().map(bridge::vec).collect();
+        let (v, t) = parry3d_f64::transformation::try_convex_hull(&points)
+            .map_err(|e| Error::mesh(&self.name, format!("no convex hull: {e:?}")))?;
+        Ok((
+            v.into_iter().map(|p| Point3::new(p.x, p.y, p.z)).collect(),
+            t,
+        ))
+    }
+
+    /// The first surface hit by the ray `origin + t·dir` (`dir` a unit vector) with
+    /// 0 ≤ t ≤ `max`: the distance `t` and the unit normal of the surface there (its sign
+    /// as the mesh gives it; orient it against the ray when that matters).
+    pub fn cast_ray(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
+        use parry3d_f64::query::{Ray, RayCast};
+        let ray = Ray::new(bridge::vec(origin), bridge::vector(dir));
+        self.mesh
+            .cast_local_ray_and_get_normal(&ray, max, false)
+            .map(|hit| {
+                (
+                    hit.time_of_impact,
+                    Vector3::new(hit.normal.x, hit.normal.y, hit.normal.z),
+                )
+            })
+    }
+
     pub(crate) fn trimesh(&self) -> &TriMesh {
         &self.mesh
     }
@@ -373,6 +436,26 @@ mod tests {
         assert!((o.volume() - 0.1f64.powi(3) / 6.0).abs() < 1e-12);
         assert!(o.contains(&Point3::new(0.01, 0.01, 0.01)));
         assert!(!o.contains(&Point3::new(0.1, 0.1, 0.1)));
+    }
+
+    #[test]
+    fn mass_hull_and_rays() {
+        let (v, t) = tetra();
+        let o = Object::from_triangles("tetra", v, t).unwrap();
+        // The centroid of a tetrahedron is the mean of its vertices.
+        assert!((o.center_of_mass() - Point3::new(0.025, 0.025, 0.025)).norm() < 1e-12);
+        let (hv, ht) = o.convex_hull().unwrap();
+        assert_eq!((hv.len(), ht.len()), (4, 4));
+        // A ray from inside along +x leaves through the slanted face x + y + z = 0.1.
+        let (toi, n) = o
+            .cast_ray(&Point3::new(0.01, 0.01, 0.01), &Vector3::x(), 1.0)
+            .unwrap();
+        assert!((toi - 0.07).abs() < 1e-12);
+        assert!((n.abs() - Vector3::repeat(1.0 / 3f64.sqrt())).norm() < 1e-9);
+        assert!(
+            o.cast_ray(&Point3::new(0.5, 0.0, 0.0), &Vector3::x(), 1.0)
+                .is_none()
+        );
     }
 
     #[test]

@@ -123,11 +123,11 @@ mod tests {
 
     #[test]
     fn sampling_is_area_weighted() {
-        // box_b is 0.06 × 0.14 × 0.20: the ±x faces hold 0.14·0.20 / area of the surface.
+        // box_b is 0.04 × 0.065 × 0.18: the ±x faces hold 2·0.065·0.18 / area of it.
         let o = Object::builtin("box_b").unwrap();
         let s = o.sample_surface(20_000, 5).unwrap();
         let on_x = s.normals.iter().filter(|n| n.x.abs() > 0.5).count() as f64;
-        let want = 2.0 * 0.14 * 0.20 / o.area();
+        let want = 2.0 * 0.065 * 0.18 / o.area();
         assert!(
             (on_x / 20_000.0 - want).abs() < 0.015,
             "{} vs {want}",

@@ -1,0 +1,251 @@
+//! Antipodal grasp sampling for the parallel-jaw gripper.
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nmf_core::gripper::{MAX_OPENING, TCP_Z};
+use nmf_core::{CollisionChecker, Gripper, Object, Pose, SdfGrid};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::{Error, Result};
+
+/// Settings of [`sample_grasps`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraspConfig {
+    /// Coulomb friction coefficient μ of the finger pads; the friction cone's half angle
+    /// is atan μ.
+    pub friction: f64,
+    /// Surface points sampled as first contacts.
+    pub samples: usize,
+    /// Approach directions tried about each grasp axis (evenly spaced, random offset).
+    pub approaches: usize,
+    /// How far the gripper is pushed onto the object past the centred grasp (m; positive
+    /// brings the contacts nearer the palm); each must keep the contacts on the pads.
+    pub depths: Vec<f64>,
+    /// Narrowest accepted grasp (m).
+    pub min_width: f64,
+    /// Spacing of the signed-distance grid used to skip exact checks (m).
+    pub sdf_resolution: f64,
+    pub seed: u64,
+}
+
+impl Default for GraspConfig {
+    fn default() -> Self {
+        GraspConfig {
+            friction: 0.5,
+            samples: 2000,
+            approaches: 8,
+            depths: vec![-0.005, 0.0, 0.005, 0.01, 0.015],
+            min_width: 0.001,
+            sdf_resolution: 0.004,
+            seed: 0,
+        }
+    }
+}
+
+/// A valid grasp: the gripper frame in the object frame.
+#[derive(Clone, Debug, Serialize)]
+pub struct Grasp {
+    #[serde(serialize_with = "ser_pose")]
+    pub pose: Pose,
+    /// Distance between the two contacts (m).
+    pub width: f64,
+    /// Friction-cone margin in [0, 1]: 1 when both contact normals lie along the closing
+    /// line, 0 at the edge of the cone.
+    pub score: f64,
+    /// The two contacts in the object frame (first: the finger at +x).
+    pub contacts: [[f64; 3]; 2],
+    /// How far the gripper is pushed onto the object (see [`GraspConfig::depths`]).
+    pub depth: f64,
+    /// Physics verdict (does the object stay in the hand when lifted?), filled in by the
+    /// simulator; `None` until a trial ran.
+    pub physics: Option<bool>,
+}
+
+fn ser_pose<S: serde::Serializer>(p: &Pose, s: S) -> std::result::Result<S::Ok, S::Error> {
+    serde::Serialize::serialize(&nmf_core::se3::pose_to_matrix(p), s)
+}
+
+/// The grasps found and what the sampler rejected on the way.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct GraspSet {
+    pub grasps: Vec<Grasp>,
+    /// Contact pairs tried, and rejected for width or friction.
+    pub contact_pairs: usize,
+    pub too_wide: usize,
+    pub outside_friction_cone: usize,
+    /// Gripper poses tried, and rejected for colliding with the object or the table.
+    pub candidates: usize,
+    pub object_collisions: usize,
+    pub table_collisions: usize,
+}
+
+/// Samples antipodal grasps on `object` resting as `rest` (object pose in the world):
+/// a surface point and its normal, the opposite contact where a ray through the object
+/// (tilted randomly inside the friction cone) leaves it, both contacts inside the cone
+/// and within the gripper's opening; then approach directions about the grasp axis and a
+/// few depths, the closing line through both contacts between the finger pads; poses
+/// where the open gripper hits the object (exact check) or the table are rejected.
+///
+/// Deterministic for a seed whatever the number of threads.
+pub fn sample_grasps(
+    object: &Object,
+    rest: &Pose,
+    gripper: &Gripper,
+    config: &GraspConfig,
+) -> Result<GraspSet> {
+    let param = |name, message: String| Error::InvalidParameter { name, message };
+    if !(config.friction.is_finite() && config.friction > 0.0) {
+        return Err(param(
+            "friction",
+            format!("{} must be > 0", config.friction),
+        ));
+    }
+    if config.samples == 0 || config.approaches == 0 || config.depths.is_empty() {
+        return Err(param(
+            "grasp sampling",
+            "samples, approaches and depths must be non-empty".into(),
+        ));
+    }
+    let pad = (
+        gripper.finger_pads()[0].center[2],
+        gripper.finger_pads()[0].half_size[1],
+    );
+    if let Some(d) = config
+        .depths
+        .iter()
+        .find(|d| ((TCP_Z - *d) - pad.0).abs() > pad.1)
+    {
+        return Err(param(
+            "grasp depth",
+            format!("{d} m moves the contacts off the finger pads"),
+        ));
+    }
+    let grid = SdfGrid::build(object, config.sdf_resolution, 0.05)
+        .map_err(|e| Error::Object(e.to_string()))?;
+    let checker = CollisionChecker::new(gripper.clone());
+    let cone = config.friction.atan();
+    let contacts = object
+        .sample_surface(config.samples, config.seed)
+        .map_err(|e| Error::Object(e.to_string()))?;
+    let max_width = gripper.opening().min(MAX_OPENING);
+    let parts: Vec<GraspSet> = (0..config.samples)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                config.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
+            let mut out = GraspSet {
+                contact_pairs: 1,
+                ..Default::default()
+            };
+            let (p1, n1) = (contacts.points[i], contacts.normals[i]);
+            // Closing direction: into the surface, tilted within half the cone.
+            let axis = tilt(
+                &-n1,
+                rng.random_range(0.0..0.5 * cone),
+                rng.random_range(0.0..std::f64::consts::TAU),
+            );
+            let start = p1 + axis * 1e-6;
+            let Some((toi, n2)) = object.cast_ray(&start, &axis, 2.0 * MAX_OPENING) else {
+                out.too_wide = 1;
+                return out;
+            };
+            let p2 = start + axis * toi;
+            let width = (p2 - p1).norm();
+            if width > max_width || width < config.min_width {
+                out.too_wide = 1;
+                return out;
+            }
+            // Outward normal at the exit point points along the ray.
+            let n2 = if n2.dot(&axis) < 0.0 { -n2 } else { n2 };
+            let (a1, a2) = (axis.angle(&-n1), axis.angle(&n2));
+            if a1 > cone || a2 > cone {
+                out.outside_friction_cone = 1;
+                return out;
+            }
+            let score = 1.0 - a1.max(a2) / cone;
+            let center = Point3::from((p1.coords + p2.coords) / 2.0);
+            // The gripper's x (closing) axis runs from the second contact to the first,
+            // so the +x finger touches p1.
+            let x = -axis;
+            let (e1, e2) = perpendiculars(&x);
+            let offset: f64 = rng.random();
+            for j in 0..config.approaches {
+                let theta = std::f64::consts::TAU * (j as f64 + offset) / config.approaches as f64;
+                let z = e1 * theta.cos() + e2 * theta.sin();
+                let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+                    Matrix3::from_columns(&[x, z.cross(&x), z]),
+                ));
+                for &depth in &config.depths {
+                    out.candidates += 1;
+                    let tcp = center + z * depth;
+                    let pose = Isometry3::from_parts(Translation3::from(tcp.coords), rot)
+                        * Gripper::tcp().inverse();
+                    if checker.collides_fast(&grid, &pose) && checker.collides_exact(object, &pose)
+                    {
+                        out.object_collisions += 1;
+                        continue;
+                    }
+                    if checker.hits_table_exact(&(rest * pose)) {
+                        out.table_collisions += 1;
+                        continue;
+                    }
+                    out.grasps.push(Grasp {
+                        pose,
+                        width,
+                        score,
+                        contacts: [p1.coords.into(), p2.coords.into()],
+                        depth,
+                        physics: None,
+                    });
+                }
+            }
+            out
+        })
+        .collect();
+    let mut set = GraspSet::default();
+    for p in parts {
+        set.grasps.extend(p.grasps);
+        set.contact_pairs += p.contact_pairs;
+        set.too_wide += p.too_wide;
+        set.outside_friction_cone += p.outside_friction_cone;
+        set.candidates += p.candidates;
+        set.object_collisions += p.object_collisions;
+        set.table_collisions += p.table_collisions;
+    }
+    if set.grasps.is_empty() {
+        return Err(Error::Object(format!(
+            "{}: no grasp fits the gripper: of {} contact pairs, {} were wider than its {:.3} m opening (or had no opposite side), {} outside the friction cone (μ = {}); of {} gripper poses, {} hit the object and {} the table",
+            object.name(),
+            set.contact_pairs,
+            set.too_wide,
+            max_width,
+            set.outside_friction_cone,
+            config.friction,
+            set.candidates,
+            set.object_collisions,
+            set.table_collisions
+        )));
+    }
+    Ok(set)
+}
+
+/// `v` turned by `angle` towards a direction at `azimuth` about it.
+fn tilt(v: &Vector3<f64>, angle: f64, azimuth: f64) -> Vector3<f64> {
+    let (e1, e2) = perpendiculars(v);
+    let side = e1 * azimuth.cos() + e2 * azimuth.sin();
+    (v * angle.cos() + side * angle.sin()).normalize()
+}
+
+/// Two unit vectors completing `v` (unit) to an orthonormal basis.
+fn perpendiculars(v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if v.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = v.cross(&helper).normalize();
+    (e1, v.cross(&e1))
+}

@@ -1,0 +1,167 @@
+//! Grasps on the built-in objects and on meshes made here.
+
+use nalgebra::{Point3, Vector3};
+use nmf_core::gripper::TCP_Z;
+use nmf_core::{CollisionChecker, Gripper, Object, step_length};
+use nmf_grasp::{GoalKind, GraspConfig, anchor_grasps, sample_grasps, stable_poses};
+
+fn small_config() -> GraspConfig {
+    GraspConfig {
+        samples: 400,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn exported_grasps_are_valid() {
+    let gripper = Gripper::default();
+    let checker = CollisionChecker::new(gripper.clone());
+    for name in nmf_core::object::BUILTIN_OBJECTS {
+        let object = Object::builtin(name).unwrap();
+        let rest = stable_poses(&object).unwrap()[0].pose;
+        let set = sample_grasps(&object, &rest, &gripper, &small_config()).unwrap();
+        assert!(set.grasps.len() >= 20, "{name}: {}", set.grasps.len());
+        let pad = gripper.finger_pads()[0];
+        for g in &set.grasps {
+            assert!(!checker.collides_exact(&object, &g.pose), "{name}");
+            assert!(!checker.hits_table_exact(&(rest * g.pose)), "{name}");
+            assert!((0.0..=1.0).contains(&g.score));
+            for (k, c) in g.contacts.iter().enumerate() {
+                let c = Point3::from(*c);
+                assert!(
+                    object.signed_distance(&c).abs() < 0.002,
+                    "{name}: contact off the surface"
+                );
+                // In the gripper frame the contact lies on the closing line, within the
+                // pad's length, between the fingers, on the side of its finger.
+                let local = g.pose.inverse() * c;
+                assert!(local.y.abs() <= pad.half_size[0]);
+                assert!(
+                    (local.z - pad.center[2]).abs() <= pad.half_size[1],
+                    "{name}: {local}"
+                );
+                assert!(local.x.abs() <= gripper.opening() / 2.0);
+                assert_eq!(local.x > 0.0, k == 0);
+            }
+            assert!(
+                (Point3::from(g.contacts[0]) - Point3::from(g.contacts[1])).norm() - g.width < 1e-9
+            );
+        }
+    }
+}
+
+#[test]
+fn the_bowl_is_grasped_at_its_rim() {
+    let object = Object::builtin("bowl").unwrap();
+    let rest = stable_poses(&object).unwrap()[0].pose;
+    let set = sample_grasps(&object, &rest, &Gripper::default(), &small_config()).unwrap();
+    let (_, hi) = object.bounds();
+    for g in &set.grasps {
+        // Both contacts within the top 3 cm of the 5.5 cm bowl, across its 5 mm wall.
+        for c in &g.contacts {
+            assert!(hi.z - c[2] < 0.03, "contact {c:?} is not at the rim");
+        }
+        assert!(g.width < 0.007);
+        // Approaching from above.
+        assert!((rest.rotation * (g.pose.rotation * Vector3::z())).z < 0.0);
+    }
+}
+
+#[test]
+fn sampling_is_deterministic_and_thread_independent() {
+    let object = Object::builtin("box_c").unwrap();
+    let rest = stable_poses(&object).unwrap()[0].pose;
+    let gripper = Gripper::default();
+    let run = || sample_grasps(&object, &rest, &gripper, &small_config()).unwrap();
+    let a = run();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let b = one.install(run);
+    assert_eq!(a.grasps.len(), b.grasps.len());
+    for (x, y) in a.grasps.iter().zip(&b.grasps) {
+        assert_eq!(x.pose, y.pose);
+    }
+    let other = sample_grasps(
+        &object,
+        &rest,
+        &gripper,
+        &GraspConfig {
+            seed: 1,
+            ..small_config()
+        },
+    )
+    .unwrap();
+    assert_ne!(other.grasps[0].pose, a.grasps[0].pose);
+}
+
+#[test]
+fn anchors_spread_out_and_flips_swap_the_fingers() {
+    let object = Object::builtin("box_a").unwrap();
+    let rest = stable_poses(&object).unwrap()[0].pose;
+    let gripper = Gripper::default();
+    let checker = CollisionChecker::new(gripper.clone());
+    let set = sample_grasps(&object, &rest, &gripper, &small_config()).unwrap();
+    let k = 16;
+    let goals = anchor_grasps(&set, k, &object, &rest, &checker);
+    assert_eq!(goals.len(), 2 * k);
+    let anchors: Vec<_> = goals
+        .iter()
+        .filter(|g| g.kind == GoalKind::Anchor)
+        .collect();
+    assert_eq!(anchors.len(), k);
+    let mean_pairwise = |poses: &[nmf_core::Pose]| {
+        let mut sum = 0.0;
+        let mut n = 0;
+        for i in 0..poses.len() {
+            for j in 0..i {
+                sum += step_length(&poses[i], &poses[j]);
+                n += 1;
+            }
+        }
+        sum / n as f64
+    };
+    let anchor_poses: Vec<_> = anchors.iter().map(|g| g.pose).collect();
+    // Average over many random subsets of the same size (every 7th grasp from offsets).
+    let mut random = 0.0;
+    let trials = 20;
+    for t in 0..trials {
+        let subset: Vec<_> = (0..k)
+            .map(|i| set.grasps[(t * 31 + i * 97) % set.grasps.len()].pose)
+            .collect();
+        random += mean_pairwise(&subset) / trials as f64;
+    }
+    assert!(
+        mean_pairwise(&anchor_poses) > random,
+        "{} vs {random}",
+        mean_pairwise(&anchor_poses)
+    );
+    for pair in goals.chunks(2) {
+        let (a, f) = (&pair[0], &pair[1]);
+        assert_eq!(
+            (a.kind, f.kind, a.anchor),
+            (GoalKind::Anchor, GoalKind::Flipped, f.anchor)
+        );
+        assert!(!a.collides);
+        // Same TCP, same approach, fingers swapped.
+        let tcp = |p: &nmf_core::Pose| p * Point3::new(0.0, 0.0, TCP_Z);
+        assert!((tcp(&a.pose) - tcp(&f.pose)).norm() < 1e-12);
+        assert!((a.pose.rotation * Vector3::z() - f.pose.rotation * Vector3::z()).norm() < 1e-12);
+        assert!((a.pose.rotation * Vector3::x() + f.pose.rotation * Vector3::x()).norm() < 1e-12);
+    }
+}
+
+#[test]
+fn an_object_too_wide_everywhere_has_no_grasp() {
+    // A 0.12 m cube: wider than the 0.08 m opening across every pair of faces.
+    let object = Object::cuboid("big_cube", [0.12; 3]).unwrap();
+    let rest = stable_poses(&object).unwrap()[0].pose;
+    let err = sample_grasps(&object, &rest, &Gripper::default(), &small_config())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("big_cube: no grasp fits") && err.contains("wider"),
+        "{err}"
+    );
+}
