@@ -33,6 +33,27 @@ resolution = 0.004
 # Margin (m) by which the grid extends past the object's bounding box on every side.
 padding = 0.05
 
+[grasps]
+# Coulomb friction coefficient μ at the finger pads; the friction cone's half angle is
+# atan μ.
+friction = 0.5
+# Surface points sampled as first contacts.
+samples = 2000
+# Approach directions tried about each grasp axis (evenly spaced, random offset).
+approaches = 8
+# How far the gripper is pushed onto the object past the centred grasp (m; positive
+# brings the contacts nearer the palm). Each must keep the contacts on the finger pads,
+# which run from 19 mm before the TCP to 9 mm past it.
+depths = [-0.005, 0.0, 0.005, 0.01, 0.015]
+# Narrowest accepted grasp (m).
+min_width = 0.001
+# Anchor grasps K, picked by farthest point sampling; the goal set has 2K poses, each
+# anchor and its 180° flip about the gripper z axis (paper: 16).
+anchors = 16
+# Stable pose the object rests in while grasps are checked against the table
+# (0: the most likely; `nmf grasps` lists them).
+stable_pose = 0
+
 [robot]
 # URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
 # empty for the built-in Franka Panda with the Franka hand.
@@ -72,8 +93,51 @@ pub struct Config {
     pub gripper: GripperConfig,
     pub object: ObjectConfig,
     pub sdf: SdfConfig,
+    pub grasps: GraspsConfig,
     pub robot: RobotConfig,
     pub ik: IkConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GraspsConfig {
+    pub friction: f64,
+    pub samples: usize,
+    pub approaches: usize,
+    pub depths: Vec<f64>,
+    pub min_width: f64,
+    pub anchors: usize,
+    pub stable_pose: usize,
+}
+
+impl Default for GraspsConfig {
+    fn default() -> Self {
+        let g = nmf_grasp::GraspConfig::default();
+        GraspsConfig {
+            friction: g.friction,
+            samples: g.samples,
+            approaches: g.approaches,
+            depths: g.depths,
+            min_width: g.min_width,
+            anchors: 16,
+            stable_pose: 0,
+        }
+    }
+}
+
+impl GraspsConfig {
+    /// The sampler's settings, with the grid spacing of `[sdf]` and `seed`.
+    pub fn sampler(&self, sdf_resolution: f64, seed: u64) -> nmf_grasp::GraspConfig {
+        nmf_grasp::GraspConfig {
+            friction: self.friction,
+            samples: self.samples,
+            approaches: self.approaches,
+            depths: self.depths.clone(),
+            min_width: self.min_width,
+            sdf_resolution,
+            seed,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -224,6 +288,36 @@ impl Config {
             |v| (0.0..=1.0).contains(&v),
             "0 ..= 1",
         )?;
+        let g = &self.grasps;
+        check(
+            "grasps.friction",
+            g.friction,
+            |v| v > 0.0 && v <= 10.0,
+            "(0, 10]",
+        )?;
+        check(
+            "grasps.min_width",
+            g.min_width,
+            |v| (0.0..max).contains(&v),
+            &format!("0 ..< {max}"),
+        )?;
+        for (key, v, hi) in [
+            ("grasps.samples", g.samples, 10_000_000),
+            ("grasps.approaches", g.approaches, 360),
+            ("grasps.anchors", g.anchors, 100_000),
+        ] {
+            if !(1..=hi).contains(&v) {
+                bail!("{key} = {v} is out of range 1 ..= {hi}");
+            }
+        }
+        if g.depths.is_empty() {
+            bail!("grasps.depths is empty; give at least one depth");
+        }
+        if let Some(d) = g.depths.iter().find(|d| !(-0.0088..=0.019).contains(*d)) {
+            bail!(
+                "grasps.depths holds {d}, which moves the contacts off the finger pads (-0.0088 ..= 0.019 m)"
+            );
+        }
         let b = &self.robot.base;
         if !b.iter().all(|v| v.is_finite()) || b[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12 {
             bail!(
@@ -325,5 +419,7 @@ mod tests {
         assert!(err("[robot]\nbase = [0, 0, 0, 0, 0, 0, 0]\n").contains("robot.base"));
         assert!(err("[robot]\njerk_limits = [1, -2]\n").contains("robot.jerk_limits"));
         assert!(err("[ik]\nrestarts = 100000\n").contains("ik.restarts"));
+        assert!(err("[grasps]\ndepths = [0.05]\n").contains("grasps.depths"));
+        assert!(err("[grasps]\nanchors = 0\n").contains("grasps.anchors"));
     }
 }

@@ -3,6 +3,7 @@
 //! document with `--json`); logs, warnings and progress go to stderr.
 
 mod config;
+mod grasps;
 mod robot;
 
 use std::path::{Path, PathBuf};
@@ -56,6 +57,8 @@ enum Command {
     /// Built-in objects and mesh files.
     #[command(subcommand)]
     Objects(ObjectsCommand),
+    /// Grasps on an object in a stable pose, and the anchor goal set (anchors + flips).
+    Grasps(grasps::GraspsArgs),
     /// The robot arm: description, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
@@ -87,7 +90,7 @@ enum ObjectsCommand {
 }
 
 #[derive(Args)]
-struct ObjectArg {
+pub(crate) struct ObjectArg {
     /// A built-in object (box_a, box_b, box_c, box_d, bowl) or a path to an OBJ/STL mesh.
     object: String,
     /// Multiply mesh coordinates by this factor (0.001 for a mesh in millimetres).
@@ -159,6 +162,7 @@ fn run(cli: Cli) -> Result<u8> {
             let seed = seed.unwrap_or(config.seed);
             done(objects_sample(&out, &object, points, seed, &path, format))
         }
+        Command::Grasps(args) => done(grasps::run(&out, &config, &args)),
         Command::Robot(command) => robot::run(&out, &config, command),
     }
 }
@@ -184,7 +188,7 @@ impl Output {
     }
 }
 
-fn load_object(arg: &ObjectArg) -> Result<Object> {
+pub(crate) fn load_object(arg: &ObjectArg) -> Result<Object> {
     let object = Object::resolve(&arg.object, arg.scale)?;
     for w in object.warnings() {
         log::warn!("{}: {w}", object.name());

@@ -262,3 +262,58 @@ fn robot_info_and_bad_urdfs() {
     assert!(fails(&["robot", "info", &missing]).contains("missing link"));
     assert!(fails(&["robot", "info", "/no/such.urdf"]).contains("/no/such.urdf"));
 }
+
+#[test]
+fn grasps_writes_grasps_and_goals() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("grasps.json");
+    let p = path.to_str().unwrap();
+    let summary = json(&[
+        "grasps",
+        "box_a",
+        "--anchors",
+        "4",
+        "--seed",
+        "3",
+        "--out",
+        p,
+    ]);
+    assert_eq!(summary["goals"], 8);
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(doc["object"]["name"], "box_a");
+    assert_eq!(doc["stable_pose"]["index"], 0);
+    let grasps = doc["grasps"].as_array().unwrap();
+    assert_eq!(grasps.len() as u64, summary["grasps"].as_u64().unwrap());
+    let g = &grasps[0];
+    assert_eq!(g["pose"].as_array().unwrap().len(), 4);
+    assert!(g["width"].as_f64().unwrap() < 0.08 && g["score"].as_f64().is_some());
+    assert!(g["physics"].is_null());
+    let goals = doc["goals"].as_array().unwrap();
+    assert_eq!(goals[0]["kind"], "anchor");
+    assert_eq!(goals[1]["kind"], "flipped");
+    assert_eq!(goals[1]["anchor"], 0);
+    // Same seed, same bytes.
+    let again = dir.path().join("again.json");
+    nmf()
+        .args(["grasps", "box_a", "--anchors", "4", "--seed", "3", "--out"])
+        .arg(&again)
+        .assert()
+        .success();
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        std::fs::read(&again).unwrap()
+    );
+    // Errors: no such stable pose; an object too wide for the gripper.
+    assert!(fails(&["grasps", "bowl", "--stable-pose", "9", "--out", p]).contains("stable pose 9"));
+    let mut cube = String::new();
+    for i in 0..8 {
+        let c = |b: i32| if i & b != 0 { 0.06 } else { -0.06 };
+        cube += &format!("v {} {} {}\n", c(1), c(2), c(4));
+    }
+    cube += "f 1 5 7 3\nf 2 4 8 6\nf 1 2 6 5\nf 3 7 8 4\nf 1 3 4 2\nf 5 6 8 7\n";
+    let wide = dir.path().join("wide.obj");
+    std::fs::write(&wide, cube).unwrap();
+    let e = fails(&["grasps", wide.to_str().unwrap(), "--out", p]);
+    assert!(e.contains("no grasp fits") && e.contains("wide.obj"), "{e}");
+}

@@ -1,0 +1,143 @@
+//! `nmf grasps`: grasps on an object, its stable poses, and the anchor goal set.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use nmf_core::{CollisionChecker, Gripper};
+use nmf_grasp::{GoalKind, anchor_grasps, sample_grasps, stable_poses};
+use serde_json::json;
+
+use crate::config::Config;
+use crate::{ObjectArg, Output, load_object};
+
+#[derive(Args)]
+pub struct GraspsArgs {
+    #[command(flatten)]
+    object: ObjectArg,
+    /// Stable pose the object rests in (index into the list, most likely first; default:
+    /// the config's grasps.stable_pose).
+    #[arg(long)]
+    stable_pose: Option<usize>,
+    /// Number of anchor grasps K (default: the config's grasps.anchors); 2K goals.
+    #[arg(long)]
+    anchors: Option<usize>,
+    /// Random seed (default: the config's seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output JSON file.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
+    let started = Instant::now();
+    let object = load_object(&args.object)?;
+    let gripper = Gripper::franka(config.gripper.opening)?;
+    let seed = args.seed.unwrap_or(config.seed);
+    let k = args.anchors.unwrap_or(config.grasps.anchors);
+    if k == 0 {
+        bail!("--anchors must be at least 1");
+    }
+    let poses = stable_poses(&object)?;
+    let index = args.stable_pose.unwrap_or(config.grasps.stable_pose);
+    let Some(rest) = poses.get(index) else {
+        bail!(
+            "{}: stable pose {index} does not exist; it has {} (0 ..= {})",
+            object.name(),
+            poses.len(),
+            poses.len().saturating_sub(1)
+        );
+    };
+    let spinner = indicatif::ProgressBar::new_spinner()
+        .with_message(format!("sampling grasps on {}", object.name()));
+    spinner.enable_steady_tick(std::time::Duration::from_millis(120));
+    let sampler = config.grasps.sampler(config.sdf.resolution, seed);
+    let set = sample_grasps(&object, &rest.pose, &gripper, &sampler).with_context(|| {
+        format!(
+            "in stable pose {index} of {} (--stable-pose picks another)",
+            poses.len()
+        )
+    });
+    spinner.finish_and_clear();
+    let set = set?;
+    let checker = CollisionChecker::new(gripper.clone());
+    let goals = anchor_grasps(&set, k, &object, &rest.pose, &checker);
+    let anchors = goals.iter().filter(|g| g.kind == GoalKind::Anchor).count();
+    if anchors < k {
+        log::warn!(
+            "only {} valid grasps, so only {anchors} anchors of the {k} asked for",
+            set.grasps.len()
+        );
+    }
+    let flipped_colliding = goals
+        .iter()
+        .filter(|g| g.kind == GoalKind::Flipped && g.collides)
+        .count();
+    if flipped_colliding > 0 {
+        log::warn!(
+            "{flipped_colliding} flipped goals collide (kept and marked \"collides\": true)"
+        );
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let stable_list: Vec<_> = poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| json!({ "index": i, "probability": p.probability, "normal": p.normal }))
+        .collect();
+    let document = json!({
+        "object": {
+            "name": object.name(),
+            "size": <[f64; 3]>::from(object.extents()),
+            "center_of_mass": <[f64; 3]>::from(object.center_of_mass().coords),
+        },
+        "gripper": { "opening": gripper.opening() },
+        "seed": seed,
+        "config": config.grasps,
+        "frames": "grasp and goal poses: gripper frame in the object frame (row-major 4×4); stable_pose.pose: object frame in the world",
+        "stable_pose": { "index": index, "probability": rest.probability, "normal": rest.normal, "pose": nmf_core::se3::pose_to_matrix(&rest.pose) },
+        "stable_poses": stable_list,
+        "counts": {
+            "contact_pairs": set.contact_pairs,
+            "too_wide": set.too_wide,
+            "outside_friction_cone": set.outside_friction_cone,
+            "candidates": set.candidates,
+            "object_collisions": set.object_collisions,
+            "table_collisions": set.table_collisions,
+            "grasps": set.grasps.len(),
+            "anchors": anchors,
+            "goals": goals.len(),
+            "flipped_colliding": flipped_colliding,
+        },
+        "grasps": set.grasps,
+        "goals": goals,
+    });
+    write_json(&args.out, &document)?;
+    let summary = json!({
+        "object": object.name(),
+        "stable_pose": index,
+        "grasps": set.grasps.len(),
+        "goals": goals.len(),
+        "flipped_colliding": flipped_colliding,
+        "seconds": seconds,
+        "out": args.out.display().to_string(),
+    });
+    out.emit(&summary, || {
+        format!(
+            "{}: {} valid grasps in stable pose {index} (p = {:.2}) of {}, {} goals ({anchors} anchors + flips, {flipped_colliding} flips colliding) in {seconds:.2} s\nwrote {}",
+            object.name(),
+            set.grasps.len(),
+            rest.probability,
+            poses.len(),
+            goals.len(),
+            args.out.display()
+        )
+    })
+}
+
+fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string(value)?;
+    nmf_core::io::write_atomically(path, |w| w.write_all(text.as_bytes()))?;
+    Ok(())
+}
