@@ -139,19 +139,39 @@ impl Robot {
     }
 
     /// Whether a moving link's sphere reaches down to the table top (z ≤ `table_height`
-    /// in the world frame). Links fixed to the base stand on the table and are skipped.
-    pub fn hits_table(&self, world: &WorldSpheres, table_height: f64) -> bool {
+    /// in the world frame). Links fixed to the base stand on the table and are skipped,
+    /// and so is `skip_link` (e.g. the gripper, when an exact check covers it).
+    pub fn hits_table(
+        &self,
+        world: &WorldSpheres,
+        table_height: f64,
+        skip_link: Option<usize>,
+    ) -> bool {
         let m = &self.spheres;
-        (0..m.len())
+        self.checked(skip_link)
             .any(|i| m.joint[i].is_some() && world.centers[i].z - m.radius[i] <= table_height)
     }
 
-    /// Whether any sphere may touch the object whose grid is `grid` and whose pose in the
-    /// world is `object_pose` (conservative, see [`SdfGrid::is_clear`]).
-    pub fn hits_object(&self, world: &WorldSpheres, object_pose: &Pose, grid: &SdfGrid) -> bool {
+    /// Whether any sphere (but those of `skip_link`) may touch the object whose grid is
+    /// `grid` and whose pose in the world is `object_pose` (conservative, see
+    /// [`SdfGrid::is_clear`]).
+    pub fn hits_object(
+        &self,
+        world: &WorldSpheres,
+        object_pose: &Pose,
+        grid: &SdfGrid,
+        skip_link: Option<usize>,
+    ) -> bool {
         let to_object = object_pose.inverse();
         let m = &self.spheres;
-        (0..m.len()).any(|i| !grid.is_clear(&(to_object * world.centers[i]), m.radius[i]))
+        self.checked(skip_link)
+            .any(|i| !grid.is_clear(&(to_object * world.centers[i]), m.radius[i]))
+    }
+
+    /// Indices of all spheres but those of `skip_link`.
+    fn checked(&self, skip_link: Option<usize>) -> impl Iterator<Item = usize> + '_ {
+        let skip = skip_link.map_or(0..0, |l| self.spheres.range(l));
+        (0..self.spheres.len()).filter(move |i| !skip.contains(i))
     }
 
     /// Names of the link pairs in self-collision at `q` (for diagnostics).

@@ -286,7 +286,7 @@ fn panda_collision_model() {
         "{:?}",
         robot.colliding_pairs(&PANDA_HOME)
     );
-    assert!(!robot.hits_table(&world, 0.0));
+    assert!(!robot.hits_table(&world, 0.0, None));
     // Folded into itself: the elbow fully bent brings the hand back onto the upper arm.
     let folded = [0.0, 0.3, 0.0, -3.0, 0.0, 0.5, 0.0];
     robot.world_spheres(&folded, &mut world);
@@ -298,7 +298,7 @@ fn panda_collision_model() {
     let through = [0.0, 1.7, 0.0, -0.1, 0.0, 1.5, 0.0];
     assert!(robot.tcp(&through).translation.z < 0.0);
     robot.world_spheres(&through, &mut world);
-    assert!(robot.hits_table(&world, 0.0));
+    assert!(robot.hits_table(&world, 0.0, None));
     // The hand carries nmf-core's gripper spheres.
     let hand = robot.link_index("nmf_gripper").unwrap();
     assert_eq!(
@@ -313,9 +313,9 @@ fn panda_collision_model() {
     robot.world_spheres(&PANDA_HOME, &mut world);
     let tcp = robot.tcp(&PANDA_HOME).translation.vector;
     let grasp = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z - 0.045);
-    assert!(!robot.hits_object(&world, &grasp, &grid));
+    assert!(!robot.hits_object(&world, &grasp, &grid, None));
     let palm = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z + 0.01);
-    assert!(robot.hits_object(&world, &palm, &grid));
+    assert!(robot.hits_object(&world, &palm, &grid, None));
     let far = nalgebra::Isometry3::translation(-0.6, 0.6, 0.06);
-    assert!(!robot.hits_object(&world, &far, &grid));
+    assert!(!robot.hits_object(&world, &far, &grid, None));
 }

@@ -1,0 +1,152 @@
+//! From a planned SE(3) path to a robot trajectory with path-length labels.
+
+use nmf_core::se3::interpolate;
+use nmf_core::{Gripper, Pose, remaining_path_lengths, step_length};
+use nmf_robot::{IkOptions, Robot, WorldSpheres};
+use serde::{Deserialize, Serialize};
+
+use crate::Scene;
+
+/// Densification settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DensifyConfig {
+    /// Planner edges are cut so that IK waypoints are at most this far apart (keypoint
+    /// metric, m), keeping the joint-space interpolation close to the planned edge.
+    pub waypoint_spacing: f64,
+    /// Largest joint change between dense waypoints (rad or m).
+    pub max_joint_step: f64,
+    /// Largest joint change between consecutive IK solutions before the solution is
+    /// taken to have jumped to another IK branch (rad or m).
+    pub max_ik_jump: f64,
+    /// Trajectories whose start has a longer remaining path are dropped (paper: φ = 1).
+    pub phi: f64,
+}
+
+impl Default for DensifyConfig {
+    fn default() -> Self {
+        DensifyConfig {
+            waypoint_spacing: 0.05,
+            max_joint_step: 0.05,
+            max_ik_jump: 0.5,
+            phi: 1.0,
+        }
+    }
+}
+
+/// A robot trajectory ending at a grasp.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    /// Dense joint configurations, start first.
+    pub joints: Vec<Vec<f64>>,
+    /// The gripper pose of each, in the object frame.
+    pub poses: Vec<Pose>,
+    /// Remaining path length of each (paper eq. 1); the last is 0.
+    pub remaining: Vec<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DensifyFailure {
+    #[error("no IK solution at waypoint {0}")]
+    Ik(usize),
+    #[error("the IK solution jumps at waypoint {0}")]
+    Jump(usize),
+    #[error("collision at dense waypoint {0}")]
+    Collision(usize),
+    #[error("the start's path length {0:.3} exceeds phi")]
+    TooLong(f64),
+}
+
+/// IK along `path` (world frame, start first; the first waypoint seeded from the robot's
+/// home with `ik`'s restarts, each later one from its predecessor without restarts),
+/// joint interpolation, FK, a collision check of every dense waypoint (gripper: exact,
+/// via the scene; the rest of the arm: spheres against itself, the table and the object),
+/// and the remaining path length of every dense waypoint.
+pub fn densify(
+    path: &[Pose],
+    scene: &Scene,
+    robot: &Robot,
+    ik: &IkOptions,
+    config: &DensifyConfig,
+) -> Result<Trajectory, DensifyFailure> {
+    let tcp = Gripper::tcp();
+    let waypoints = subdivide(path, config.waypoint_spacing);
+    let follow = IkOptions {
+        restarts: 0,
+        ..ik.clone()
+    };
+    let mut solutions: Vec<Vec<f64>> = Vec::with_capacity(waypoints.len());
+    for (i, w) in waypoints.iter().enumerate() {
+        let (seed, options) = match solutions.last() {
+            Some(prev) => (prev.as_slice(), &follow),
+            None => (robot.home(), ik),
+        };
+        let r = robot.ik(&(w * tcp), seed, options);
+        if !r.success {
+            return Err(DensifyFailure::Ik(i));
+        }
+        if let Some(prev) = solutions.last() {
+            if prev
+                .iter()
+                .zip(&r.q)
+                .any(|(a, b)| (a - b).abs() > config.max_ik_jump)
+            {
+                return Err(DensifyFailure::Jump(i));
+            }
+        }
+        solutions.push(r.q);
+    }
+    let mut joints = vec![solutions[0].clone()];
+    for pair in solutions.windows(2) {
+        let largest = pair[0]
+            .iter()
+            .zip(&pair[1])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let steps = (largest / config.max_joint_step).ceil().max(1.0) as usize;
+        for s in 1..=steps {
+            let t = s as f64 / steps as f64;
+            joints.push(
+                pair[0]
+                    .iter()
+                    .zip(&pair[1])
+                    .map(|(a, b)| a + (b - a) * t)
+                    .collect(),
+            );
+        }
+    }
+    let gripper_link = robot.link_index("nmf_gripper");
+    let mut world = WorldSpheres::default();
+    let mut poses = Vec::with_capacity(joints.len());
+    for (i, q) in joints.iter().enumerate() {
+        let gripper = robot.tcp(q) * tcp.inverse();
+        robot.world_spheres(q, &mut world);
+        let clear = scene.is_clear(&gripper)
+            && !robot.self_collides(&world)
+            && !robot.hits_table(&world, nmf_core::TABLE_HEIGHT, gripper_link)
+            && !robot.hits_object(&world, scene.object_pose(), scene.grid(), gripper_link);
+        if !clear {
+            return Err(DensifyFailure::Collision(i));
+        }
+        poses.push(scene.to_object(&gripper));
+    }
+    let remaining = remaining_path_lengths(&poses);
+    if remaining[0] > config.phi {
+        return Err(DensifyFailure::TooLong(remaining[0]));
+    }
+    Ok(Trajectory {
+        joints,
+        poses,
+        remaining,
+    })
+}
+
+/// The path with every edge cut into pieces no longer than `spacing`.
+fn subdivide(path: &[Pose], spacing: f64) -> Vec<Pose> {
+    let mut out = vec![path[0]];
+    for pair in path.windows(2) {
+        let n = (step_length(&pair[0], &pair[1]) / spacing).ceil().max(1.0) as usize;
+        out.extend((1..=n).map(|i| interpolate(&pair[0], &pair[1], i as f64 / n as f64)));
+    }
+    out
+}

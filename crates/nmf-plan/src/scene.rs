@@ -1,0 +1,169 @@
+//! The planning scene: object on the table, open gripper, workspace bounds.
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nmf_core::gripper::KEYPOINTS;
+use nmf_core::se3::random_rotation;
+use nmf_core::{CollisionChecker, Gripper, Object, Pose, SdfGrid};
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+/// The object placed in the world and the free-flying open gripper around it.
+pub struct Scene {
+    object: Object,
+    grid: SdfGrid,
+    object_pose: Pose,
+    world_to_object: Pose,
+    checker: CollisionChecker,
+    lo: Point3<f64>,
+    hi: Point3<f64>,
+}
+
+impl Scene {
+    /// `object_pose` places the object in the world (e.g. a stable pose moved to its
+    /// place on the table); `bounds` limit the gripper's TCP position (world frame).
+    pub fn new(
+        object: Object,
+        object_pose: Pose,
+        gripper: Gripper,
+        sdf_resolution: f64,
+        bounds: [[f64; 3]; 2],
+    ) -> nmf_core::Result<Scene> {
+        let grid = SdfGrid::build(&object, sdf_resolution, 0.05)?;
+        Ok(Scene {
+            object,
+            grid,
+            world_to_object: object_pose.inverse(),
+            object_pose,
+            checker: CollisionChecker::new(gripper),
+            lo: Point3::from(bounds[0]),
+            hi: Point3::from(bounds[1]),
+        })
+    }
+
+    pub fn object(&self) -> &Object {
+        &self.object
+    }
+
+    pub fn grid(&self) -> &SdfGrid {
+        &self.grid
+    }
+
+    /// The object frame in the world.
+    pub fn object_pose(&self) -> &Pose {
+        &self.object_pose
+    }
+
+    pub fn checker(&self) -> &CollisionChecker {
+        &self.checker
+    }
+
+    /// A world pose expressed in the object frame.
+    pub fn to_object(&self, pose: &Pose) -> Pose {
+        self.world_to_object * pose
+    }
+
+    /// Whether the TCP of the gripper at `pose` lies inside the workspace bounds.
+    pub fn in_bounds(&self, pose: &Pose) -> bool {
+        let tcp = pose * Point3::new(0.0, 0.0, nmf_core::gripper::TCP_Z);
+        (0..3).all(|k| tcp[k] >= self.lo[k] && tcp[k] <= self.hi[k])
+    }
+
+    /// Whether the open gripper at `pose` (world frame) is inside the bounds and clear of
+    /// the table and of the object. The fast sphere checks decide when they can; a
+    /// possible object collision is settled by the exact check, so the answer equals the
+    /// exact one.
+    pub fn is_valid(&self, pose: &Pose) -> bool {
+        self.in_bounds(pose) && self.is_clear(pose)
+    }
+
+    /// Whether the open gripper at `pose` (world frame) is clear of the table and the
+    /// object, bounds aside.
+    pub fn is_clear(&self, pose: &Pose) -> bool {
+        if self.checker.hits_table_fast(pose) && self.checker.hits_table_exact(pose) {
+            return false;
+        }
+        let local = self.world_to_object * pose;
+        !(self.checker.collides_fast(&self.grid, &local)
+            && self.checker.collides_exact(&self.object, &local))
+    }
+
+    /// The largest keypoint distance between two poses of the space: the diagonal of the
+    /// TCP bounds plus twice the farthest keypoint's distance from the TCP (a half turn).
+    pub fn extent(&self) -> f64 {
+        let tcp = Vector3::new(0.0, 0.0, nmf_core::gripper::TCP_Z);
+        let reach = KEYPOINTS
+            .iter()
+            .map(|k| (Vector3::from(*k) - tcp).norm())
+            .fold(0.0, f64::max);
+        (self.hi - self.lo).norm() + 2.0 * reach
+    }
+
+    /// A uniformly random pose: TCP uniform in the bounds, uniform rotation.
+    pub fn random_pose<R: Rng + ?Sized>(&self, rng: &mut R) -> Pose {
+        let rot = random_rotation(rng);
+        let tcp = Vector3::new(
+            rng.random_range(self.lo.x..=self.hi.x),
+            rng.random_range(self.lo.y..=self.hi.y),
+            rng.random_range(self.lo.z..=self.hi.z),
+        );
+        Isometry3::from_parts(Translation3::from(tcp), rot) * Gripper::tcp().inverse()
+    }
+}
+
+/// How starts are drawn around a goal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartConfig {
+    /// Range of the TCP's distance from the goal's TCP (m).
+    pub translation: [f64; 2],
+    /// Largest rotation about the TCP away from the goal's orientation (rad).
+    pub rotation: f64,
+    /// Draws before giving up on a goal.
+    pub attempts: usize,
+}
+
+impl Default for StartConfig {
+    fn default() -> Self {
+        StartConfig {
+            translation: [0.05, 0.3],
+            rotation: std::f64::consts::FRAC_PI_2,
+            attempts: 100,
+        }
+    }
+}
+
+/// "A gripper pose sampled with respect to one of the goal poses": the goal's TCP moved
+/// in a uniformly random direction by a distance in `translation`, turned about a random
+/// axis through the TCP by up to `rotation`; the first such pose that is valid (clear,
+/// above the table, in bounds), or `None` after `attempts` draws.
+pub fn sample_start<R: Rng + ?Sized>(
+    goal: &Pose,
+    scene: &Scene,
+    config: &StartConfig,
+    rng: &mut R,
+) -> Option<Pose> {
+    let tcp = goal * Gripper::tcp();
+    for _ in 0..config.attempts {
+        let dir = loop {
+            let v = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let n = v.norm();
+            if n > 1e-3 && n <= 1.0 {
+                break v / n;
+            }
+        };
+        let dist = rng.random_range(config.translation[0]..=config.translation[1]);
+        let axis = nalgebra::Unit::new_normalize(random_rotation(rng) * Vector3::z());
+        let angle = rng.random_range(0.0..=config.rotation);
+        let moved =
+            Translation3::from(dir * dist) * tcp * UnitQuaternion::from_axis_angle(&axis, angle);
+        let start = moved * Gripper::tcp().inverse();
+        if scene.is_valid(&start) {
+            return Some(start);
+        }
+    }
+    None
+}

@@ -1,0 +1,167 @@
+//! Planning and densification on built-in objects in front of the Panda.
+
+use nalgebra::Isometry3;
+use nmf_core::se3::interpolate;
+use nmf_core::{CollisionChecker, Gripper, Object, Pose, path_length, step_length};
+use nmf_grasp::{anchor_grasps, sample_grasps, stable_poses};
+use nmf_plan::{
+    DensifyConfig, PlannerConfig, PlannerKind, Scene, StartConfig, densify, plan, sample_start,
+};
+use nmf_robot::{IkOptions, Robot};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+const BOUNDS: [[f64; 3]; 2] = [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]];
+
+/// The object in its likeliest stable pose at (0.5, 0) on the table, and its goals in
+/// the world frame.
+fn setup(name: &str) -> (Scene, Vec<Pose>) {
+    let object = Object::builtin(name).unwrap();
+    let rest = stable_poses(&object).unwrap()[0].pose;
+    let place = Isometry3::translation(0.5, 0.0, 0.0) * rest;
+    let gripper = Gripper::default();
+    let set = sample_grasps(
+        &object,
+        &rest,
+        &gripper,
+        &nmf_grasp::GraspConfig {
+            samples: 300,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let goals = anchor_grasps(
+        &set,
+        8,
+        &object,
+        &rest,
+        &CollisionChecker::new(gripper.clone()),
+    )
+    .into_iter()
+    .filter(|g| !g.collides)
+    .map(|g| place * g.pose)
+    .collect();
+    (
+        Scene::new(object, place, gripper, 0.004, BOUNDS).unwrap(),
+        goals,
+    )
+}
+
+fn exact_free(scene: &Scene, pose: &Pose) -> bool {
+    let c = scene.checker();
+    !c.collides_exact(scene.object(), &scene.to_object(pose)) && !c.hits_table_exact(pose)
+}
+
+#[test]
+fn planned_paths_are_exactly_collision_free_at_the_resolution() {
+    for name in ["box_a", "bowl"] {
+        let (scene, goals) = setup(name);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for kind in [PlannerKind::RrtConnect, PlannerKind::Rrt] {
+            let config = PlannerConfig {
+                planner: kind,
+                ..Default::default()
+            };
+            let resolution = config.resolution * scene.extent();
+            let mut planned = 0;
+            for goal in goals.iter().cycle().take(12) {
+                let Some(start) = sample_start(goal, &scene, &StartConfig::default(), &mut rng)
+                else {
+                    continue;
+                };
+                let Ok(path) = plan(&start, goal, &scene, &config, &mut rng) else {
+                    continue;
+                };
+                planned += 1;
+                assert_eq!(path.poses[0], start);
+                assert_eq!(path.poses[path.poses.len() - 1], *goal);
+                for pair in path.poses.windows(2) {
+                    let n = (step_length(&pair[0], &pair[1]) / resolution)
+                        .ceil()
+                        .max(1.0) as usize;
+                    for i in 0..=n {
+                        let p = interpolate(&pair[0], &pair[1], i as f64 / n as f64);
+                        assert!(
+                            exact_free(&scene, &p),
+                            "{name} {kind:?}: collision on a planned edge"
+                        );
+                        assert!(scene.in_bounds(&p));
+                    }
+                }
+            }
+            assert!(
+                planned >= 9,
+                "{name} {kind:?}: only {planned} of 12 queries planned"
+            );
+        }
+    }
+}
+
+#[test]
+fn densified_trajectories_reach_the_grasp_with_correct_labels() {
+    let (scene, goals) = setup("box_a");
+    let robot = Robot::panda();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut accepted = 0;
+    for goal in goals.iter().cycle().take(20) {
+        let Some(start) = sample_start(goal, &scene, &StartConfig::default(), &mut rng) else {
+            continue;
+        };
+        let Ok(path) = plan(&start, goal, &scene, &PlannerConfig::default(), &mut rng) else {
+            continue;
+        };
+        let Ok(t) = densify(
+            &path.poses,
+            &scene,
+            &robot,
+            &IkOptions::default(),
+            &DensifyConfig::default(),
+        ) else {
+            continue;
+        };
+        accepted += 1;
+        assert_eq!(t.poses.len(), t.joints.len());
+        assert_eq!(t.remaining.len(), t.poses.len());
+        // Labels are the path length of the stored poses from each waypoint on.
+        for k in 0..t.poses.len() {
+            assert!((t.remaining[k] - path_length(&t.poses[k..])).abs() < 1e-9);
+        }
+        assert_eq!(*t.remaining.last().unwrap(), 0.0);
+        assert!(t.remaining[0] <= 1.0);
+        // The trajectory ends at the grasp (within IK tolerance) in the object frame.
+        let grasp = scene.to_object(goal);
+        assert!(step_length(t.poses.last().unwrap(), &grasp) < 0.003);
+        // Joint steps respect the interpolation limit.
+        for pair in t.joints.windows(2) {
+            assert!(
+                pair[0]
+                    .iter()
+                    .zip(&pair[1])
+                    .all(|(a, b)| (a - b).abs() <= 0.05 + 1e-12)
+            );
+        }
+    }
+    assert!(
+        accepted >= 10,
+        "only {accepted} of 20 trajectories accepted"
+    );
+}
+
+#[test]
+fn planning_is_deterministic_for_a_seed() {
+    let (scene, goals) = setup("box_d");
+    let run = |seed| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let start = sample_start(&goals[0], &scene, &StartConfig::default(), &mut rng).unwrap();
+        plan(
+            &start,
+            &goals[0],
+            &scene,
+            &PlannerConfig::default(),
+            &mut rng,
+        )
+        .unwrap()
+        .poses
+    };
+    assert_eq!(run(5), run(5));
+}
