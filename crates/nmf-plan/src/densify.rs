@@ -57,13 +57,23 @@ pub enum DensifyFailure {
     TooLong(f64),
 }
 
-/// IK along `path` (world frame, start first; the first waypoint seeded from the robot's
-/// home with `ik`'s restarts, each later one from its predecessor without restarts),
-/// joint interpolation, FK, a collision check of every dense waypoint (gripper: exact,
-/// via the scene; the rest of the arm: spheres against itself, the table and the object),
-/// and the remaining path length of every dense waypoint.
+/// The arm configuration at a goal: IK from the robot's home with `ik`'s restarts. Solve
+/// it once per goal and pass it to [`densify`] for every trajectory to that goal, so all
+/// of them end in the same arm configuration.
+pub fn goal_configuration(goal: &Pose, robot: &Robot, ik: &IkOptions) -> Option<Vec<f64>> {
+    let r = robot.ik(&(goal * Gripper::tcp()), robot.home(), ik);
+    r.success.then_some(r.q)
+}
+
+/// IK along `path` (world frame, start first) from the goal backwards — the goal's
+/// waypoint seeded with `goal_q` (see [`goal_configuration`]), each earlier one with the
+/// solution after it, without restarts so that the arm moves continuously — then joint
+/// interpolation, FK, a collision check of every dense waypoint (gripper: exact, via the
+/// scene; the rest of the arm: spheres against itself, the table and the object), and
+/// the remaining path length of every dense waypoint.
 pub fn densify(
     path: &[Pose],
+    goal_q: &[f64],
     scene: &Scene,
     robot: &Robot,
     ik: &IkOptions,
@@ -76,26 +86,23 @@ pub fn densify(
         ..ik.clone()
     };
     let mut solutions: Vec<Vec<f64>> = Vec::with_capacity(waypoints.len());
-    for (i, w) in waypoints.iter().enumerate() {
-        let (seed, options) = match solutions.last() {
-            Some(prev) => (prev.as_slice(), &follow),
-            None => (robot.home(), ik),
-        };
-        let r = robot.ik(&(w * tcp), seed, options);
+    let mut seed = goal_q.to_vec();
+    for (i, w) in waypoints.iter().enumerate().rev() {
+        let r = robot.ik(&(w * tcp), &seed, &follow);
         if !r.success {
             return Err(DensifyFailure::Ik(i));
         }
-        if let Some(prev) = solutions.last() {
-            if prev
-                .iter()
-                .zip(&r.q)
-                .any(|(a, b)| (a - b).abs() > config.max_ik_jump)
-            {
-                return Err(DensifyFailure::Jump(i));
-            }
+        if seed
+            .iter()
+            .zip(&r.q)
+            .any(|(a, b)| (a - b).abs() > config.max_ik_jump)
+        {
+            return Err(DensifyFailure::Jump(i));
         }
+        seed.clone_from(&r.q);
         solutions.push(r.q);
     }
+    solutions.reverse();
     let mut joints = vec![solutions[0].clone()];
     for pair in solutions.windows(2) {
         let largest = pair[0]

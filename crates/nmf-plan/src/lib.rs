@@ -13,6 +13,6 @@ mod densify;
 mod rrt;
 mod scene;
 
-pub use densify::{DensifyConfig, DensifyFailure, Trajectory, densify};
+pub use densify::{DensifyConfig, DensifyFailure, Trajectory, densify, goal_configuration};
 pub use rrt::{PlanFailure, PlannedPath, PlannerConfig, PlannerKind, plan};
 pub use scene::{Scene, StartConfig, sample_start};

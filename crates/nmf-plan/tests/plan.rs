@@ -5,7 +5,8 @@ use nmf_core::se3::interpolate;
 use nmf_core::{CollisionChecker, Gripper, Object, Pose, path_length, step_length};
 use nmf_grasp::{anchor_grasps, sample_grasps, stable_poses};
 use nmf_plan::{
-    DensifyConfig, PlannerConfig, PlannerKind, Scene, StartConfig, densify, plan, sample_start,
+    DensifyConfig, PlannerConfig, PlannerKind, Scene, StartConfig, densify, goal_configuration,
+    plan, sample_start,
 };
 use nmf_robot::{IkOptions, Robot};
 use rand::SeedableRng;
@@ -103,7 +104,13 @@ fn densified_trajectories_reach_the_grasp_with_correct_labels() {
     let robot = Robot::panda();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let mut accepted = 0;
-    for goal in goals.iter().cycle().take(20) {
+    let ik = IkOptions::default();
+    let (goals, goal_qs): (Vec<Pose>, Vec<Vec<f64>>) = goals
+        .into_iter()
+        .filter_map(|g| goal_configuration(&g, &robot, &ik).map(|q| (g, q)))
+        .unzip();
+    for i in 0..20 {
+        let goal = &goals[i % goals.len()];
         let Some(start) = sample_start(goal, &scene, &StartConfig::default(), &mut rng) else {
             continue;
         };
@@ -112,6 +119,7 @@ fn densified_trajectories_reach_the_grasp_with_correct_labels() {
         };
         let Ok(t) = densify(
             &path.poses,
+            &goal_qs[i % goal_qs.len()],
             &scene,
             &robot,
             &IkOptions::default(),

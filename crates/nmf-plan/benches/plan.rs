@@ -1,0 +1,136 @@
+//! One trajectory end to end on one core (start sampling, planning, IK, densification,
+//! labels) for box_a and the bowl with each planner, plus planning time per query
+//! (median, p90) and validity checks per plan.
+//!
+//! cargo bench -p nmf-plan --bench plan
+
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Isometry3;
+use nmf_core::{CollisionChecker, Gripper, Object, Pose};
+use nmf_grasp::{anchor_grasps, sample_grasps, stable_poses};
+use nmf_plan::{
+    DensifyConfig, PlannerConfig, PlannerKind, Scene, StartConfig, densify, goal_configuration,
+    plan, sample_start,
+};
+use nmf_robot::{IkOptions, Robot};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn setup(name: &str) -> (Scene, Vec<Pose>) {
+    let object = Object::builtin(name).unwrap();
+    let rest = stable_poses(&object).unwrap()[0].pose;
+    let place = Isometry3::translation(0.5, 0.0, 0.0) * rest;
+    let gripper = Gripper::default();
+    let set = sample_grasps(&object, &rest, &gripper, &Default::default()).unwrap();
+    let goals = anchor_grasps(
+        &set,
+        16,
+        &object,
+        &rest,
+        &CollisionChecker::new(gripper.clone()),
+    )
+    .into_iter()
+    .filter(|g| !g.collides)
+    .map(|g| place * g.pose)
+    .collect();
+    (
+        Scene::new(
+            object,
+            place,
+            gripper,
+            0.004,
+            [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]],
+        )
+        .unwrap(),
+        goals,
+    )
+}
+
+fn trajectories(c: &mut Criterion) {
+    let robot = Robot::panda();
+    let ik = IkOptions::default();
+    for name in ["box_a", "bowl"] {
+        let (scene, goals) = setup(name);
+        let (goals, goal_qs): (Vec<Pose>, Vec<Vec<f64>>) = goals
+            .into_iter()
+            .filter_map(|g| goal_configuration(&g, &robot, &ik).map(|q| (g, q)))
+            .unzip();
+        for kind in [PlannerKind::RrtConnect, PlannerKind::Rrt] {
+            let config = match kind {
+                PlannerKind::Rrt => PlannerConfig {
+                    planner: kind,
+                    shortcut_attempts: 0,
+                    ..Default::default()
+                },
+                PlannerKind::RrtConnect => PlannerConfig::default(),
+            };
+            // Statistics over 400 queries.
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let (mut times, mut checks, mut accepted, mut planned) = (Vec::new(), Vec::new(), 0, 0);
+            let mut failures = std::collections::BTreeMap::new();
+            let queries = 400;
+            for i in 0..queries {
+                let goal = &goals[i % goals.len()];
+                let Some(start) = sample_start(goal, &scene, &StartConfig::default(), &mut rng)
+                else {
+                    continue;
+                };
+                let t = Instant::now();
+                let Ok(path) = plan(&start, goal, &scene, &config, &mut rng) else {
+                    continue;
+                };
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+                checks.push(path.checks);
+                planned += 1;
+                match densify(
+                    &path.poses,
+                    &goal_qs[i % goal_qs.len()],
+                    &scene,
+                    &robot,
+                    &ik,
+                    &DensifyConfig::default(),
+                ) {
+                    Ok(_) => accepted += 1,
+                    Err(e) => {
+                        *failures
+                            .entry(format!("{e:?}").split('(').next().unwrap().to_string())
+                            .or_insert(0) += 1
+                    }
+                }
+            }
+            times.sort_by(f64::total_cmp);
+            checks.sort();
+            println!(
+                "plan/{name}/{kind:?}: planned {planned}/{queries}, accepted {accepted} (rejected: {failures:?}); planning µs median {:.0} p90 {:.0}; checks median {} p90 {}",
+                times[times.len() / 2],
+                times[times.len() * 9 / 10],
+                checks[checks.len() / 2],
+                checks[checks.len() * 9 / 10]
+            );
+            let mut rng = ChaCha8Rng::seed_from_u64(2);
+            let mut i = 0;
+            c.bench_function(&format!("trajectory/{name}/{kind:?}"), |b| {
+                b.iter(|| {
+                    i += 1;
+                    let goal = &goals[i % goals.len()];
+                    let start = sample_start(goal, &scene, &StartConfig::default(), &mut rng)?;
+                    let path = plan(&start, goal, &scene, &config, &mut rng).ok()?;
+                    densify(
+                        &path.poses,
+                        &goal_qs[i % goal_qs.len()],
+                        &scene,
+                        &robot,
+                        &ik,
+                        &DensifyConfig::default(),
+                    )
+                    .ok()
+                })
+            });
+        }
+    }
+}
+
+criterion_group!(benches, trajectories);
+criterion_main!(benches);
