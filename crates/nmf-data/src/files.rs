@@ -1,0 +1,242 @@
+//! The dataset's Parquet files (written with parquet's column API, no Arrow) and their
+//! checksums.
+//!
+//! `trajectories-NNNNN.parquet`, one row per dense waypoint:
+//!
+//! | column | type | meaning |
+//! |---|---|---|
+//! | `trajectory` | INT64 | trajectory id (its slot in the dataset) |
+//! | `waypoint` | INT32 | index along the trajectory, 0 = start |
+//! | `goal` | INT32 | index of the goal pose (manifest `goals`) it ends at |
+//! | `r11 r21 r31 r12 r22 r32` | FLOAT | first two columns of the gripper rotation, object frame |
+//! | `tx ty tz` | FLOAT | gripper position (flange), object frame, metres |
+//! | `path_length` | FLOAT | remaining path length to the grasp (paper eq. 1), metres |
+//!
+//! `collisions-NNNNN.parquet`, one row per labelled pose: the nine pose columns, then
+//! `collides` (BOOLEAN, exact gripper–object check) and `source` (INT32: 0 perturbed
+//! waypoint, 1 perturbed grasp, 2 uniform around the object).
+
+use std::fs::File;
+use std::io::Read;
+use std::path::Path;
+use std::sync::Arc;
+
+use parquet::basic::Compression;
+use parquet::column::reader::ColumnReader;
+use parquet::data_type::{BoolType, FloatType, Int32Type, Int64Type};
+use parquet::file::properties::WriterProperties;
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::file::writer::SerializedFileWriter;
+use parquet::schema::parser::parse_message_type;
+use sha2::{Digest, Sha256};
+
+use crate::{Error, Result};
+
+pub(crate) const POSE_COLUMNS: [&str; 9] =
+    ["r11", "r21", "r31", "r12", "r22", "r32", "tx", "ty", "tz"];
+
+/// Trajectory rows of one file, column by column.
+#[derive(Default)]
+pub(crate) struct TrajectoryColumns {
+    pub trajectory: Vec<i64>,
+    pub waypoint: Vec<i32>,
+    pub goal: Vec<i32>,
+    pub pose: [Vec<f32>; 9],
+    pub path_length: Vec<f32>,
+}
+
+/// Collision-label rows of one file.
+#[derive(Default)]
+pub(crate) struct CollisionColumns {
+    pub pose: [Vec<f32>; 9],
+    pub collides: Vec<bool>,
+    pub source: Vec<i32>,
+}
+
+fn pose_schema() -> String {
+    POSE_COLUMNS
+        .iter()
+        .map(|c| format!("REQUIRED FLOAT {c};"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn props() -> Arc<WriterProperties> {
+    Arc::new(
+        WriterProperties::builder()
+            .set_compression(Compression::SNAPPY)
+            .build(),
+    )
+}
+
+fn pq(path: &Path) -> impl Fn(parquet::errors::ParquetError) -> Error + '_ {
+    move |e| Error::File(format!("{}: {e}", path.display()))
+}
+
+pub(crate) fn write_trajectories(path: &Path, c: &TrajectoryColumns) -> Result<()> {
+    let schema = format!(
+        "message trajectories {{ REQUIRED INT64 trajectory; REQUIRED INT32 waypoint; REQUIRED INT32 goal; {} REQUIRED FLOAT path_length; }}",
+        pose_schema()
+    );
+    write_atomic(path, &schema, |rg| {
+        let mut col = 0;
+        while let Some(mut w) = rg.next_column()? {
+            match col {
+                0 => w
+                    .typed::<Int64Type>()
+                    .write_batch(&c.trajectory, None, None)?,
+                1 => w
+                    .typed::<Int32Type>()
+                    .write_batch(&c.waypoint, None, None)?,
+                2 => w.typed::<Int32Type>().write_batch(&c.goal, None, None)?,
+                3..=11 => w
+                    .typed::<FloatType>()
+                    .write_batch(&c.pose[col - 3], None, None)?,
+                _ => w
+                    .typed::<FloatType>()
+                    .write_batch(&c.path_length, None, None)?,
+            };
+            w.close()?;
+            col += 1;
+        }
+        Ok(())
+    })
+}
+
+pub(crate) fn write_collisions(path: &Path, c: &CollisionColumns) -> Result<()> {
+    let schema = format!(
+        "message collisions {{ {} REQUIRED BOOLEAN collides; REQUIRED INT32 source; }}",
+        pose_schema()
+    );
+    write_atomic(path, &schema, |rg| {
+        let mut col = 0;
+        while let Some(mut w) = rg.next_column()? {
+            match col {
+                0..=8 => w
+                    .typed::<FloatType>()
+                    .write_batch(&c.pose[col], None, None)?,
+                9 => w.typed::<BoolType>().write_batch(&c.collides, None, None)?,
+                _ => w.typed::<Int32Type>().write_batch(&c.source, None, None)?,
+            };
+            w.close()?;
+            col += 1;
+        }
+        Ok(())
+    })
+}
+
+type RowGroup<'a> = parquet::file::writer::SerializedRowGroupWriter<'a, File>;
+
+/// One row group, written to a temporary name and renamed when complete.
+fn write_atomic(
+    path: &Path,
+    schema: &str,
+    fill: impl FnOnce(&mut RowGroup<'_>) -> parquet::errors::Result<()>,
+) -> Result<()> {
+    let schema = Arc::new(parse_message_type(schema).map_err(pq(path))?);
+    let tmp = path.with_extension("parquet.tmp");
+    let result = (|| {
+        let file =
+            File::create(&tmp).map_err(|e| Error::File(format!("{}: {e}", tmp.display())))?;
+        let mut writer = SerializedFileWriter::new(file, schema, props()).map_err(pq(path))?;
+        let mut rg = writer.next_row_group().map_err(pq(path))?;
+        fill(&mut rg).map_err(pq(path))?;
+        rg.close().map_err(pq(path))?;
+        writer.close().map_err(pq(path))?;
+        File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| Error::File(format!("{}: {e}", tmp.display())))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::File(format!("{}: {e}", path.display())))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Number of rows of a Parquet file.
+pub fn row_count(path: &Path) -> Result<u64> {
+    let file = File::open(path).map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+    let reader = SerializedFileReader::new(file).map_err(pq(path))?;
+    Ok(reader.metadata().file_metadata().num_rows() as u64)
+}
+
+/// All values of a FLOAT column.
+pub fn read_f32_column(path: &Path, name: &str) -> Result<Vec<f32>> {
+    read_column(path, name, |r, rows, out: &mut Vec<f32>| match r {
+        ColumnReader::FloatColumnReader(mut r) => read_all(&mut r, rows, out).map(|_| true),
+        _ => Ok(false),
+    })
+}
+
+/// All values of an INT32 column.
+pub fn read_i32_column(path: &Path, name: &str) -> Result<Vec<i32>> {
+    read_column(path, name, |r, rows, out: &mut Vec<i32>| match r {
+        ColumnReader::Int32ColumnReader(mut r) => read_all(&mut r, rows, out).map(|_| true),
+        _ => Ok(false),
+    })
+}
+
+fn read_all<T: parquet::data_type::DataType>(
+    r: &mut parquet::column::reader::ColumnReaderImpl<T>,
+    rows: usize,
+    out: &mut Vec<T::T>,
+) -> parquet::errors::Result<()> {
+    let mut read = 0;
+    while read < rows {
+        let (records, _, _) = r.read_records(rows - read, None, None, out)?;
+        if records == 0 {
+            break;
+        }
+        read += records;
+    }
+    Ok(())
+}
+
+/// Reads one column; `read` takes a row group's column reader and returns false when the
+/// column has another type.
+fn read_column<T, F>(path: &Path, name: &str, read: F) -> Result<Vec<T>>
+where
+    F: Fn(ColumnReader, usize, &mut Vec<T>) -> parquet::errors::Result<bool>,
+{
+    let file = File::open(path).map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+    let reader = SerializedFileReader::new(file).map_err(pq(path))?;
+    let schema = reader.metadata().file_metadata().schema_descr_ptr();
+    let index = (0..schema.num_columns())
+        .find(|&i| schema.column(i).name() == name)
+        .ok_or_else(|| Error::File(format!("{}: no column {name:?}", path.display())))?;
+    let mut out = Vec::new();
+    for g in 0..reader.num_row_groups() {
+        let rg = reader.get_row_group(g).map_err(pq(path))?;
+        let rows = rg.metadata().num_rows() as usize;
+        let column = rg.get_column_reader(index).map_err(pq(path))?;
+        if !read(column, rows, &mut out).map_err(pq(path))? {
+            return Err(Error::File(format!(
+                "{}: column {name:?} has another type",
+                path.display()
+            )));
+        }
+    }
+    Ok(out)
+}
+
+/// SHA-256 of a file, hex.
+pub(crate) fn sha256(path: &Path) -> Result<String> {
+    let mut file = File::open(path).map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = file
+            .read(&mut buf)
+            .map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buf[..n]);
+    }
+    Ok(hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}

@@ -1,0 +1,119 @@
+//! Collision-label samples: poses near the object labelled with the exact gripper–object
+//! check, drawn to a configured class balance.
+
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use nmf_core::se3::random_rotation;
+use nmf_core::{CollisionChecker, Gripper, Object, Pose};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the collision-label samples.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollisionLabelConfig {
+    /// Labelled poses per trajectory slot.
+    pub per_trajectory: usize,
+    /// Share of colliding poses among them (class balance).
+    pub positive_fraction: f64,
+    /// Standard deviations of the perturbations of waypoints and grasps: translation (m),
+    /// rotation (rad).
+    pub translation_sigma: f64,
+    pub rotation_sigma: f64,
+    /// Uniform poses: TCPs in the object's bounding box grown by this much (m).
+    pub margin: f64,
+    /// Draws per wanted sample before the slot settles for an imbalanced set.
+    pub draws_per_sample: usize,
+}
+
+impl Default for CollisionLabelConfig {
+    fn default() -> Self {
+        CollisionLabelConfig {
+            per_trajectory: 16,
+            positive_fraction: 0.5,
+            translation_sigma: 0.02,
+            rotation_sigma: 0.25,
+            margin: 0.1,
+            draws_per_sample: 20,
+        }
+    }
+}
+
+/// Where a labelled pose came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    Waypoint = 0,
+    Grasp = 1,
+    Uniform = 2,
+}
+
+/// Draws labelled poses (object frame) around `waypoints` (a trajectory, may be empty)
+/// and `grasp`.
+pub(crate) fn collision_samples(
+    object: &Object,
+    checker: &CollisionChecker,
+    waypoints: &[Pose],
+    grasp: &Pose,
+    config: &CollisionLabelConfig,
+    rng: &mut ChaCha8Rng,
+) -> Vec<(Pose, bool, Source)> {
+    let want = config.per_trajectory;
+    let want_pos = (want as f64 * config.positive_fraction).round() as usize;
+    let (lo, hi) = object.bounds();
+    let m = config.margin;
+    let mut out = Vec::with_capacity(want);
+    let (mut pos, mut neg) = (0, 0);
+    for draw in 0..want * config.draws_per_sample {
+        if out.len() == want {
+            break;
+        }
+        let source = match draw % 3 {
+            0 if !waypoints.is_empty() => Source::Waypoint,
+            0 | 1 => Source::Grasp,
+            _ => Source::Uniform,
+        };
+        let pose = match source {
+            Source::Waypoint => perturb(
+                &waypoints[rng.random_range(0..waypoints.len())],
+                config,
+                rng,
+            ),
+            Source::Grasp => perturb(grasp, config, rng),
+            Source::Uniform => {
+                let tcp = Vector3::new(
+                    rng.random_range(lo.x - m..=hi.x + m),
+                    rng.random_range(lo.y - m..=hi.y + m),
+                    rng.random_range(lo.z - m..=hi.z + m),
+                );
+                Pose::from_parts(Translation3::from(tcp), random_rotation(rng))
+                    * Gripper::tcp().inverse()
+            }
+        };
+        let collides = checker.collides_exact(object, &pose);
+        if collides && pos < want_pos {
+            pos += 1;
+            out.push((pose, true, source));
+        } else if !collides && neg < want - want_pos {
+            neg += 1;
+            out.push((pose, false, source));
+        }
+    }
+    out
+}
+
+/// `pose` moved by Gaussian noise, turned about its TCP by a Gaussian angle about a
+/// uniformly random axis.
+fn perturb(pose: &Pose, c: &CollisionLabelConfig, rng: &mut ChaCha8Rng) -> Pose {
+    let t = Vector3::new(normal(rng), normal(rng), normal(rng)) * c.translation_sigma;
+    let axis = nalgebra::Unit::new_normalize(random_rotation(rng) * Vector3::z());
+    let turn = UnitQuaternion::from_axis_angle(&axis, normal(rng) * c.rotation_sigma);
+    let tcp = pose * Gripper::tcp();
+    Translation3::from(t) * tcp * turn * Gripper::tcp().inverse()
+}
+
+/// A standard normal draw (Box–Muller).
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}

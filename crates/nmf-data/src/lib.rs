@@ -1,0 +1,680 @@
+//! Datasets of Neural Motion Fields (`nmf`): grasp-reaching trajectories labelled with
+//! their remaining path length, and poses labelled with gripper–object collision.
+//!
+//! A dataset is a directory: `manifest.json` (the specification and configuration, the
+//! goal poses, counts, and the SHA-256 of every file) and Parquet files in chunks of
+//! trajectory slots (columns in [`files`]). Slot `k` draws from its own seeded stream:
+//! up to `retries` attempts (a random goal, a start near it, a plan, densification)
+//! until one is accepted, then its collision samples. So the output is the same for a
+//! seed whatever the number of threads; a shard (`chunk % N == I`) writes exactly the
+//! chunks of the whole run, and [`merge`] joins shard manifests into the manifest the
+//! whole run writes; and a killed run resumes from its last complete chunk.
+
+pub mod files;
+mod labels;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nmf_core::se3::{pose_to_matrix, pose_to_vec9};
+use nmf_core::{CollisionChecker, Gripper, Pose};
+use nmf_plan::{
+    DensifyConfig, DensifyFailure, PlannerConfig, Scene, StartConfig, densify, plan, sample_start,
+};
+use nmf_robot::{IkOptions, Robot};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sha2::Digest;
+
+pub use labels::{CollisionLabelConfig, Source};
+
+use files::{CollisionColumns, TrajectoryColumns};
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A dataset file cannot be read or written, or is not what it should be.
+    #[error("{0}")]
+    File(String),
+    /// The request is inconsistent (shard, resume with another configuration, …).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// What to generate; recorded in the manifest and fingerprinted for `--resume`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetSpec {
+    pub object: String,
+    pub seed: u64,
+    /// Trajectory slots; each yields one trajectory unless all its attempts fail.
+    pub trajectories: u64,
+    /// Attempts per slot.
+    pub retries: usize,
+    /// Slots per Parquet file.
+    pub chunk: u64,
+    pub scene: SceneConfig,
+    pub planner: PlannerConfig,
+    pub start: StartConfig,
+    pub densify: DensifyConfig,
+    pub collision: CollisionLabelConfig,
+    /// The full configuration the dataset was made with (for the record).
+    pub config: serde_json::Value,
+}
+
+/// The scene and goals the trajectories are planned in.
+pub struct Setup {
+    pub scene: Scene,
+    pub robot: Robot,
+    pub ik: IkOptions,
+    /// Goal poses in the world frame, their arm configurations, and their poses in the
+    /// object frame.
+    pub goals_world: Vec<Pose>,
+    pub goal_qs: Vec<Vec<f64>>,
+    pub goals_object: Vec<Pose>,
+}
+
+/// Where the object stands and which goals the trajectories end at.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneConfig {
+    /// Stable pose of the object (index, most likely first).
+    pub stable_pose: usize,
+    /// Where on the table (world x, y) the object's centre of mass stands, in front of
+    /// the robot at the origin.
+    pub place: [f64; 2],
+    /// Bounds of the gripper's TCP (world frame): `[min, max]`.
+    pub bounds: [[f64; 3]; 2],
+    /// Anchor grasps; the goals are the anchors and their flips that do not collide.
+    pub anchors: usize,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        SceneConfig {
+            stable_pose: 0,
+            place: [0.5, 0.0],
+            bounds: [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]],
+            anchors: 16,
+        }
+    }
+}
+
+impl Setup {
+    /// The object in its stable pose at its place, grasps and anchor goals (those that
+    /// collide, or that the arm cannot reach, are left out and counted in the returned
+    /// message list).
+    pub fn new(
+        object: nmf_core::Object,
+        scene: &SceneConfig,
+        gripper: Gripper,
+        grasps: &nmf_grasp::GraspConfig,
+        robot: Robot,
+        ik: IkOptions,
+    ) -> Result<(Setup, Vec<String>)> {
+        let invalid = |e: &dyn std::fmt::Display| Error::Invalid(e.to_string());
+        let poses = nmf_grasp::stable_poses(&object).map_err(|e| invalid(&e))?;
+        let rest = poses.get(scene.stable_pose).ok_or_else(|| {
+            Error::Invalid(format!(
+                "{}: stable pose {} does not exist (it has {})",
+                object.name(),
+                scene.stable_pose,
+                poses.len()
+            ))
+        })?;
+        let place =
+            nalgebra::Isometry3::translation(scene.place[0], scene.place[1], 0.0) * rest.pose;
+        let set = nmf_grasp::sample_grasps(&object, &rest.pose, &gripper, grasps)
+            .map_err(|e| invalid(&e))?;
+        let checker = CollisionChecker::new(gripper.clone());
+        let goals = nmf_grasp::anchor_grasps(&set, scene.anchors, &object, &rest.pose, &checker);
+        let mut notes = Vec::new();
+        let (mut goals_world, mut goal_qs, mut goals_object) = (Vec::new(), Vec::new(), Vec::new());
+        for g in &goals {
+            if g.collides {
+                notes.push(format!(
+                    "goal {:?} of anchor {} collides; left out",
+                    g.kind, g.anchor
+                ));
+                continue;
+            }
+            let world = place * g.pose;
+            match nmf_plan::goal_configuration(&world, &robot, &ik) {
+                Some(q) => {
+                    goals_world.push(world);
+                    goal_qs.push(q);
+                    goals_object.push(g.pose);
+                }
+                None => notes.push(format!(
+                    "goal {:?} of anchor {} is out of the arm's reach; left out",
+                    g.kind, g.anchor
+                )),
+            }
+        }
+        let scene = Scene::new(object, place, gripper, grasps.sdf_resolution, scene.bounds)
+            .map_err(|e| invalid(&e))?;
+        Ok((
+            Setup {
+                scene,
+                robot,
+                ik,
+                goals_world,
+                goal_qs,
+                goals_object,
+            },
+            notes,
+        ))
+    }
+}
+
+/// Shard `index` of `count` (`0 ≤ index < count`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses `I/N`.
+    pub fn parse(text: &str) -> Result<Shard> {
+        let bad = || Error::Invalid(format!("--shard {text:?}: expected I/N with 0 <= I < N"));
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let (index, count) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+
+    fn manifest_name(&self) -> String {
+        if self.count == 1 {
+            "manifest.json".into()
+        } else {
+            format!("manifest.shard-{}-of-{}.json", self.index, self.count)
+        }
+    }
+
+    fn progress_name(&self) -> String {
+        format!("progress.shard-{}-of-{}.json", self.index, self.count)
+    }
+}
+
+/// Counts of what generation tried, kept and dropped.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counts {
+    pub slots: u64,
+    pub accepted: u64,
+    /// Slots none of whose attempts was accepted.
+    pub failed_slots: u64,
+    pub attempts: u64,
+    pub no_start: u64,
+    pub plan_failed: u64,
+    /// Planned, then rejected: IK failures, IK branch jumps, collisions of the dense
+    /// path; and dropped: start path length above φ.
+    pub ik_failed: u64,
+    pub ik_jump: u64,
+    pub collision: u64,
+    pub dropped_too_long: u64,
+    pub waypoints: u64,
+    pub collision_samples: u64,
+    pub collision_positive: u64,
+}
+
+impl Counts {
+    fn add(&mut self, o: &Counts) {
+        let Counts {
+            slots,
+            accepted,
+            failed_slots,
+            attempts,
+            no_start,
+            plan_failed,
+            ik_failed,
+            ik_jump,
+            collision,
+            dropped_too_long,
+            waypoints,
+            collision_samples,
+            collision_positive,
+        } = o;
+        self.slots += slots;
+        self.accepted += accepted;
+        self.failed_slots += failed_slots;
+        self.attempts += attempts;
+        self.no_start += no_start;
+        self.plan_failed += plan_failed;
+        self.ik_failed += ik_failed;
+        self.ik_jump += ik_jump;
+        self.collision += collision;
+        self.dropped_too_long += dropped_too_long;
+        self.waypoints += waypoints;
+        self.collision_samples += collision_samples;
+        self.collision_positive += collision_positive;
+    }
+}
+
+/// A file of the dataset.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileEntry {
+    pub chunk: u64,
+    pub rows: u64,
+    pub sha256: String,
+}
+
+/// `manifest.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub fingerprint: String,
+    pub spec: DatasetSpec,
+    /// Goal poses (gripper frame in the object frame, row-major 4×4), by goal index.
+    pub goals: Vec<[[f64; 4]; 4]>,
+    /// The shard this manifest covers; absent for a whole dataset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+    pub counts: Counts,
+    /// Counts per chunk, so shards and resumed runs add up exactly.
+    pub chunks: BTreeMap<u64, Counts>,
+    pub files: BTreeMap<String, FileEntry>,
+}
+
+const FORMAT: &str = "nmf-dataset/1";
+
+fn fingerprint(spec: &DatasetSpec, goals: &[[[f64; 4]; 4]]) -> String {
+    let text = serde_json::to_string(&(spec, goals)).expect("serialisable");
+    sha2::Sha256::digest(text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+fn mix(mut z: u64) -> u64 {
+    // splitmix64: independent seeds for neighbouring slots.
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+struct Slot {
+    trajectory: Option<(usize, nmf_plan::Trajectory)>,
+    samples: Vec<(Pose, bool, Source)>,
+    counts: Counts,
+}
+
+fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecker) -> Slot {
+    let mut rng = ChaCha8Rng::seed_from_u64(mix(spec.seed ^ mix(k)));
+    let mut counts = Counts {
+        slots: 1,
+        ..Default::default()
+    };
+    let mut trajectory = None;
+    let mut last_goal = 0;
+    for _ in 0..spec.retries {
+        counts.attempts += 1;
+        let g = rng.random_range(0..setup.goals_world.len());
+        last_goal = g;
+        let goal = &setup.goals_world[g];
+        let Some(start) = sample_start(goal, &setup.scene, &spec.start, &mut rng) else {
+            counts.no_start += 1;
+            continue;
+        };
+        let Ok(path) = plan(&start, goal, &setup.scene, &spec.planner, &mut rng) else {
+            counts.plan_failed += 1;
+            continue;
+        };
+        match densify(
+            &path.poses,
+            &setup.goal_qs[g],
+            &setup.scene,
+            &setup.robot,
+            &setup.ik,
+            &spec.densify,
+        ) {
+            Ok(t) => {
+                counts.accepted += 1;
+                counts.waypoints += t.poses.len() as u64;
+                trajectory = Some((g, t));
+                break;
+            }
+            Err(DensifyFailure::Ik(_)) => counts.ik_failed += 1,
+            Err(DensifyFailure::Jump(_)) => counts.ik_jump += 1,
+            Err(DensifyFailure::Collision(_)) => counts.collision += 1,
+            Err(DensifyFailure::TooLong(_)) => counts.dropped_too_long += 1,
+        }
+    }
+    if trajectory.is_none() {
+        counts.failed_slots += 1;
+    }
+    let (waypoints, g) = match &trajectory {
+        Some((g, t)) => (t.poses.as_slice(), *g),
+        None => (&[][..], last_goal),
+    };
+    let samples = labels::collision_samples(
+        setup.scene.object(),
+        checker,
+        waypoints,
+        &setup.goals_object[g],
+        &spec.collision,
+        &mut rng,
+    );
+    counts.collision_samples += samples.len() as u64;
+    counts.collision_positive += samples.iter().filter(|s| s.1).count() as u64;
+    Slot {
+        trajectory,
+        samples,
+        counts,
+    }
+}
+
+fn push_pose(cols: &mut [Vec<f32>; 9], p: &Pose) {
+    for (c, v) in cols.iter_mut().zip(pose_to_vec9(p)) {
+        c.push(v as f32);
+    }
+}
+
+fn write_chunk(
+    dir: &Path,
+    c: u64,
+    first: u64,
+    slots: &[Slot],
+) -> Result<(BTreeMap<String, FileEntry>, Counts)> {
+    let mut t = TrajectoryColumns::default();
+    let mut col = CollisionColumns::default();
+    let mut counts = Counts::default();
+    for (i, s) in slots.iter().enumerate() {
+        counts.add(&s.counts);
+        if let Some((g, traj)) = &s.trajectory {
+            for (w, (p, v)) in traj.poses.iter().zip(&traj.remaining).enumerate() {
+                t.trajectory.push((first + i as u64) as i64);
+                t.waypoint.push(w as i32);
+                t.goal.push(*g as i32);
+                push_pose(&mut t.pose, p);
+                t.path_length.push(*v as f32);
+            }
+        }
+        for (p, label, source) in &s.samples {
+            push_pose(&mut col.pose, p);
+            col.collides.push(*label);
+            col.source.push(*source as i32);
+        }
+    }
+    let mut out = BTreeMap::new();
+    let names = [
+        format!("trajectories-{c:05}.parquet"),
+        format!("collisions-{c:05}.parquet"),
+    ];
+    files::write_trajectories(&dir.join(&names[0]), &t)?;
+    files::write_collisions(&dir.join(&names[1]), &col)?;
+    for (name, rows) in names.iter().zip([t.trajectory.len(), col.collides.len()]) {
+        let sha256 = files::sha256(&dir.join(name))?;
+        out.insert(
+            name.clone(),
+            FileEntry {
+                chunk: c,
+                rows: rows as u64,
+                sha256,
+            },
+        );
+    }
+    Ok((out, counts))
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).expect("serialisable");
+    nmf_core::io::write_atomically(path, |w| w.write_all(text.as_bytes()))
+        .map_err(|e| Error::File(e.to_string()))
+}
+
+/// Generates (shard `shard` of) the dataset into `dir`. With `resume`, chunks recorded
+/// as complete in the progress file (same specification, matching checksums) are kept.
+/// `progress` is told the number of slots done so far.
+pub fn generate(
+    dir: &Path,
+    setup: &Setup,
+    spec: &DatasetSpec,
+    shard: Shard,
+    resume: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Manifest> {
+    if setup.goals_world.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: no reachable goal pose",
+            spec.object
+        )));
+    }
+    if spec.trajectories == 0 || spec.chunk == 0 || spec.retries == 0 {
+        return Err(Error::Invalid(
+            "trajectories, chunk and retries must be at least 1".into(),
+        ));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::File(format!("{}: {e}", dir.display())))?;
+    let goals: Vec<_> = setup.goals_object.iter().map(pose_to_matrix).collect();
+    let fp = fingerprint(spec, &goals);
+    let manifest_path = dir.join(shard.manifest_name());
+    let progress_path = dir.join(shard.progress_name());
+    if manifest_path.exists() && !resume {
+        return Err(Error::Invalid(format!(
+            "{} exists: this dataset is complete; choose another directory (nothing was overwritten)",
+            manifest_path.display()
+        )));
+    }
+    let mut manifest = Manifest {
+        format: FORMAT.into(),
+        fingerprint: fp.clone(),
+        spec: spec.clone(),
+        goals,
+        shard: (shard.count > 1).then_some(shard),
+        counts: Counts::default(),
+        chunks: BTreeMap::new(),
+        files: BTreeMap::new(),
+    };
+    if resume {
+        let previous = [&manifest_path, &progress_path]
+            .into_iter()
+            .find(|p| p.exists());
+        if let Some(path) = previous {
+            let old = read_manifest(path)?;
+            if old.fingerprint != fp {
+                return Err(Error::Invalid(format!(
+                    "{}: the dataset there was made with another specification, object or goals; resume it with the same command, or use another directory",
+                    path.display()
+                )));
+            }
+            // Keep the chunks whose two files are intact.
+            for (&c, counts) in &old.chunks {
+                let entries: Vec<_> = old.files.iter().filter(|(_, e)| e.chunk == c).collect();
+                let intact = entries.len() == 2
+                    && entries.iter().all(|(name, e)| {
+                        files::sha256(&dir.join(name)).is_ok_and(|h| h == e.sha256)
+                    });
+                if intact {
+                    manifest.chunks.insert(c, counts.clone());
+                    for (name, e) in entries {
+                        manifest.files.insert(name.clone(), e.clone());
+                    }
+                }
+            }
+        }
+    } else if progress_path.exists() {
+        return Err(Error::Invalid(format!(
+            "{} exists: an interrupted run is there; add --resume to continue it, or use another directory",
+            progress_path.display()
+        )));
+    }
+    let checker = CollisionChecker::new(
+        Gripper::franka(setup.scene.checker().gripper().opening()).expect("valid opening"),
+    );
+    let chunks = spec.trajectories.div_ceil(spec.chunk);
+    let done_slots = |m: &Manifest| m.chunks.values().map(|c| c.slots).sum::<u64>();
+    progress(done_slots(&manifest));
+    for c in (0..chunks).filter(|c| c % shard.count == shard.index) {
+        if manifest.chunks.contains_key(&c) {
+            continue;
+        }
+        let first = c * spec.chunk;
+        let last = ((c + 1) * spec.chunk).min(spec.trajectories);
+        let done = std::sync::atomic::AtomicU64::new(done_slots(&manifest));
+        let slots: Vec<Slot> = (first..last)
+            .into_par_iter()
+            .map(|k| {
+                let s = run_slot(k, setup, spec, &checker);
+                progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+                s
+            })
+            .collect();
+        let (entries, counts) = write_chunk(dir, c, first, &slots)?;
+        manifest.files.extend(entries);
+        manifest.chunks.insert(c, counts);
+        write_json(&progress_path, &manifest)?;
+    }
+    manifest.counts = Counts::default();
+    for c in manifest.chunks.values() {
+        manifest.counts.add(c);
+    }
+    write_json(&manifest_path, &manifest)?;
+    let _ = std::fs::remove_file(&progress_path);
+    Ok(manifest)
+}
+
+/// Reads a manifest (or progress) file.
+pub fn read_manifest(path: &Path) -> Result<Manifest> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+    let m: Manifest = serde_json::from_str(&text)
+        .map_err(|e| Error::File(format!("{}: not a dataset manifest: {e}", path.display())))?;
+    if m.format != FORMAT {
+        return Err(Error::File(format!(
+            "{}: unknown format {:?} (expected {FORMAT})",
+            path.display(),
+            m.format
+        )));
+    }
+    Ok(m)
+}
+
+/// Joins the manifests of all shards of one run in `dir` into `manifest.json`, which
+/// equals the manifest of the same run unsharded.
+pub fn merge(dir: &Path) -> Result<Manifest> {
+    let mut shards: Vec<Manifest> = Vec::new();
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| Error::File(format!("{}: {e}", dir.display())))?;
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("manifest.shard-"))
+        })
+        .collect();
+    paths.sort();
+    for p in &paths {
+        shards.push(read_manifest(p)?);
+    }
+    let Some(first) = shards.first() else {
+        return Err(Error::Invalid(format!(
+            "{}: no shard manifests (manifest.shard-I-of-N.json) to merge",
+            dir.display()
+        )));
+    };
+    let n = first.shard.map_or(1, |s| s.count);
+    let mut seen = vec![false; n as usize];
+    let mut merged = Manifest {
+        shard: None,
+        counts: Counts::default(),
+        chunks: BTreeMap::new(),
+        files: BTreeMap::new(),
+        ..first.clone()
+    };
+    for s in &shards {
+        if s.fingerprint != first.fingerprint || s.shard.map(|x| x.count) != Some(n) {
+            return Err(Error::Invalid(format!(
+                "{}: shard manifests of different runs",
+                dir.display()
+            )));
+        }
+        seen[s.shard.expect("shard").index as usize] = true;
+        merged.chunks.extend(s.chunks.clone());
+        merged.files.extend(s.files.clone());
+    }
+    if let Some(missing) = seen.iter().position(|s| !s) {
+        return Err(Error::Invalid(format!(
+            "{}: shard {missing} of {n} is missing",
+            dir.display()
+        )));
+    }
+    for c in merged.chunks.values() {
+        merged.counts.add(c);
+    }
+    write_json(&dir.join("manifest.json"), &merged)?;
+    Ok(merged)
+}
+
+/// What `nmf dataset info` reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct DatasetInfo {
+    pub manifest: PathBuf,
+    pub object: String,
+    pub counts: Counts,
+    pub files: usize,
+    /// Files whose checksum or row count does not match the manifest (or that are gone).
+    pub corrupted: Vec<String>,
+    pub trajectory_rows: u64,
+    pub collision_rows: u64,
+    /// Histogram of the path-length labels: bin edges (m) and counts.
+    pub histogram_edges: Vec<f64>,
+    pub histogram: Vec<u64>,
+}
+
+/// Verifies the checksums of every file and histograms the path-length labels.
+pub fn inspect(dir: &Path, bins: usize) -> Result<DatasetInfo> {
+    let path = dir.join("manifest.json");
+    if !path.exists() {
+        return Err(Error::File(format!(
+            "{}: no manifest.json (an unfinished run leaves progress*.json; sharded runs need `nmf dataset merge`)",
+            dir.display()
+        )));
+    }
+    let m = read_manifest(&path)?;
+    let phi = m.spec.densify.phi;
+    let edges: Vec<f64> = (0..=bins).map(|i| phi * i as f64 / bins as f64).collect();
+    let mut histogram = vec![0u64; bins];
+    let mut corrupted = Vec::new();
+    let (mut trajectory_rows, mut collision_rows) = (0, 0);
+    for (name, e) in &m.files {
+        let file = dir.join(name);
+        let ok = files::sha256(&file).is_ok_and(|h| h == e.sha256)
+            && files::row_count(&file).is_ok_and(|r| r == e.rows);
+        if !ok {
+            corrupted.push(name.clone());
+            continue;
+        }
+        if name.starts_with("trajectories-") {
+            trajectory_rows += e.rows;
+            for v in files::read_f32_column(&file, "path_length")? {
+                let b = ((v as f64 / phi * bins as f64) as usize).min(bins - 1);
+                histogram[b] += 1;
+            }
+        } else {
+            collision_rows += e.rows;
+        }
+    }
+    Ok(DatasetInfo {
+        manifest: path,
+        object: m.spec.object.clone(),
+        counts: m.counts.clone(),
+        files: m.files.len(),
+        corrupted,
+        trajectory_rows,
+        collision_rows,
+        histogram_edges: edges,
+        histogram,
+    })
+}

@@ -1,0 +1,239 @@
+//! Datasets end to end on a small run: determinism across threads, shards, resume,
+//! labels, corruption.
+
+use std::path::Path;
+
+use nmf_core::se3::pose_from_vec9;
+use nmf_core::{Gripper, Object, remaining_path_lengths};
+use nmf_data::files::{read_f32_column, read_i32_column};
+use nmf_data::{DatasetSpec, SceneConfig, Setup, Shard, generate, inspect, merge, read_manifest};
+use nmf_robot::{IkOptions, Robot};
+
+fn setup() -> Setup {
+    let grasps = nmf_grasp::GraspConfig {
+        samples: 200,
+        ..Default::default()
+    };
+    let scene = SceneConfig {
+        anchors: 4,
+        ..Default::default()
+    };
+    Setup::new(
+        Object::builtin("box_a").unwrap(),
+        &scene,
+        Gripper::default(),
+        &grasps,
+        Robot::panda(),
+        IkOptions::default(),
+    )
+    .unwrap()
+    .0
+}
+
+fn spec() -> DatasetSpec {
+    DatasetSpec {
+        object: "box_a".into(),
+        seed: 7,
+        trajectories: 12,
+        retries: 4,
+        chunk: 4,
+        scene: SceneConfig {
+            anchors: 4,
+            ..Default::default()
+        },
+        planner: Default::default(),
+        start: Default::default(),
+        densify: Default::default(),
+        collision: nmf_data::CollisionLabelConfig {
+            per_trajectory: 6,
+            ..Default::default()
+        },
+        config: serde_json::json!({ "test": true }),
+    }
+}
+
+/// Every file of a directory with a digest of its bytes (readable when a test fails).
+fn files(dir: &Path) -> Vec<(String, String)> {
+    use std::hash::{Hash, Hasher};
+    let mut out: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            let bytes = std::fs::read(&p).unwrap();
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            bytes.hash(&mut h);
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, format!("{} bytes, {:016x}", bytes.len(), h.finish()))
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+fn run(
+    dir: &Path,
+    setup: &Setup,
+    threads: usize,
+    shard: Shard,
+    resume: bool,
+) -> nmf_data::Manifest {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| generate(dir, setup, &spec(), shard, resume, &|_| {}).unwrap())
+}
+
+#[test]
+fn same_seed_same_bytes_whatever_the_threads_and_shards() {
+    let setup = setup();
+    let (a, b, c) = (
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    );
+    let m = run(a.path(), &setup, 1, Shard::WHOLE, false);
+    run(b.path(), &setup, 2, Shard::WHOLE, false);
+    assert_eq!(files(a.path()), files(b.path()));
+    assert_eq!(m.counts.slots, 12);
+    assert!(m.counts.accepted >= 6, "{:?}", m.counts);
+    assert_eq!(m.files.len(), 6);
+    // Three shards, merged, equal the whole run byte for byte.
+    for i in 0..3 {
+        run(c.path(), &setup, 2, Shard { index: i, count: 3 }, false);
+    }
+    merge(c.path()).unwrap();
+    let whole: Vec<_> = files(a.path());
+    let merged: Vec<_> = files(c.path())
+        .into_iter()
+        .filter(|(n, _)| !n.starts_with("manifest.shard-"))
+        .collect();
+    assert_eq!(whole, merged);
+    // A finished dataset is not overwritten.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let err = pool
+        .install(|| generate(a.path(), &setup, &spec(), Shard::WHOLE, false, &|_| {}))
+        .unwrap_err();
+    assert!(err.to_string().contains("exists"));
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_dataset() {
+    let setup = setup();
+    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let m = run(full.path(), &setup, 2, Shard::WHOLE, false);
+    // The state a kill while writing chunk 2 leaves: chunks 0 and 1 recorded in the
+    // progress file, chunk 2 half-written under its temporary name, no manifest.
+    run(cut.path(), &setup, 2, Shard::WHOLE, false);
+    let mut progress = read_manifest(&cut.path().join("manifest.json")).unwrap();
+    std::fs::remove_file(cut.path().join("manifest.json")).unwrap();
+    progress.chunks.retain(|c, _| *c < 2);
+    progress.files.retain(|_, e| e.chunk < 2);
+    for name in ["trajectories-00002.parquet", "collisions-00002.parquet"] {
+        std::fs::remove_file(cut.path().join(name)).unwrap();
+    }
+    std::fs::write(
+        cut.path().join("trajectories-00002.parquet.tmp"),
+        b"PAR1 half",
+    )
+    .unwrap();
+    std::fs::write(
+        cut.path().join("progress.shard-0-of-1.json"),
+        serde_json::to_string(&progress).unwrap(),
+    )
+    .unwrap();
+    // Without --resume the run refuses; with it, it completes to the same bytes.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    assert!(
+        pool.install(|| generate(cut.path(), &setup, &spec(), Shard::WHOLE, false, &|_| {}))
+            .is_err()
+    );
+    let resumed = run(cut.path(), &setup, 1, Shard::WHOLE, true);
+    assert_eq!(resumed, m);
+    let clean: Vec<_> = files(cut.path())
+        .into_iter()
+        .filter(|(n, _)| !n.ends_with(".tmp"))
+        .collect();
+    assert_eq!(files(full.path()), clean);
+    // Resuming with another specification is refused.
+    let other = DatasetSpec { seed: 8, ..spec() };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let err = pool
+        .install(|| generate(cut.path(), &setup, &other, Shard::WHOLE, true, &|_| {}))
+        .unwrap_err();
+    assert!(err.to_string().contains("another specification"));
+}
+
+#[test]
+fn labels_are_the_path_length_of_the_stored_poses() {
+    let setup = setup();
+    let dir = tempfile::tempdir().unwrap();
+    let m = run(dir.path(), &setup, 2, Shard::WHOLE, false);
+    let mut checked = 0;
+    for name in m.files.keys().filter(|n| n.starts_with("trajectories-")) {
+        let p = dir.path().join(name);
+        let cols: Vec<Vec<f32>> = ["r11", "r21", "r31", "r12", "r22", "r32", "tx", "ty", "tz"]
+            .iter()
+            .map(|c| read_f32_column(&p, c).unwrap())
+            .collect();
+        let labels = read_f32_column(&p, "path_length").unwrap();
+        let waypoint = read_i32_column(&p, "waypoint").unwrap();
+        let mut start = 0;
+        for end in 1..=labels.len() {
+            if end == labels.len() || waypoint[end] == 0 {
+                let poses: Vec<_> = (start..end)
+                    .map(|r| pose_from_vec9(&std::array::from_fn(|k| cols[k][r] as f64)).unwrap())
+                    .collect();
+                let recomputed = remaining_path_lengths(&poses);
+                for (a, b) in recomputed.iter().zip(&labels[start..end]) {
+                    assert!((a - *b as f64).abs() < 2e-5, "{a} vs {b}");
+                }
+                assert_eq!(labels[end - 1], 0.0);
+                assert!(labels[start] <= 1.0);
+                checked += 1;
+                start = end;
+            }
+        }
+    }
+    assert_eq!(checked as u64, m.counts.accepted);
+    let info = inspect(dir.path(), 10).unwrap();
+    assert!(info.corrupted.is_empty());
+    assert_eq!(info.histogram.iter().sum::<u64>(), info.trajectory_rows);
+    assert_eq!(info.trajectory_rows, m.counts.waypoints);
+    assert_eq!(info.collision_rows, m.counts.collision_samples);
+    assert!(
+        m.counts.collision_positive * 3 >= m.counts.collision_samples,
+        "collision labels are unbalanced: {:?}",
+        m.counts
+    );
+}
+
+#[test]
+fn a_corrupted_file_is_reported() {
+    let setup = setup();
+    let dir = tempfile::tempdir().unwrap();
+    run(dir.path(), &setup, 2, Shard::WHOLE, false);
+    let victim = dir.path().join("collisions-00001.parquet");
+    let mut bytes = std::fs::read(&victim).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0xff;
+    std::fs::write(&victim, bytes).unwrap();
+    std::fs::remove_file(dir.path().join("trajectories-00002.parquet")).unwrap();
+    let info = inspect(dir.path(), 10).unwrap();
+    assert_eq!(
+        info.corrupted,
+        vec![
+            "collisions-00001.parquet".to_string(),
+            "trajectories-00002.parquet".to_string()
+        ]
+    );
+}
