@@ -51,6 +51,7 @@ pub enum Source {
 /// and `grasp`.
 pub(crate) fn collision_samples(
     object: &Object,
+    grid: &nmf_core::SdfGrid,
     checker: &CollisionChecker,
     waypoints: &[Pose],
     grasp: &Pose,
@@ -89,7 +90,8 @@ pub(crate) fn collision_samples(
                     * Gripper::tcp().inverse()
             }
         };
-        let collides = checker.collides_exact(object, &pose);
+        // The fast check is conservative: when it says free, so would the exact one.
+        let collides = checker.collides_fast(grid, &pose) && checker.collides_exact(object, &pose);
         if collides && pos < want_pos {
             pos += 1;
             out.push((pose, true, source));

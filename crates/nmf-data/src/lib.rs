@@ -359,6 +359,7 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
     };
     let samples = labels::collision_samples(
         setup.scene.object(),
+        setup.scene.grid(),
         checker,
         waypoints,
         &setup.goals_object[g],

@@ -21,6 +21,10 @@ pub struct SphereModel {
     ranges: Vec<(usize, usize)>,
     /// Spheres per link in the link's own frame, as given.
     local: Vec<Vec<Sphere>>,
+    /// Per link, a sphere around all of its spheres (joint frame, like `center`), so
+    /// that a self-collision pair far apart costs one test.
+    bound_center: Vec<Vector3<f64>>,
+    bound_radius: Vec<f64>,
     pairs: Vec<(usize, usize)>,
 }
 
@@ -28,6 +32,8 @@ pub struct SphereModel {
 #[derive(Clone, Debug, Default)]
 pub struct WorldSpheres {
     pub centers: Vec<Point3<f64>>,
+    /// World centres of the links' bounding spheres.
+    bounds: Vec<Point3<f64>>,
     frames: Vec<Pose>,
 }
 
@@ -39,6 +45,8 @@ impl SphereModel {
             radius: Vec::new(),
             ranges: Vec::new(),
             local,
+            bound_center: Vec::new(),
+            bound_radius: Vec::new(),
             pairs: Vec::new(),
         };
         for (l, spheres) in links.iter().zip(&m.local) {
@@ -49,6 +57,10 @@ impl SphereModel {
                 m.radius.push(s.radius);
             }
             m.ranges.push((start, m.radius.len()));
+            let bound = nmf_core::spheres::enclosing(spheres);
+            m.bound_center
+                .push((l.offset * Point3::from(bound.center)).coords);
+            m.bound_radius.push(bound.radius);
         }
         // Links moved by the same joint or by neighbouring joints are never checked
         // against each other: they touch at the joint by construction.
@@ -94,6 +106,10 @@ impl SphereModel {
 
     /// Whether a sphere of link `a` overlaps a sphere of link `b`.
     fn overlap(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
+        let reach = self.bound_radius[a] + self.bound_radius[b];
+        if (world.bounds[a] - world.bounds[b]).norm_squared() >= reach * reach {
+            return false;
+        }
         self.range(a).any(|i| {
             self.range(b).any(|k| {
                 let r = self.radius[i] + self.radius[k];
@@ -119,13 +135,17 @@ impl Robot {
         let mut frames = std::mem::take(&mut out.frames);
         self.joint_frames_into(q, &mut frames);
         out.centers.clear();
+        out.bounds.clear();
         let m = &self.spheres;
+        let frame = |j: &Option<usize>| match j {
+            Some(k) => &frames[*k],
+            None => &self.base,
+        };
         for (j, c) in m.joint.iter().zip(&m.center) {
-            let f = match j {
-                Some(k) => &frames[*k],
-                None => &self.base,
-            };
-            out.centers.push(f * Point3::from(*c));
+            out.centers.push(frame(j) * Point3::from(*c));
+        }
+        for (l, c) in self.links.iter().zip(&m.bound_center) {
+            out.bounds.push(frame(&l.joint) * Point3::from(*c));
         }
         out.frames = frames;
     }

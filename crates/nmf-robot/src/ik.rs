@@ -115,14 +115,17 @@ impl Robot {
             q,
             iterations,
         };
-        let mut e = self.pose_error(target, &q);
-        for it in 0..o.max_iterations {
-            if e.fixed_rows::<3>(0).norm() <= o.position_tolerance
+        let converged = |e: &Vector6<f64>| {
+            e.fixed_rows::<3>(0).norm() <= o.position_tolerance
                 && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance
-            {
+        };
+        for it in 0..o.max_iterations {
+            // One pass of FK gives both the error and the Jacobian.
+            let (tcp, j) = self.tcp_and_jacobian(&q);
+            let e = pose_error(target, &tcp);
+            if converged(&e) {
                 return result(q, &e, it, true);
             }
-            let j = self.jacobian(&q);
             let jjt = &j * j.transpose() + Matrix6::identity() * (o.damping * o.damping);
             let Some(y) = jjt.lu().solve(&e) else { break };
             let mut dq = j.transpose() * y;
@@ -134,19 +137,17 @@ impl Robot {
                 *v += d;
             }
             self.clamp(&mut q);
-            e = self.pose_error(target, &q);
         }
-        let success = e.fixed_rows::<3>(0).norm() <= o.position_tolerance
-            && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance;
+        let e = pose_error(target, &self.tcp(&q));
+        let success = converged(&e);
         result(q, &e, o.max_iterations, success)
     }
+}
 
-    /// TCP error towards `target`: translation, then the rotation vector (axis · angle)
-    /// taking the current orientation to the target's, both in the world frame.
-    fn pose_error(&self, target: &Pose, q: &[f64]) -> Vector6<f64> {
-        let tcp = self.tcp(q);
-        let dp = target.translation.vector - tcp.translation.vector;
-        let dr = (target.rotation * tcp.rotation.inverse()).scaled_axis();
-        Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
-    }
+/// TCP error towards `target`: translation, then the rotation vector (axis · angle)
+/// taking the current orientation to the target's, both in the world frame.
+fn pose_error(target: &Pose, tcp: &Pose) -> Vector6<f64> {
+    let dp = target.translation.vector - tcp.translation.vector;
+    let dr = (target.rotation * tcp.rotation.inverse()).scaled_axis();
+    Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
 }

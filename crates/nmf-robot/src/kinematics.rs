@@ -100,6 +100,11 @@ impl Robot {
     /// Geometric Jacobian at the TCP (6 × dof): rows 0–2 map joint velocities to the TCP's
     /// linear velocity, rows 3–5 to its angular velocity, both in the world frame.
     pub fn jacobian(&self, q: &[f64]) -> Matrix6xX<f64> {
+        self.tcp_and_jacobian(q).1
+    }
+
+    /// The TCP pose and the Jacobian from one pass of forward kinematics.
+    pub fn tcp_and_jacobian(&self, q: &[f64]) -> (Pose, Matrix6xX<f64>) {
         let mut frames = Vec::with_capacity(self.dof());
         self.joint_frames_into(q, &mut frames);
         let tcp = frames[frames.len() - 1] * self.tip_offset();
@@ -114,7 +119,7 @@ impl Robot {
             jac.fixed_view_mut::<3, 1>(0, k).copy_from(&lin);
             jac.fixed_view_mut::<3, 1>(3, k).copy_from(&ang);
         }
-        jac
+        (tcp, jac)
     }
 
     /// TCP poses of `n` configurations given joint-major (`q[j * n + i]` is joint `j` of

@@ -54,6 +54,69 @@ anchors = 16
 # (0: the most likely; `nmf grasps` lists them).
 stable_pose = 0
 
+[dataset]
+# Trajectory slots of `nmf generate` (--trajectories overrides); each slot yields one
+# trajectory unless all its attempts fail (counted in the manifest).
+trajectories = 10000
+# Attempts per slot: a random goal, a start near it, a plan, densification.
+retries = 10
+# Slots per Parquet file; also the unit of --resume and of sharding.
+chunk = 10000
+# Where on the table (world x, y; the robot base is at the origin) the object stands, in
+# its stable pose grasps.stable_pose.
+place = [0.5, 0.0]
+# Bounds of the gripper's TCP while planning (world frame): [min, max] corners.
+bounds = [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]]
+
+[planner]
+# "rrt-connect" (default: bidirectional, with shortcutting) or "rrt" (the paper's,
+# with goal bias; set shortcut_attempts = 0 for the paper's unshortened paths).
+planner = "rrt-connect"
+# Longest tree edge as a fraction of the space's extent (OMPL: 0.2). Distances are the
+# mean keypoint distance.
+range = 0.2
+# Probability of sampling the goal, RRT only (OMPL: 0.05).
+goal_bias = 0.05
+# Motion-check spacing as a fraction of the extent (OMPL: 0.01).
+resolution = 0.01
+# Samples before a query fails.
+max_iterations = 5000
+# Random shortcut attempts on each path (0: no shortcutting).
+shortcut_attempts = 50
+
+[start]
+# Range of the start TCP's distance from the goal's TCP (m).
+translation = [0.05, 0.3]
+# Largest rotation of the start about the TCP away from the goal's orientation (rad).
+rotation = 1.5707963267948966
+# Draws of a valid start before the attempt gives up.
+attempts = 100
+
+[densify]
+# Largest keypoint distance between IK waypoints along the planned path (m).
+waypoint_spacing = 0.05
+# Largest joint change between dense waypoints (rad).
+max_joint_step = 0.05
+# Largest joint change between consecutive IK solutions before it counts as a jump to
+# another IK branch, and the attempt is rejected (rad).
+max_ik_jump = 0.5
+# Trajectories whose start has a longer remaining path are dropped (paper: phi = 1.0 m).
+phi = 1.0
+
+[collision_labels]
+# Poses labelled with the exact gripper-object collision check per trajectory slot.
+per_trajectory = 16
+# Share of colliding poses among them (class balance).
+positive_fraction = 0.5
+# Standard deviation of the translation perturbation of waypoints and grasps (m).
+translation_sigma = 0.02
+# Standard deviation of their rotation perturbation about the TCP (rad).
+rotation_sigma = 0.25
+# Uniform poses: TCPs in the object's bounding box grown by this much (m).
+margin = 0.1
+# Draws per wanted pose before a slot settles for an imbalanced set.
+draws_per_sample = 20
+
 [robot]
 # URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
 # empty for the built-in Franka Panda with the Franka hand.
@@ -94,8 +157,36 @@ pub struct Config {
     pub object: ObjectConfig,
     pub sdf: SdfConfig,
     pub grasps: GraspsConfig,
+    pub dataset: DatasetConfig,
+    pub planner: nmf_plan::PlannerConfig,
+    pub start: nmf_plan::StartConfig,
+    pub densify: nmf_plan::DensifyConfig,
+    pub collision_labels: nmf_data::CollisionLabelConfig,
     pub robot: RobotConfig,
     pub ik: IkConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DatasetConfig {
+    pub trajectories: u64,
+    pub retries: usize,
+    pub chunk: u64,
+    pub place: [f64; 2],
+    pub bounds: [[f64; 3]; 2],
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        let scene = nmf_data::SceneConfig::default();
+        DatasetConfig {
+            trajectories: 10_000,
+            retries: 10,
+            chunk: 10_000,
+            place: scene.place,
+            bounds: scene.bounds,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -318,6 +409,105 @@ impl Config {
                 "grasps.depths holds {d}, which moves the contacts off the finger pads (-0.0088 ..= 0.019 m)"
             );
         }
+        let d = &self.dataset;
+        if d.retries == 0 || d.chunk == 0 || d.trajectories == 0 {
+            bail!("dataset.trajectories, dataset.retries and dataset.chunk must be at least 1");
+        }
+        if !(0..3).all(|k| d.bounds[0][k].is_finite() && d.bounds[0][k] < d.bounds[1][k]) {
+            bail!(
+                "dataset.bounds = {:?}: the first corner must be below the second on every axis",
+                d.bounds
+            );
+        }
+        if !d.place.iter().all(|v| v.is_finite()) {
+            bail!("dataset.place = {:?} is not a position", d.place);
+        }
+        let p = &self.planner;
+        check("planner.range", p.range, |v| v > 0.0 && v <= 1.0, "(0, 1]")?;
+        check(
+            "planner.goal_bias",
+            p.goal_bias,
+            |v| (0.0..=1.0).contains(&v),
+            "0 ..= 1",
+        )?;
+        check(
+            "planner.resolution",
+            p.resolution,
+            |v| v > 0.0 && v <= 0.1,
+            "(0, 0.1]",
+        )?;
+        if p.max_iterations == 0 {
+            bail!("planner.max_iterations must be at least 1");
+        }
+        let st = &self.start;
+        if !(st.translation[0] >= 0.0
+            && st.translation[0] <= st.translation[1]
+            && st.translation[1] <= 2.0)
+        {
+            bail!(
+                "start.translation = {:?} must be [min, max] with 0 <= min <= max <= 2",
+                st.translation
+            );
+        }
+        check(
+            "start.rotation",
+            st.rotation,
+            |v| (0.0..=std::f64::consts::PI).contains(&v),
+            "0 ..= pi",
+        )?;
+        if st.attempts == 0 {
+            bail!("start.attempts must be at least 1");
+        }
+        let ds = &self.densify;
+        check(
+            "densify.waypoint_spacing",
+            ds.waypoint_spacing,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check(
+            "densify.max_joint_step",
+            ds.max_joint_step,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check(
+            "densify.max_ik_jump",
+            ds.max_ik_jump,
+            |v| v > 0.0,
+            "(0, inf)",
+        )?;
+        check("densify.phi", ds.phi, |v| v > 0.0, "(0, inf)")?;
+        let cl = &self.collision_labels;
+        check(
+            "collision_labels.positive_fraction",
+            cl.positive_fraction,
+            |v| (0.0..=1.0).contains(&v),
+            "0 ..= 1",
+        )?;
+        check(
+            "collision_labels.translation_sigma",
+            cl.translation_sigma,
+            |v| v >= 0.0,
+            "[0, inf)",
+        )?;
+        check(
+            "collision_labels.rotation_sigma",
+            cl.rotation_sigma,
+            |v| v >= 0.0,
+            "[0, inf)",
+        )?;
+        check(
+            "collision_labels.margin",
+            cl.margin,
+            |v| v >= 0.0,
+            "[0, inf)",
+        )?;
+        if cl.per_trajectory > 100_000 || cl.draws_per_sample == 0 {
+            bail!(
+                "collision_labels.per_trajectory must be at most 100000 and draws_per_sample at least 1"
+            );
+        }
         let b = &self.robot.base;
         if !b.iter().all(|v| v.is_finite()) || b[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12 {
             bail!(
@@ -421,5 +611,9 @@ mod tests {
         assert!(err("[ik]\nrestarts = 100000\n").contains("ik.restarts"));
         assert!(err("[grasps]\ndepths = [0.05]\n").contains("grasps.depths"));
         assert!(err("[grasps]\nanchors = 0\n").contains("grasps.anchors"));
+        assert!(err("[planner]\nplanner = \"prm\"\n").contains("prm"));
+        assert!(err("[planner]\nrange = 2.0\n").contains("planner.range"));
+        assert!(err("[densify]\nphi = -1\n").contains("densify.phi"));
+        assert!(err("[dataset]\nbounds = [[1, 0, 0], [0, 1, 1]]\n").contains("dataset.bounds"));
     }
 }

@@ -3,6 +3,7 @@
 //! document with `--json`); logs, warnings and progress go to stderr.
 
 mod config;
+mod dataset;
 mod grasps;
 mod robot;
 
@@ -59,6 +60,11 @@ enum Command {
     Objects(ObjectsCommand),
     /// Grasps on an object in a stable pose, and the anchor goal set (anchors + flips).
     Grasps(grasps::GraspsArgs),
+    /// Generate a trajectory dataset (planning, IK, path-length and collision labels).
+    Generate(dataset::GenerateArgs),
+    /// Inspect or merge datasets.
+    #[command(subcommand)]
+    Dataset(dataset::DatasetCommand),
     /// The robot arm: description, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
@@ -163,6 +169,8 @@ fn run(cli: Cli) -> Result<u8> {
             done(objects_sample(&out, &object, points, seed, &path, format))
         }
         Command::Grasps(args) => done(grasps::run(&out, &config, &args)),
+        Command::Generate(args) => done(dataset::run_generate(&out, &config, &args)),
+        Command::Dataset(command) => dataset::run_dataset(&out, &command),
         Command::Robot(command) => robot::run(&out, &config, command),
     }
 }

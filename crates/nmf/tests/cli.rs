@@ -17,7 +17,8 @@ fn fails(args: &[&str]) -> String {
         "{args:?} should fail with exit code 1"
     );
     let err = String::from_utf8(out.stderr).unwrap();
-    assert!(err.starts_with("error: "), "{err}");
+    // Warnings may come first; then the error, which may span lines.
+    assert!(err.lines().any(|l| l.starts_with("error: ")), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     assert!(out.stdout.is_empty());
     err
@@ -316,4 +317,63 @@ fn grasps_writes_grasps_and_goals() {
     std::fs::write(&wide, cube).unwrap();
     let e = fails(&["grasps", wide.to_str().unwrap(), "--out", p]);
     assert!(e.contains("no grasp fits") && e.contains("wide.obj"), "{e}");
+}
+
+#[test]
+fn generate_and_inspect_a_small_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("small.toml");
+    std::fs::write(
+        &config,
+        "[grasps]\nsamples = 200\nanchors = 4\n[dataset]\nchunk = 3\n[collision_labels]\nper_trajectory = 4\n",
+    )
+    .unwrap();
+    let out = dir.path().join("data");
+    let (c, o) = (config.to_str().unwrap(), out.to_str().unwrap());
+    let summary = json(&[
+        "--config",
+        c,
+        "generate",
+        "box_d",
+        "--trajectories",
+        "6",
+        "--threads",
+        "1",
+        "--out",
+        o,
+    ]);
+    assert_eq!(summary["counts"]["slots"], 6);
+    assert!(summary["counts"]["accepted"].as_u64().unwrap() >= 3);
+    let info = json(&["dataset", "info", o]);
+    assert!(info["corrupted"].as_array().unwrap().is_empty());
+    assert_eq!(info["trajectory_rows"], summary["counts"]["waypoints"]);
+    // Running again into the finished dataset is refused; nothing is overwritten.
+    assert!(
+        fails(&[
+            "--config",
+            c,
+            "generate",
+            "box_d",
+            "--trajectories",
+            "6",
+            "--out",
+            o
+        ])
+        .contains("exists")
+    );
+    // Corrupt a file: `dataset info` names it and exits non-zero.
+    let victim = out.join("trajectories-00001.parquet");
+    let mut bytes = std::fs::read(&victim).unwrap();
+    bytes[10] ^= 1;
+    std::fs::write(&victim, bytes).unwrap();
+    let r = nmf().args(["dataset", "info", o]).output().unwrap();
+    assert_eq!(r.status.code(), Some(1));
+    assert!(
+        String::from_utf8(r.stdout)
+            .unwrap()
+            .contains("trajectories-00001.parquet")
+    );
+    // Bad input.
+    assert!(fails(&["generate", "box_d", "--shard", "3/2", "--out", o]).contains("--shard"));
+    assert!(fails(&["dataset", "info", dir.path().to_str().unwrap()]).contains("no manifest.json"));
 }

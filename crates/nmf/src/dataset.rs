@@ -1,0 +1,227 @@
+//! `nmf generate` and `nmf dataset …`: trajectory datasets.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use nmf_core::Gripper;
+use nmf_data::{DatasetSpec, SceneConfig, Setup, Shard, generate, inspect, merge};
+use serde_json::json;
+
+use crate::config::Config;
+use crate::{ObjectArg, Output, load_object};
+
+#[derive(Args)]
+pub struct GenerateArgs {
+    #[command(flatten)]
+    object: ObjectArg,
+    /// Trajectory slots (default: the config's dataset.trajectories).
+    #[arg(long)]
+    trajectories: Option<u64>,
+    /// Output directory (created; a finished dataset there is never overwritten).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Planner (default: the config's planner.planner).
+    #[arg(long, value_enum)]
+    planner: Option<PlannerArg>,
+    /// Make shard I of N (0-based) of the same dataset; `nmf dataset merge DIR` joins
+    /// the shards' manifests once all are done.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+    /// Continue an interrupted run in DIR (same command and configuration).
+    #[arg(long)]
+    resume: bool,
+    /// Worker threads (default: all cores). The output does not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Random seed (default: the config's seed).
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PlannerArg {
+    Rrt,
+    RrtConnect,
+}
+
+#[derive(Subcommand)]
+pub enum DatasetCommand {
+    /// Counts, a path-length histogram, and a checksum check of every file.
+    Info {
+        dir: PathBuf,
+        /// Histogram bins over 0 ..= phi.
+        #[arg(long, default_value_t = 10)]
+        bins: usize,
+    },
+    /// Join the manifests of all shards in DIR into manifest.json.
+    Merge { dir: PathBuf },
+}
+
+pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Result<()> {
+    let started = Instant::now();
+    let shard = match &args.shard {
+        Some(s) => Shard::parse(s)?,
+        None => Shard::WHOLE,
+    };
+    let seed = args.seed.unwrap_or(config.seed);
+    let mut planner = config.planner.clone();
+    if let Some(p) = args.planner {
+        planner.planner = match p {
+            PlannerArg::Rrt => nmf_plan::PlannerKind::Rrt,
+            PlannerArg::RrtConnect => nmf_plan::PlannerKind::RrtConnect,
+        };
+    }
+    let scene = SceneConfig {
+        stable_pose: config.grasps.stable_pose,
+        place: config.dataset.place,
+        bounds: config.dataset.bounds,
+        anchors: config.grasps.anchors,
+    };
+    let spec = DatasetSpec {
+        object: args.object.object.clone(),
+        seed,
+        trajectories: args.trajectories.unwrap_or(config.dataset.trajectories),
+        retries: config.dataset.retries,
+        chunk: config.dataset.chunk,
+        scene: scene.clone(),
+        planner,
+        start: config.start.clone(),
+        densify: config.densify.clone(),
+        collision: config.collision_labels.clone(),
+        config: serde_json::to_value(config)?,
+    };
+    if spec.trajectories == 0 {
+        bail!("--trajectories must be at least 1");
+    }
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(t) = args.threads {
+            if t == 0 {
+                bail!("--threads must be at least 1");
+            }
+            b = b.num_threads(t);
+        }
+        b.build()?
+    };
+    let object = load_object(&args.object)?;
+    let robot = crate::robot::load(config, None, None)?;
+    let gripper = Gripper::franka(config.gripper.opening)?;
+    let grasps = config.grasps.sampler(config.sdf.resolution, seed);
+    let (setup, notes) = pool
+        .install(|| {
+            Setup::new(
+                object,
+                &scene,
+                gripper,
+                &grasps,
+                robot,
+                config.ik.options(seed),
+            )
+        })
+        .context("setting up the scene")?;
+    for n in &notes {
+        log::warn!("{n}");
+    }
+    log::info!("{} goals reachable", setup.goals_world.len());
+    let chunks = spec.trajectories.div_ceil(spec.chunk);
+    let mine: u64 = (0..chunks)
+        .filter(|c| c % shard.count == shard.index)
+        .map(|c| ((c + 1) * spec.chunk).min(spec.trajectories) - c * spec.chunk)
+        .sum();
+    let bar = indicatif::ProgressBar::new(mine).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {msg} [{elapsed_precise}] {wide_bar} {pos}/{len} slots ({per_sec}, ETA {eta})",
+        )
+        .expect("valid template"),
+    );
+    bar.set_message(format!("generating {}", spec.object));
+    let manifest = pool.install(|| {
+        generate(&args.out, &setup, &spec, shard, args.resume, &|done| {
+            bar.set_position(done)
+        })
+    });
+    bar.finish_and_clear();
+    let manifest = manifest?;
+    let seconds = started.elapsed().as_secs_f64();
+    let c = &manifest.counts;
+    let doc = json!({
+        "out": args.out.display().to_string(),
+        "shard": manifest.shard,
+        "counts": c,
+        "files": manifest.files.len(),
+        "seconds": seconds,
+        "accepted_per_second": c.accepted as f64 / seconds,
+    });
+    out.emit(&doc, || {
+        format!(
+            "{}: {} of {} slots accepted ({} attempts: {} without a start, {} unplanned, {} IK failures, {} IK jumps, {} collisions, {} longer than phi), {} waypoints, {} collision labels ({} colliding)\n{:.1} s, {:.0} accepted trajectories/s; wrote {} files and the manifest to {}",
+            spec.object,
+            c.accepted,
+            c.slots,
+            c.attempts,
+            c.no_start,
+            c.plan_failed,
+            c.ik_failed,
+            c.ik_jump,
+            c.collision,
+            c.dropped_too_long,
+            c.waypoints,
+            c.collision_samples,
+            c.collision_positive,
+            seconds,
+            c.accepted as f64 / seconds,
+            manifest.files.len(),
+            args.out.display()
+        )
+    })
+}
+
+/// Returns the exit status: 1 when `info` finds corrupted files.
+pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
+    match command {
+        DatasetCommand::Info { dir, bins } => {
+            if *bins == 0 {
+                bail!("--bins must be at least 1");
+            }
+            let info = inspect(dir, *bins)?;
+            out.emit(&info, || {
+                let c = &info.counts;
+                let mut s = format!(
+                    "{}: {} trajectories ({} slots, {} attempts), {} waypoint rows, {} collision rows ({} colliding), {} files\n",
+                    info.object, c.accepted, c.slots, c.attempts, info.trajectory_rows, info.collision_rows, c.collision_positive, info.files
+                );
+                s += "path length (m)   waypoints\n";
+                let most = info.histogram.iter().copied().max().unwrap_or(1).max(1);
+                for (i, n) in info.histogram.iter().enumerate() {
+                    let bar = "#".repeat((40 * n / most) as usize);
+                    s += &format!("{:.2} - {:.2}   {n:>9} {bar}\n", info.histogram_edges[i], info.histogram_edges[i + 1]);
+                }
+                if info.corrupted.is_empty() {
+                    s += "all checksums match";
+                } else {
+                    s += &format!("CORRUPTED (checksum or row count differs, or missing): {}", info.corrupted.join(", "));
+                }
+                s
+            })?;
+            if info.corrupted.is_empty() {
+                Ok(0)
+            } else {
+                eprintln!(
+                    "error: {}: {} corrupted files",
+                    dir.display(),
+                    info.corrupted.len()
+                );
+                Ok(1)
+            }
+        }
+        DatasetCommand::Merge { dir } => {
+            let m = merge(dir)?;
+            out.emit(&json!({ "manifest": dir.join("manifest.json").display().to_string(), "counts": m.counts, "files": m.files.len() }), || {
+                format!("merged {} files into {}", m.files.len(), dir.join("manifest.json").display())
+            })?;
+            Ok(0)
+        }
+    }
+}
