@@ -22,7 +22,9 @@ pub struct GenerateArgs {
     /// Output directory (created; a finished dataset there is never overwritten).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Planner (default: the config's planner.planner).
+    /// Planner (default: the config's [planner]). `rrt` is the paper's setting: plain RRT
+    /// with goal bias and no shortcutting; `rrt-connect` is RRT-Connect with the
+    /// configured shortcutting.
     #[arg(long, value_enum)]
     planner: Option<PlannerArg>,
     /// Make shard I of N (0-based) of the same dataset; `nmf dataset merge DIR` joins
@@ -68,10 +70,13 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
     let seed = args.seed.unwrap_or(config.seed);
     let mut planner = config.planner.clone();
     if let Some(p) = args.planner {
-        planner.planner = match p {
-            PlannerArg::Rrt => nmf_plan::PlannerKind::Rrt,
-            PlannerArg::RrtConnect => nmf_plan::PlannerKind::RrtConnect,
-        };
+        match p {
+            PlannerArg::Rrt => {
+                planner.planner = nmf_plan::PlannerKind::Rrt;
+                planner.shortcut_attempts = 0;
+            }
+            PlannerArg::RrtConnect => planner.planner = nmf_plan::PlannerKind::RrtConnect,
+        }
     }
     let scene = SceneConfig {
         stable_pose: config.grasps.stable_pose,
