@@ -3,11 +3,29 @@
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::{Error, Object, Result};
 
 /// Largest grid accepted (nodes); beyond it the spacing is almost certainly a mistake.
 const MAX_NODES: usize = 64_000_000;
+
+/// How an [`SdfGrid`] is laid out: node spacing and the margin around the object (m).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridSpec {
+    pub resolution: f64,
+    pub padding: f64,
+}
+
+impl Default for GridSpec {
+    fn default() -> Self {
+        GridSpec {
+            resolution: 0.004,
+            padding: 0.05,
+        }
+    }
+}
 
 /// The exact signed distance of an object sampled on a regular grid in the object frame,
 /// read back by trilinear interpolation.
@@ -37,6 +55,18 @@ impl SdfGrid {
     /// box grown by `padding` on every side (in parallel; the result does not depend on
     /// the number of threads).
     pub fn build(object: &Object, spacing: f64, padding: f64) -> Result<SdfGrid> {
+        SdfGrid::with_spec(
+            object,
+            &GridSpec {
+                resolution: spacing,
+                padding,
+            },
+        )
+    }
+
+    /// [`SdfGrid::build`] with the spacing and padding of `spec`.
+    pub fn with_spec(object: &Object, spec: &GridSpec) -> Result<SdfGrid> {
+        let (spacing, padding) = (spec.resolution, spec.padding);
         if !(spacing.is_finite() && spacing > 0.0) {
             return Err(Error::param(
                 "sdf resolution",

@@ -153,7 +153,7 @@ impl Setup {
                 )),
             }
         }
-        let scene = Scene::new(object, place, gripper, grasps.sdf_resolution, scene.bounds)
+        let scene = Scene::new(object, place, gripper, &grasps.sdf, scene.bounds)
             .map_err(|e| invalid(&e))?;
         Ok((
             Setup {

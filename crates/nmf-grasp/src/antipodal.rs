@@ -25,8 +25,8 @@ pub struct GraspConfig {
     pub depths: Vec<f64>,
     /// Narrowest accepted grasp (m).
     pub min_width: f64,
-    /// Spacing of the signed-distance grid used to skip exact checks (m).
-    pub sdf_resolution: f64,
+    /// The signed-distance grid used to skip exact checks.
+    pub sdf: nmf_core::distance::GridSpec,
     pub seed: u64,
 }
 
@@ -38,7 +38,7 @@ impl Default for GraspConfig {
             approaches: 8,
             depths: vec![-0.005, 0.0, 0.005, 0.01, 0.015],
             min_width: 0.001,
-            sdf_resolution: 0.004,
+            sdf: Default::default(),
             seed: 0,
         }
     }
@@ -122,8 +122,7 @@ pub fn sample_grasps(
             format!("{d} m moves the contacts off the finger pads"),
         ));
     }
-    let grid = SdfGrid::build(object, config.sdf_resolution, 0.05)
-        .map_err(|e| Error::Object(e.to_string()))?;
+    let grid = SdfGrid::with_spec(object, &config.sdf).map_err(|e| Error::Object(e.to_string()))?;
     let checker = CollisionChecker::new(gripper.clone());
     let cone = config.friction.atan();
     let contacts = object

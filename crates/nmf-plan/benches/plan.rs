@@ -40,7 +40,7 @@ fn setup(name: &str) -> (Scene, Vec<Pose>) {
             object,
             place,
             gripper,
-            0.004,
+            &Default::default(),
             [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]],
         )
         .unwrap(),

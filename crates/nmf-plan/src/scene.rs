@@ -25,10 +25,10 @@ impl Scene {
         object: Object,
         object_pose: Pose,
         gripper: Gripper,
-        sdf_resolution: f64,
+        grid: &nmf_core::distance::GridSpec,
         bounds: [[f64; 3]; 2],
     ) -> nmf_core::Result<Scene> {
-        let grid = SdfGrid::build(&object, sdf_resolution, 0.05)?;
+        let grid = SdfGrid::with_spec(&object, grid)?;
         Ok(Scene {
             object,
             grid,

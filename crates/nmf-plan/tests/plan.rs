@@ -43,7 +43,7 @@ fn setup(name: &str) -> (Scene, Vec<Pose>) {
     .map(|g| place * g.pose)
     .collect();
     (
-        Scene::new(object, place, gripper, 0.004, BOUNDS).unwrap(),
+        Scene::new(object, place, gripper, &Default::default(), BOUNDS).unwrap(),
         goals,
     )
 }

@@ -155,7 +155,7 @@ pub struct Config {
     pub seed: u64,
     pub gripper: GripperConfig,
     pub object: ObjectConfig,
-    pub sdf: SdfConfig,
+    pub sdf: nmf_core::distance::GridSpec,
     pub grasps: GraspsConfig,
     pub dataset: DatasetConfig,
     pub planner: nmf_plan::PlannerConfig,
@@ -218,14 +218,14 @@ impl Default for GraspsConfig {
 
 impl GraspsConfig {
     /// The sampler's settings, with the grid spacing of `[sdf]` and `seed`.
-    pub fn sampler(&self, sdf_resolution: f64, seed: u64) -> nmf_grasp::GraspConfig {
+    pub fn sampler(&self, sdf: nmf_core::distance::GridSpec, seed: u64) -> nmf_grasp::GraspConfig {
         nmf_grasp::GraspConfig {
             friction: self.friction,
             samples: self.samples,
             approaches: self.approaches,
             depths: self.depths.clone(),
             min_width: self.min_width,
-            sdf_resolution,
+            sdf,
             seed,
         }
     }
@@ -307,13 +307,6 @@ pub struct ObjectConfig {
     pub cloud_points: usize,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SdfConfig {
-    pub resolution: f64,
-    pub padding: f64,
-}
-
 impl Default for GripperConfig {
     fn default() -> Self {
         GripperConfig {
@@ -325,15 +318,6 @@ impl Default for GripperConfig {
 impl Default for ObjectConfig {
     fn default() -> Self {
         ObjectConfig { cloud_points: 1024 }
-    }
-}
-
-impl Default for SdfConfig {
-    fn default() -> Self {
-        SdfConfig {
-            resolution: 0.004,
-            padding: 0.05,
-        }
     }
 }
 

@@ -113,7 +113,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
     let object = load_object(&args.object)?;
     let robot = crate::robot::load(config, None, None)?;
     let gripper = Gripper::franka(config.gripper.opening)?;
-    let grasps = config.grasps.sampler(config.sdf.resolution, seed);
+    let grasps = config.grasps.sampler(config.sdf, seed);
     let (setup, notes) = pool
         .install(|| {
             Setup::new(

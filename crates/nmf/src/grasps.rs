@@ -53,7 +53,7 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
     let spinner = indicatif::ProgressBar::new_spinner()
         .with_message(format!("sampling grasps on {}", object.name()));
     spinner.enable_steady_tick(std::time::Duration::from_millis(120));
-    let sampler = config.grasps.sampler(config.sdf.resolution, seed);
+    let sampler = config.grasps.sampler(config.sdf, seed);
     let set = sample_grasps(&object, &rest.pose, &gripper, &sampler).with_context(|| {
         format!(
             "in stable pose {index} of {} (--stable-pose picks another)",
