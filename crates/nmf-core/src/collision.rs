@@ -75,6 +75,17 @@ impl CollisionChecker {
         })
     }
 
+    /// The exact answer of [`collides_exact`] at the cost of [`collides_fast`] wherever the
+    /// fast check can decide: a pose the (conservative) fast check clears is free; only
+    /// the others go to the exact check. `grid` must be `object`'s.
+    ///
+    /// [`collides_exact`]: CollisionChecker::collides_exact
+    /// [`collides_fast`]: CollisionChecker::collides_fast
+    #[inline]
+    pub fn collides(&self, object: &Object, grid: &SdfGrid, pose: &Pose) -> bool {
+        self.collides_fast(grid, pose) && self.collides_exact(object, pose)
+    }
+
     /// Whether the gripper at `pose` (gripper frame in the world frame) reaches into the
     /// table: the lowest corner of some box is at or below the table top.
     pub fn hits_table_exact(&self, pose: &Pose) -> bool {

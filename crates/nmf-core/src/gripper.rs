@@ -54,7 +54,7 @@ const FINGER_TILING: [usize; 3] = [1, 2, 5];
 pub struct GripperBox {
     pub name: &'static str,
     /// Pose of the box centre in the gripper frame.
-    #[serde(serialize_with = "ser_pose")]
+    #[serde(serialize_with = "crate::se3::serialize_pose")]
     pub pose: Pose,
     pub half_extents: [f64; 3],
 }
@@ -258,10 +258,6 @@ pub struct GripperExport {
     pub boxes: Vec<GripperBox>,
     pub spheres: Vec<Sphere>,
     pub finger_pads: [FingerPad; 2],
-}
-
-fn ser_pose<S: serde::Serializer>(p: &Pose, s: S) -> std::result::Result<S::Ok, S::Error> {
-    pose_to_matrix(p).serialize(s)
 }
 
 fn cover_box(b: &GripperBox, tiling: [usize; 3]) -> Vec<Sphere> {

@@ -133,6 +133,15 @@ pub fn pose_from_matrix(m: &[[f64; 4]; 4]) -> Result<Pose> {
     ))
 }
 
+/// `#[serde(serialize_with = "nmf_core::se3::serialize_pose")]`: a pose written as its
+/// row-major 4×4 matrix, the form of every JSON file nmf writes.
+pub fn serialize_pose<S: serde::Serializer>(
+    p: &Pose,
+    s: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    serde::Serialize::serialize(&pose_to_matrix(p), s)
+}
+
 /// Geodesic angle (radians, in [0, π]) of the rotation taking `a` to `b`.
 pub fn rotation_angle(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
     // 2·atan2(|v|, |w|) of the relative quaternion is exact near 0 and near π, unlike

@@ -90,8 +90,7 @@ pub(crate) fn collision_samples(
                     * Gripper::tcp().inverse()
             }
         };
-        // The fast check is conservative: when it says free, so would the exact one.
-        let collides = checker.collides_fast(grid, &pose) && checker.collides_exact(object, &pose);
+        let collides = checker.collides(object, grid, &pose);
         if collides && pos < want_pos {
             pos += 1;
             out.push((pose, true, source));

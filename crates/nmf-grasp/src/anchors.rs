@@ -17,7 +17,7 @@ pub enum GoalKind {
 /// A goal pose for trajectory generation.
 #[derive(Clone, Debug, Serialize)]
 pub struct Goal {
-    #[serde(serialize_with = "ser_pose")]
+    #[serde(serialize_with = "nmf_core::se3::serialize_pose")]
     pub pose: Pose,
     pub kind: GoalKind,
     /// Which anchor (0 .. K) this goal is or flips.
@@ -27,10 +27,6 @@ pub struct Goal {
     /// Whether the pose collides with the object or the table (exact checks). Anchors
     /// never do; a flip can, and is reported rather than dropped.
     pub collides: bool,
-}
-
-fn ser_pose<S: serde::Serializer>(p: &Pose, s: S) -> std::result::Result<S::Ok, S::Error> {
-    serde::Serialize::serialize(&nmf_core::se3::pose_to_matrix(p), s)
 }
 
 /// Picks `k` anchors among `set`'s grasps (farthest point sampling with the mean

@@ -47,7 +47,7 @@ impl Default for GraspConfig {
 /// A valid grasp: the gripper frame in the object frame.
 #[derive(Clone, Debug, Serialize)]
 pub struct Grasp {
-    #[serde(serialize_with = "ser_pose")]
+    #[serde(serialize_with = "nmf_core::se3::serialize_pose")]
     pub pose: Pose,
     /// Distance between the two contacts (m).
     pub width: f64,
@@ -61,10 +61,6 @@ pub struct Grasp {
     /// Physics verdict (does the object stay in the hand when lifted?), filled in by the
     /// simulator; `None` until a trial ran.
     pub physics: Option<bool>,
-}
-
-fn ser_pose<S: serde::Serializer>(p: &Pose, s: S) -> std::result::Result<S::Ok, S::Error> {
-    serde::Serialize::serialize(&nmf_core::se3::pose_to_matrix(p), s)
 }
 
 /// The grasps found and what the sampler rejected on the way.
@@ -182,8 +178,7 @@ pub fn sample_grasps(
                     let tcp = center + z * depth;
                     let pose = Isometry3::from_parts(Translation3::from(tcp.coords), rot)
                         * Gripper::tcp().inverse();
-                    if checker.collides_fast(&grid, &pose) && checker.collides_exact(object, &pose)
-                    {
+                    if checker.collides(object, &grid, &pose) {
                         out.object_collisions += 1;
                         continue;
                     }

@@ -23,12 +23,8 @@ pub struct StablePose {
     pub probability: f64,
     /// Pose of the object frame in the world: the facet on the table plane z = 0 and the
     /// centre of mass above the world origin.
-    #[serde(serialize_with = "ser_pose")]
+    #[serde(serialize_with = "nmf_core::se3::serialize_pose")]
     pub pose: Pose,
-}
-
-fn ser_pose<S: serde::Serializer>(p: &Pose, s: S) -> std::result::Result<S::Ok, S::Error> {
-    serde::Serialize::serialize(&nmf_core::se3::pose_to_matrix(p), s)
 }
 
 /// A facet: coplanar hull triangles merged.

@@ -57,6 +57,10 @@ fn trajectories(c: &mut Criterion) {
             .into_iter()
             .filter_map(|g| goal_configuration(&g, &robot, &ik).map(|q| (g, q)))
             .unzip();
+        let densify_path = |i: usize, path: &[Pose]| {
+            let goal_q = &goal_qs[i % goal_qs.len()];
+            densify(path, goal_q, &scene, &robot, &ik, &DensifyConfig::default())
+        };
         for kind in [PlannerKind::RrtConnect, PlannerKind::Rrt] {
             let config = match kind {
                 PlannerKind::Rrt => PlannerConfig {
@@ -84,14 +88,7 @@ fn trajectories(c: &mut Criterion) {
                 times.push(t.elapsed().as_secs_f64() * 1e6);
                 checks.push(path.checks);
                 planned += 1;
-                match densify(
-                    &path.poses,
-                    &goal_qs[i % goal_qs.len()],
-                    &scene,
-                    &robot,
-                    &ik,
-                    &DensifyConfig::default(),
-                ) {
+                match densify_path(i, &path.poses) {
                     Ok(_) => accepted += 1,
                     Err(e) => {
                         *failures
@@ -117,15 +114,7 @@ fn trajectories(c: &mut Criterion) {
                     let goal = &goals[i % goals.len()];
                     let start = sample_start(goal, &scene, &StartConfig::default(), &mut rng)?;
                     let path = plan(&start, goal, &scene, &config, &mut rng).ok()?;
-                    densify(
-                        &path.poses,
-                        &goal_qs[i % goal_qs.len()],
-                        &scene,
-                        &robot,
-                        &ik,
-                        &DensifyConfig::default(),
-                    )
-                    .ok()
+                    densify_path(i, &path.poses).ok()
                 })
             });
         }

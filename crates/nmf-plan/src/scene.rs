@@ -79,12 +79,11 @@ impl Scene {
     /// Whether the open gripper at `pose` (world frame) is clear of the table and the
     /// object, bounds aside.
     pub fn is_clear(&self, pose: &Pose) -> bool {
-        if self.checker.hits_table_fast(pose) && self.checker.hits_table_exact(pose) {
-            return false;
-        }
-        let local = self.world_to_object * pose;
-        !(self.checker.collides_fast(&self.grid, &local)
-            && self.checker.collides_exact(&self.object, &local))
+        // The table check is exact and closed-form, as cheap as its sphere version.
+        !self.checker.hits_table_exact(pose)
+            && !self
+                .checker
+                .collides(&self.object, &self.grid, &(self.world_to_object * pose))
     }
 
     /// The largest keypoint distance between two poses of the space: the diagonal of the
