@@ -32,8 +32,9 @@ use sha2::{Digest, Sha256};
 
 use crate::{Error, Result};
 
-pub(crate) const POSE_COLUMNS: [&str; 9] =
-    ["r11", "r21", "r31", "r12", "r22", "r32", "tx", "ty", "tz"];
+/// The pose columns of both file kinds: the rotation's first two columns, then the
+/// translation (the paper's 9-number pose).
+pub const POSE_COLUMNS: [&str; 9] = ["r11", "r21", "r31", "r12", "r22", "r32", "tx", "ty", "tz"];
 
 /// Trajectory rows of one file, column by column.
 #[derive(Default)]
@@ -173,6 +174,22 @@ pub fn read_f32_column(path: &Path, name: &str) -> Result<Vec<f32>> {
 pub fn read_i32_column(path: &Path, name: &str) -> Result<Vec<i32>> {
     read_column(path, name, |r, rows, out: &mut Vec<i32>| match r {
         ColumnReader::Int32ColumnReader(mut r) => read_all(&mut r, rows, out).map(|_| true),
+        _ => Ok(false),
+    })
+}
+
+/// All values of an INT64 column.
+pub fn read_i64_column(path: &Path, name: &str) -> Result<Vec<i64>> {
+    read_column(path, name, |r, rows, out: &mut Vec<i64>| match r {
+        ColumnReader::Int64ColumnReader(mut r) => read_all(&mut r, rows, out).map(|_| true),
+        _ => Ok(false),
+    })
+}
+
+/// All values of a BOOLEAN column.
+pub fn read_bool_column(path: &Path, name: &str) -> Result<Vec<bool>> {
+    read_column(path, name, |r, rows, out: &mut Vec<bool>| match r {
+        ColumnReader::BoolColumnReader(mut r) => read_all(&mut r, rows, out).map(|_| true),
         _ => Ok(false),
     })
 }

@@ -47,7 +47,11 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 /// What to generate; recorded in the manifest and fingerprinted for `--resume`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DatasetSpec {
+    /// A built-in object's name or a mesh path, as given to `nmf generate`.
     pub object: String,
+    /// The factor the mesh's coordinates were multiplied by.
+    #[serde(default = "unit_scale")]
+    pub scale: f64,
     pub seed: u64,
     /// Trajectory slots; each yields one trajectory unless all its attempts fail.
     pub trajectories: u64,
@@ -62,6 +66,10 @@ pub struct DatasetSpec {
     pub collision: CollisionLabelConfig,
     /// The full configuration the dataset was made with (for the record).
     pub config: serde_json::Value,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// The scene and goals the trajectories are planned in.

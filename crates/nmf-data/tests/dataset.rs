@@ -33,6 +33,7 @@ fn setup() -> Setup {
 fn spec() -> DatasetSpec {
     DatasetSpec {
         object: "box_a".into(),
+        scale: 1.0,
         seed: 7,
         trajectories: 12,
         retries: 4,

@@ -22,7 +22,7 @@ seed = 0
 opening = 0.08
 
 [object]
-# Points in an object's point cloud, the input of the point-cloud encoder (paper: 1,024).
+# Points of `nmf objects sample` (the encoders' input size is model.points).
 cloud_points = 1024
 
 [sdf]
@@ -147,6 +147,47 @@ damping = 0.02
 max_step = 0.3
 # Attempts from random configurations after the seeded attempt fails.
 restarts = 20
+
+[model]
+# Points per object cloud the encoders take (paper: 1,024).
+points = 1024
+# Neighbours per point in each EdgeConv graph (DGCNN: 20).
+k = 20
+# Output channels of the EdgeConv blocks; each block rebuilds the k-NN graph in its
+# input's feature space (DGCNN's dynamic graph).
+edge_channels = [64, 64, 128, 256]
+# Size of the global point-cloud feature (paper: d = 512).
+feature = 512
+# Fully connected layers of each field's head, output layer included (paper: 20).
+layers = 20
+# Width of the heads' hidden layers.
+hidden = 256
+# Negative slope of the encoders' LeakyReLU (DGCNN: 0.2).
+leaky_slope = 0.2
+
+[train]
+# Epochs of `nmf train` (--epochs overrides); a checkpoint is written after each.
+epochs = 10
+# Adam with PyTorch's semantics (paper: learning rate 2e-3, weight decay 1e-6, added to
+# the gradient as an L2 term; PyTorch's epsilon 1e-8, not burn's default 1e-5).
+learning_rate = 0.002
+weight_decay = 1e-6
+beta1 = 0.9
+beta2 = 0.999
+epsilon = 1e-8
+# Point clouds per step, each a fresh surface sample of a dataset's object. The paper's
+# batch of 32 counts clouds; on a CPU the encoders dominate a step, so the default
+# encodes 2 clouds and pairs each with poses_per_cloud poses (1,024 poses a step).
+clouds_per_step = 2
+# Poses per cloud and step, for each field.
+poses_per_cloud = 512
+# Share of trajectories (path-length field) and of collision samples held out for
+# validation.
+validation_fraction = 0.05
+# Validation poses evaluated per field after each epoch (evenly strided subset).
+validation_max = 20000
+# Training poses per epoch per field (0: one pass over the path-length training set).
+samples_per_epoch = 0
 "#;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -164,6 +205,8 @@ pub struct Config {
     pub collision_labels: nmf_data::CollisionLabelConfig,
     pub robot: RobotConfig,
     pub ik: IkConfig,
+    pub model: nmf_model::ModelConfig,
+    pub train: nmf_model::TrainConfig,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -393,6 +436,8 @@ impl Config {
                 "grasps.depths holds {d}, which moves the contacts off the finger pads (-0.0088 ..= 0.019 m)"
             );
         }
+        self.model.validate()?;
+        self.train.validate()?;
         let d = &self.dataset;
         if d.retries == 0 || d.chunk == 0 || d.trajectories == 0 {
             bail!("dataset.trajectories, dataset.retries and dataset.chunk must be at least 1");

@@ -86,6 +86,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
     };
     let spec = DatasetSpec {
         object: args.object.object.clone(),
+        scale: args.object.scale,
         seed,
         trajectories: args.trajectories.unwrap_or(config.dataset.trajectories),
         retries: config.dataset.retries,

@@ -5,6 +5,7 @@
 mod config;
 mod dataset;
 mod grasps;
+mod model;
 mod robot;
 
 use std::path::{Path, PathBuf};
@@ -65,6 +66,10 @@ enum Command {
     /// Inspect or merge datasets.
     #[command(subcommand)]
     Dataset(dataset::DatasetCommand),
+    /// Train the path-length and collision fields on datasets (checkpoint every epoch).
+    Train(model::TrainArgs),
+    /// Predict path length and collision probability of gripper poses with a model.
+    Query(model::QueryArgs),
     /// The robot arm: description, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
@@ -171,6 +176,8 @@ fn run(cli: Cli) -> Result<u8> {
         Command::Grasps(args) => done(grasps::run(&out, &config, &args)),
         Command::Generate(args) => done(dataset::run_generate(&out, &config, &args)),
         Command::Dataset(command) => dataset::run_dataset(&out, &command),
+        Command::Train(args) => done(model::run_train(&out, &config, &args)),
+        Command::Query(args) => done(model::run_query(&out, &config, &args)),
         Command::Robot(command) => robot::run(&out, &config, command),
     }
 }

@@ -1,0 +1,185 @@
+//! A model directory: `model.safetensors` (both fields' weights, PyTorch layout, names in
+//! [`crate::weights`]), `model.json` (the [`Description`]: architecture, normalisation,
+//! datasets, training state and metrics, the weights' SHA-256), `optimizer.bin` (burn's
+//! Adam state, for `--resume`) and `metrics.csv`.
+//!
+//! Every file is written under a temporary name and renamed; `model.json` goes last and
+//! names the checksums of the others, so a half-written checkpoint is detected on load.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+use serde::{Deserialize, Serialize};
+use sha2::Digest;
+
+use crate::config::{ModelConfig, TrainConfig};
+use crate::data::{DatasetRef, Normalisation, hex};
+use crate::train::EpochMetrics;
+use crate::weights::{self, Array, Weights};
+use crate::{Error, Result};
+
+pub const FORMAT: &str = "nmf-model/1";
+pub const WEIGHTS: &str = "model.safetensors";
+pub const DESCRIPTION: &str = "model.json";
+pub const OPTIMIZER: &str = "optimizer.bin";
+
+/// `model.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Description {
+    pub format: String,
+    pub model: ModelConfig,
+    pub train: TrainConfig,
+    pub seed: u64,
+    pub normalisation: Normalisation,
+    pub datasets: Vec<DatasetRef>,
+    /// Epochs and optimiser steps completed.
+    pub epochs: usize,
+    pub steps: u64,
+    pub metrics: Vec<EpochMetrics>,
+    pub weights_sha256: String,
+    #[serde(default)]
+    pub optimizer_sha256: Option<String>,
+}
+
+fn sha(bytes: &[u8]) -> String {
+    hex(&sha2::Sha256::digest(bytes))
+}
+
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    nmf_core::io::write_atomically(path, |w| w.write_all(bytes))
+        .map_err(|e| Error::Io(e.to_string()))
+}
+
+/// The safetensors bytes of `w`.
+pub fn encode_weights(w: &Weights) -> Result<Vec<u8>> {
+    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = w
+        .iter()
+        .map(|(k, a)| {
+            let b = a.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+            (k.clone(), b, a.shape.clone())
+        })
+        .collect();
+    let views = bytes
+        .iter()
+        .map(|(k, b, s)| {
+            TensorView::new(Dtype::F32, s.clone(), b)
+                .map(|v| (k.clone(), v))
+                .map_err(|e| Error::Io(format!("weights: {e}")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut info = HashMap::new();
+    info.insert("format".to_string(), FORMAT.to_string());
+    safetensors::serialize(views, Some(info)).map_err(|e| Error::Io(format!("weights: {e}")))
+}
+
+/// Parses safetensors bytes into weights (any names; [`weights::check`] validates them).
+pub fn decode_weights(bytes: &[u8], path: &Path) -> Result<Weights> {
+    let st = SafeTensors::deserialize(bytes).map_err(|e| {
+        Error::Checkpoint(format!("{}: not a safetensors file: {e}", path.display()))
+    })?;
+    let mut out = Weights::new();
+    for (name, view) in st.tensors() {
+        if view.dtype() != Dtype::F32 {
+            return Err(Error::Checkpoint(format!(
+                "{}: tensor {name:?} is {:?}, expected F32",
+                path.display(),
+                view.dtype()
+            )));
+        }
+        let data = view
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        out.insert(
+            name,
+            Array {
+                shape: view.shape().to_vec(),
+                data,
+            },
+        );
+    }
+    Ok(out)
+}
+
+/// Writes a model directory (created if needed).
+pub fn save(
+    dir: &Path,
+    desc: &mut Description,
+    w: &Weights,
+    optimizer: Option<&[u8]>,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
+    let bytes = encode_weights(w)?;
+    desc.weights_sha256 = sha(&bytes);
+    write_atomically(&dir.join(WEIGHTS), &bytes)?;
+    desc.optimizer_sha256 = optimizer.map(sha);
+    if let Some(o) = optimizer {
+        write_atomically(&dir.join(OPTIMIZER), o)?;
+    }
+    let json = serde_json::to_vec_pretty(desc).expect("serialisable");
+    write_atomically(&dir.join(DESCRIPTION), &json)
+}
+
+fn read(path: &Path, what: &str) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            Error::Checkpoint(format!("{}: missing ({what})", path.display()))
+        } else {
+            Error::Checkpoint(format!("{}: {e}", path.display()))
+        }
+    })
+}
+
+/// Reads and checks `model.json` alone.
+pub fn read_description(dir: &Path) -> Result<Description> {
+    let path = dir.join(DESCRIPTION);
+    let text = read(&path, "not a model directory")?;
+    let d: Description = serde_json::from_slice(&text).map_err(|e| {
+        Error::Checkpoint(format!("{}: not a model description: {e}", path.display()))
+    })?;
+    if d.format != FORMAT {
+        return Err(Error::Checkpoint(format!(
+            "{}: unknown format {:?} (expected {FORMAT})",
+            path.display(),
+            d.format
+        )));
+    }
+    d.model
+        .validate()
+        .and_then(|_| d.normalisation.validate())
+        .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
+    Ok(d)
+}
+
+/// Reads a model directory: description and weights, checked against each other.
+pub fn load(dir: &Path) -> Result<(Description, Weights)> {
+    let d = read_description(dir)?;
+    let path = dir.join(WEIGHTS);
+    let bytes = read(&path, "the weights")?;
+    if sha(&bytes) != d.weights_sha256 {
+        return Err(Error::Checkpoint(format!(
+            "{}: does not match {} (truncated, altered, or from another save)",
+            path.display(),
+            DESCRIPTION
+        )));
+    }
+    let w = decode_weights(&bytes, &path)?;
+    weights::check(&w, &d.model)
+        .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
+    Ok((d, w))
+}
+
+/// The optimiser state of a model directory, checked against its description.
+pub fn load_optimizer(dir: &Path, d: &Description) -> Result<Vec<u8>> {
+    let path: PathBuf = dir.join(OPTIMIZER);
+    let bytes = read(&path, "optimiser state, needed to resume")?;
+    if d.optimizer_sha256.as_deref() != Some(sha(&bytes).as_str()) {
+        return Err(Error::Checkpoint(format!(
+            "{}: does not match {DESCRIPTION} (truncated or altered)",
+            path.display()
+        )));
+    }
+    Ok(bytes)
+}

@@ -1,0 +1,150 @@
+//! Architecture and training recipe, both plain data (serde) so a checkpoint's
+//! description fully determines its networks.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// The networks of one field: a DGCNN encoder and an MLP head on [feature ‖ pose9].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    /// Points per object cloud.
+    pub points: usize,
+    /// Neighbours of each point in every EdgeConv graph.
+    pub k: usize,
+    /// Output channels of the EdgeConv blocks (the graph is rebuilt in each block's input
+    /// feature space: the "dynamic" graph of DGCNN).
+    pub edge_channels: Vec<usize>,
+    /// Size of the global point-cloud feature (the paper's d = 512).
+    pub feature: usize,
+    /// Fully connected layers of the head, output layer included (the paper's 20).
+    pub layers: usize,
+    /// Width of the head's hidden layers.
+    pub hidden: usize,
+    /// Negative slope of the encoder's LeakyReLU (DGCNN's 0.2).
+    pub leaky_slope: f64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            points: 1024,
+            k: 20,
+            edge_channels: vec![64, 64, 128, 256],
+            feature: 512,
+            layers: 20,
+            hidden: 256,
+            leaky_slope: 0.2,
+        }
+    }
+}
+
+impl ModelConfig {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &str, why: &str| Err(Error::Config(format!("model.{key}: {why}")));
+        if self.points < 2 {
+            return bad("points", "must be at least 2");
+        }
+        if self.k == 0 || self.k > self.points {
+            return bad("k", "must be between 1 and model.points");
+        }
+        if self.edge_channels.is_empty() || self.edge_channels.contains(&0) {
+            return bad(
+                "edge_channels",
+                "must be a non-empty list of positive sizes",
+            );
+        }
+        if self.feature == 0 {
+            return bad("feature", "must be positive");
+        }
+        if self.layers < 2 {
+            return bad("layers", "must be at least 2 (input and output layer)");
+        }
+        if self.hidden == 0 {
+            return bad("hidden", "must be positive");
+        }
+        if !(0.0..1.0).contains(&self.leaky_slope) {
+            return bad("leaky_slope", "must be in [0, 1)");
+        }
+        Ok(())
+    }
+}
+
+/// How the fields are trained.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    pub epochs: usize,
+    /// Adam with PyTorch's semantics: L2 weight decay added to the gradient, epsilon 1e-8.
+    pub learning_rate: f64,
+    pub weight_decay: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub epsilon: f64,
+    /// Point clouds per step (the paper's batch size of 32 counts clouds; on a CPU the
+    /// encoder dominates, so the default shares few fresh clouds among many poses).
+    pub clouds_per_step: usize,
+    /// Poses per cloud and step, for each field.
+    pub poses_per_cloud: usize,
+    /// Fraction of trajectories (and of collision samples) held out for validation.
+    pub validation_fraction: f64,
+    /// At most this many validation poses per field are evaluated each epoch.
+    pub validation_max: usize,
+    /// Training samples per epoch (0: one pass over the path-length training set).
+    pub samples_per_epoch: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 10,
+            learning_rate: 2e-3,
+            weight_decay: 1e-6,
+            beta1: 0.9,
+            beta2: 0.999,
+            epsilon: 1e-8,
+            clouds_per_step: 2,
+            poses_per_cloud: 512,
+            validation_fraction: 0.05,
+            validation_max: 20_000,
+            samples_per_epoch: 0,
+        }
+    }
+}
+
+impl TrainConfig {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &str, why: &str| Err(Error::Config(format!("train.{key}: {why}")));
+        if self.epochs == 0 {
+            return bad("epochs", "must be at least 1");
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return bad("learning_rate", "must be positive");
+        }
+        if !(self.weight_decay >= 0.0 && self.weight_decay.is_finite()) {
+            return bad("weight_decay", "must be non-negative");
+        }
+        for (key, v) in [("beta1", self.beta1), ("beta2", self.beta2)] {
+            if !(0.0..1.0).contains(&v) {
+                return bad(key, "must be in [0, 1)");
+            }
+        }
+        if !(self.epsilon > 0.0 && self.epsilon.is_finite()) {
+            return bad("epsilon", "must be positive");
+        }
+        if self.clouds_per_step == 0 || self.poses_per_cloud == 0 {
+            return bad(
+                "clouds_per_step",
+                "clouds_per_step and poses_per_cloud must be positive",
+            );
+        }
+        if !(self.validation_fraction > 0.0 && self.validation_fraction < 1.0) {
+            return bad("validation_fraction", "must be in (0, 1)");
+        }
+        if self.validation_max == 0 {
+            return bad("validation_max", "must be positive");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,266 @@
+//! Training data: the poses and labels of one or more datasets (one object each), split
+//! into training and validation sets, and the normalisation the networks see.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::Digest;
+
+use nmf_data::files::{POSE_COLUMNS, read_bool_column, read_f32_column, read_i64_column};
+
+use crate::{Error, Result};
+
+/// Poses (9 numbers each: rotation columns 1 and 2, translation) with one label each.
+#[derive(Clone, Debug, Default)]
+pub struct Samples {
+    pub poses: Vec<[f32; 9]>,
+    pub labels: Vec<f32>,
+}
+
+impl Samples {
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    fn push(&mut self, pose: [f32; 9], label: f32) {
+        self.poses.push(pose);
+        self.labels.push(label);
+    }
+}
+
+/// Where a dataset came from, recorded in a model's description.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetRef {
+    pub dir: PathBuf,
+    /// The object as the dataset names it (built-in name or mesh path) and its scale.
+    pub object: String,
+    pub scale: f64,
+    /// SHA-256 of the dataset's `manifest.json`.
+    pub manifest_sha256: String,
+}
+
+/// One object's samples, split.
+pub struct ObjectData {
+    pub source: DatasetRef,
+    pub object: nmf_core::Object,
+    pub path_train: Samples,
+    pub path_val: Samples,
+    pub collision_train: Samples,
+    pub collision_val: Samples,
+}
+
+/// What the networks' inputs and outputs are scaled by; folded into the first layer at
+/// inference.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Normalisation {
+    /// Translation mean and standard deviation (object frame, metres).
+    pub translation_mean: [f32; 3],
+    pub translation_std: [f32; 3],
+    /// Path lengths are predicted in units of this (the training mean).
+    pub path_length_scale: f32,
+}
+
+impl Normalisation {
+    /// From the training path-length samples of all objects.
+    pub fn fit(objects: &[ObjectData]) -> Normalisation {
+        let mut n = 0f64;
+        let mut sum = [0f64; 3];
+        let mut sq = [0f64; 3];
+        let mut label = 0f64;
+        for o in objects {
+            for (p, &l) in o.path_train.poses.iter().zip(&o.path_train.labels) {
+                for a in 0..3 {
+                    let v = p[6 + a] as f64;
+                    sum[a] += v;
+                    sq[a] += v * v;
+                }
+                label += l as f64;
+                n += 1.0;
+            }
+        }
+        let n = n.max(1.0);
+        let mean = sum.map(|s| s / n);
+        let std = [0, 1, 2].map(|a| (sq[a] / n - mean[a] * mean[a]).max(1e-8).sqrt());
+        Normalisation {
+            translation_mean: mean.map(|v| v as f32),
+            translation_std: std.map(|v| v as f32),
+            path_length_scale: ((label / n) as f32).max(1e-6),
+        }
+    }
+
+    /// The network input for a raw pose.
+    pub fn input(&self, p: &[f32; 9]) -> [f32; 9] {
+        let mut x = *p;
+        for a in 0..3 {
+            x[6 + a] = (p[6 + a] - self.translation_mean[a]) / self.translation_std[a];
+        }
+        x
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let ok = self.translation_mean.iter().all(|v| v.is_finite())
+            && self
+                .translation_std
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0)
+            && self.path_length_scale.is_finite()
+            && self.path_length_scale > 0.0;
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::Checkpoint(
+                "normalisation holds non-finite or non-positive scales".into(),
+            ))
+        }
+    }
+}
+
+/// splitmix64, for seeded per-item decisions independent of iteration order.
+pub(crate) fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn held_out(seed: u64, key: u64, fraction: f64) -> bool {
+    ((mix(seed ^ mix(key)) >> 11) as f64 / (1u64 << 53) as f64) < fraction
+}
+
+fn read_poses(path: &Path) -> Result<Vec<[f32; 9]>> {
+    let cols: Vec<Vec<f32>> = POSE_COLUMNS
+        .iter()
+        .map(|c| read_f32_column(path, c))
+        .collect::<std::result::Result<_, _>>()?;
+    let n = cols[0].len();
+    if cols.iter().any(|c| c.len() != n) {
+        return Err(Error::Data(format!(
+            "{}: pose columns of different lengths",
+            path.display()
+        )));
+    }
+    Ok((0..n)
+        .map(|i| std::array::from_fn(|c| cols[c][i]))
+        .collect())
+}
+
+fn finite(path: &Path, pose: &[f32; 9], label: f32) -> Result<()> {
+    if pose.iter().all(|v| v.is_finite()) && label.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::Data(format!(
+            "{}: a row holds NaN or infinite values",
+            path.display()
+        )))
+    }
+}
+
+/// Reads a dataset directory: trajectories split by trajectory id, collision samples by
+/// row, both with `seed`.
+pub fn load(dir: &Path, seed: u64, validation_fraction: f64) -> Result<ObjectData> {
+    let manifest_path = dir.join("manifest.json");
+    let manifest = nmf_data::read_manifest(&manifest_path)?;
+    let bytes = std::fs::read(&manifest_path)
+        .map_err(|e| Error::Data(format!("{}: {e}", manifest_path.display())))?;
+    let object =
+        nmf_core::Object::resolve(&manifest.spec.object, manifest.spec.scale).map_err(|e| {
+            Error::Data(format!(
+                "{}: object {:?}: {e}",
+                manifest_path.display(),
+                manifest.spec.object
+            ))
+        })?;
+    let mut data = ObjectData {
+        source: DatasetRef {
+            dir: dir.to_path_buf(),
+            object: manifest.spec.object.clone(),
+            scale: manifest.spec.scale,
+            manifest_sha256: hex(&sha2::Sha256::digest(&bytes)),
+        },
+        object,
+        path_train: Samples::default(),
+        path_val: Samples::default(),
+        collision_train: Samples::default(),
+        collision_val: Samples::default(),
+    };
+    for name in manifest.files.keys() {
+        let path = dir.join(name);
+        if name.starts_with("trajectories-") {
+            let poses = read_poses(&path)?;
+            let labels = read_f32_column(&path, "path_length")?;
+            let traj = read_i64_column(&path, "trajectory")?;
+            if labels.len() != poses.len() || traj.len() != poses.len() {
+                return Err(Error::Data(format!(
+                    "{}: columns of different lengths",
+                    path.display()
+                )));
+            }
+            for ((p, l), t) in poses.into_iter().zip(labels).zip(traj) {
+                finite(&path, &p, l)?;
+                if held_out(seed, t as u64, validation_fraction) {
+                    data.path_val.push(p, l);
+                } else {
+                    data.path_train.push(p, l);
+                }
+            }
+        } else if name.starts_with("collisions-") {
+            let poses = read_poses(&path)?;
+            let collides = read_bool_column(&path, "collides")?;
+            if collides.len() != poses.len() {
+                return Err(Error::Data(format!(
+                    "{}: columns of different lengths",
+                    path.display()
+                )));
+            }
+            let file_key = mix(hash_str(name));
+            for (i, (p, c)) in poses.into_iter().zip(collides).enumerate() {
+                let l = if c { 1.0 } else { 0.0 };
+                finite(&path, &p, l)?;
+                if held_out(seed, file_key ^ i as u64, validation_fraction) {
+                    data.collision_val.push(p, l);
+                } else {
+                    data.collision_train.push(p, l);
+                }
+            }
+        }
+    }
+    for (what, s) in [
+        ("path-length training", &data.path_train),
+        ("path-length validation", &data.path_val),
+        ("collision training", &data.collision_train),
+        ("collision validation", &data.collision_val),
+    ] {
+        if s.is_empty() {
+            return Err(Error::Data(format!(
+                "{}: the dataset has no {what} samples (too small to train on)",
+                dir.display()
+            )));
+        }
+    }
+    Ok(data)
+}
+
+fn hash_str(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x1000_0000_01b3)
+    })
+}
+
+pub(crate) fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A fresh surface sample of `object` as an `[N, 3]` f32 cloud.
+pub fn cloud(object: &nmf_core::Object, points: usize, seed: u64) -> Vec<[f32; 3]> {
+    object
+        .sample_surface(points, seed)
+        .expect("at least one point (model.points is validated)")
+        .points
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect()
+}

@@ -1,0 +1,443 @@
+//! Inference for the controller. The cloud is encoded once per object (burn); its feature
+//! and the input normalisation are folded into the first layer of each head, which then
+//! takes the 9 pose numbers alone. Poses are evaluated by a fused f32 kernel — GEMM with
+//! the bias preloaded, then ReLU, layer after layer, on chunks of poses in parallel — that
+//! also back-propagates to the pose for the gradient of the grasp cost.
+
+use std::path::Path;
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+use crate::checkpoint::{self, Description};
+use crate::config::ModelConfig;
+use crate::net::Fields;
+use crate::weights::{FIELDS, Weights};
+use crate::{Error, Result};
+
+/// What both fields say about one pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prediction {
+    /// Predicted remaining path length (metres of keypoint travel, as the labels).
+    pub path_length: f32,
+    /// Predicted probability that the gripper collides with the object.
+    pub collision: f32,
+}
+
+/// The grasp cost of ARCHITECTURE.md at one pose, C = V̂ + w_c·[p̂ ≥ τ], with its gradient
+/// with respect to the 9 pose numbers (the indicator is flat, so that is ∂V̂/∂pose).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GraspCost {
+    pub cost: f32,
+    pub prediction: Prediction,
+    pub gradient: [f32; 9],
+}
+
+/// A trained model ready to embed clouds.
+pub struct ValueField {
+    pub description: Description,
+    weights: Weights,
+    fields: Fields,
+    device: Device,
+}
+
+struct Dense {
+    /// `[out, in]` row-major.
+    w: Vec<f32>,
+    b: Vec<f32>,
+    fan_in: usize,
+    fan_out: usize,
+}
+
+/// A head with its cloud feature and the input normalisation folded into layer 0.
+struct FoldedHead {
+    layers: Vec<Dense>,
+}
+
+/// Both heads for one embedded cloud.
+pub struct Embedded {
+    path_length: FoldedHead,
+    collision: FoldedHead,
+    scale: f32,
+}
+
+/// Poses per chunk of the fused kernel: the chunk's activations stay in cache and the
+/// chunks spread over the rayon threads.
+const CHUNK: usize = 128;
+
+impl ValueField {
+    /// Loads a model directory (see [`checkpoint`]).
+    pub fn load(dir: &Path) -> Result<ValueField> {
+        let (description, weights) = checkpoint::load(dir)?;
+        Ok(ValueField::new(description, weights))
+    }
+
+    /// From a description and weights that belong together.
+    pub fn new(description: Description, weights: Weights) -> ValueField {
+        let device = Device::flex();
+        let fields = Fields::from_weights(&weights, &description.model, &device);
+        ValueField {
+            description,
+            weights,
+            fields,
+            device,
+        }
+    }
+
+    pub fn config(&self) -> &ModelConfig {
+        &self.description.model
+    }
+
+    /// Encodes a cloud (object frame, at least `k` points; the model was trained on
+    /// `points`) and folds it into both heads.
+    pub fn embed(&self, cloud: &[[f32; 3]]) -> Result<Embedded> {
+        let cfg = &self.description.model;
+        if cloud.len() < cfg.k {
+            return Err(Error::Data(format!(
+                "a cloud of {} points is too small (the model's k is {})",
+                cloud.len(),
+                cfg.k
+            )));
+        }
+        if cloud.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(Error::Data("the cloud holds NaN or infinite values".into()));
+        }
+        let features = [&self.fields.path_length, &self.fields.collision].map(|f| {
+            let t = cloud_tensor(&[cloud], &self.device);
+            f.encoder
+                .forward(t, cfg)
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .expect("f32")
+        });
+        Ok(Embedded {
+            path_length: self.fold(FIELDS[0], &features[0]),
+            collision: self.fold(FIELDS[1], &features[1]),
+            scale: self.description.normalisation.path_length_scale,
+        })
+    }
+
+    /// Encodes a fresh surface sample of `object` of the model's size.
+    pub fn embed_object(&self, object: &nmf_core::Object, seed: u64) -> Result<Embedded> {
+        self.embed(&crate::data::cloud(
+            object,
+            self.description.model.points,
+            seed,
+        ))
+    }
+
+    fn fold(&self, field: &str, feature: &[f32]) -> FoldedHead {
+        let cfg = &self.description.model;
+        let norm = &self.description.normalisation;
+        let mut layers = Vec::with_capacity(cfg.layers);
+        for l in 0..cfg.layers {
+            let w = &self.weights[&format!("{field}.head.{l}.weight")];
+            let b = &self.weights[&format!("{field}.head.{l}.bias")].data;
+            let (fan_out, fan_in) = (w.shape[0], w.shape[1]);
+            if l > 0 {
+                layers.push(Dense {
+                    w: w.data.clone(),
+                    b: b.clone(),
+                    fan_in,
+                    fan_out,
+                });
+                continue;
+            }
+            // W·[f ‖ (p − μ)/σ] + b = W_p'·p + (b + W_f·f − W_p'·μ), W_p' = W_p / σ.
+            let f = fan_in - 9;
+            let mut wp = vec![0.0f32; fan_out * 9];
+            let mut bias = b.clone();
+            for o in 0..fan_out {
+                let row = &w.data[o * fan_in..(o + 1) * fan_in];
+                let mut acc = 0.0f64;
+                for (wi, fi) in row[..f].iter().zip(feature) {
+                    acc += (*wi as f64) * (*fi as f64);
+                }
+                for j in 0..9 {
+                    let (mean, std) = if j >= 6 {
+                        (norm.translation_mean[j - 6], norm.translation_std[j - 6])
+                    } else {
+                        (0.0, 1.0)
+                    };
+                    let v = row[f + j] / std;
+                    wp[o * 9 + j] = v;
+                    acc -= (v as f64) * (mean as f64);
+                }
+                bias[o] += acc as f32;
+            }
+            layers.push(Dense {
+                w: wp,
+                b: bias,
+                fan_in: 9,
+                fan_out,
+            });
+        }
+        FoldedHead { layers }
+    }
+
+    /// The plain burn forward (no folding), for checks: predictions for `poses` with the
+    /// feature of `cloud`.
+    pub fn forward_plain(&self, cloud: &[[f32; 3]], poses: &[[f32; 9]]) -> Vec<Prediction> {
+        let cfg = &self.description.model;
+        let norm = &self.description.normalisation;
+        let inputs: Vec<f32> = poses.iter().flat_map(|p| norm.input(p)).collect();
+        let x = Tensor::<2>::from_data(TensorData::new(inputs, [poses.len(), 9]), &self.device);
+        let cloud_of = Tensor::<1, Int>::zeros([poses.len()], &self.device);
+        let out = |f: &crate::net::Field| -> Vec<f32> {
+            let z = f.forward(
+                cloud_tensor(&[cloud], &self.device),
+                cloud_of.clone(),
+                x.clone(),
+                cfg,
+            );
+            z.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .expect("f32")
+        };
+        let v = out(&self.fields.path_length);
+        let c = out(&self.fields.collision);
+        v.iter()
+            .zip(&c)
+            .map(|(&v, &c)| Prediction {
+                path_length: softplus(v) * norm.path_length_scale,
+                collision: sigmoid(c),
+            })
+            .collect()
+    }
+}
+
+/// Clouds `[B][N][3]` as a `[B, N, 3]` tensor.
+pub(crate) fn cloud_tensor(clouds: &[&[[f32; 3]]], device: &Device) -> Tensor<3> {
+    let n = clouds[0].len();
+    let data: Vec<f32> = clouds
+        .iter()
+        .flat_map(|c| c.iter().flatten().copied())
+        .collect();
+    Tensor::<3>::from_data(TensorData::new(data, [clouds.len(), n, 3]), device)
+}
+
+fn softplus(z: f32) -> f32 {
+    z.max(0.0) + (-z.abs()).exp().ln_1p()
+}
+
+fn sigmoid(z: f32) -> f32 {
+    1.0 / (1.0 + (-z).exp())
+}
+
+/// `out[rows × n] = x[rows × k] · wᵀ + b` with `w` `[n, k]` row-major.
+fn dense_forward(d: &Dense, rows: usize, x: &[f32], out: &mut [f32]) {
+    let (k, n) = (d.fan_in, d.fan_out);
+    for r in out.chunks_exact_mut(n) {
+        r.copy_from_slice(&d.b);
+    }
+    // SAFETY: the slices hold rows×k, n×k and rows×n values, matching the strides.
+    unsafe {
+        gemm::gemm(
+            rows,
+            n,
+            k,
+            out.as_mut_ptr(),
+            1,
+            n as isize,
+            true,
+            x.as_ptr(),
+            1,
+            k as isize,
+            d.w.as_ptr(),
+            k as isize,
+            1,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        );
+    }
+}
+
+/// `gin[rows × k] = g[rows × n] · w` with `w` `[n, k]` row-major.
+fn dense_backward(d: &Dense, rows: usize, g: &[f32], gin: &mut [f32]) {
+    let (k, n) = (d.fan_in, d.fan_out);
+    // SAFETY: as in `dense_forward`.
+    unsafe {
+        gemm::gemm(
+            rows,
+            k,
+            n,
+            gin.as_mut_ptr(),
+            1,
+            k as isize,
+            false,
+            g.as_ptr(),
+            1,
+            n as isize,
+            d.w.as_ptr(),
+            1,
+            k as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        );
+    }
+}
+
+impl FoldedHead {
+    /// Raw outputs for one chunk; with `keep`, the post-ReLU activations of every hidden
+    /// layer are kept for the backward pass.
+    fn forward_chunk(&self, poses: &[[f32; 9]], keep: Option<&mut Vec<Vec<f32>>>) -> Vec<f32> {
+        let rows = poses.len();
+        let mut x: Vec<f32> = poses.iter().flatten().copied().collect();
+        let mut kept = Vec::new();
+        let last = self.layers.len() - 1;
+        for (l, d) in self.layers.iter().enumerate() {
+            let mut y = vec![0.0f32; rows * d.fan_out];
+            dense_forward(d, rows, &x, &mut y);
+            if l < last {
+                for v in &mut y {
+                    *v = v.max(0.0);
+                }
+            }
+            let prev = std::mem::replace(&mut x, y);
+            if keep.is_some() && l > 0 {
+                kept.push(prev);
+            }
+        }
+        if let Some(k) = keep {
+            *k = kept;
+        }
+        x
+    }
+
+    /// Outputs for all poses.
+    fn forward(&self, poses: &[[f32; 9]]) -> Vec<f32> {
+        poses
+            .par_chunks(CHUNK)
+            .flat_map_iter(|c| self.forward_chunk(c, None))
+            .collect()
+    }
+
+    /// Outputs and the gradient of `weight(z)·z`-shaped costs: `dz` maps each raw output
+    /// to ∂cost/∂z; the result is ∂cost/∂pose.
+    fn forward_backward(
+        &self,
+        poses: &[[f32; 9]],
+        dz: impl Fn(f32) -> f32 + Sync,
+    ) -> Vec<(f32, [f32; 9])> {
+        poses
+            .par_chunks(CHUNK)
+            .flat_map_iter(|c| {
+                let rows = c.len();
+                let mut acts = Vec::new();
+                let z = self.forward_chunk(c, Some(&mut acts));
+                let mut g: Vec<f32> = z.iter().map(|&z| dz(z)).collect();
+                for l in (0..self.layers.len()).rev() {
+                    let d = &self.layers[l];
+                    let mut gin = vec![0.0f32; rows * d.fan_in];
+                    dense_backward(d, rows, &g, &mut gin);
+                    if l > 0 {
+                        // ReLU′ of the layer below, from its kept output.
+                        for (gi, a) in gin.iter_mut().zip(&acts[l - 1]) {
+                            if *a <= 0.0 {
+                                *gi = 0.0;
+                            }
+                        }
+                    }
+                    g = gin;
+                }
+                z.into_iter()
+                    .enumerate()
+                    .map(|(r, z)| (z, std::array::from_fn(|j| g[r * 9 + j])))
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+}
+
+impl Embedded {
+    /// Both predictions for every pose (9 numbers each, object frame).
+    pub fn query(&self, poses: &[[f32; 9]]) -> Vec<Prediction> {
+        let (v, c) = rayon::join(
+            || self.path_length.forward(poses),
+            || self.collision.forward(poses),
+        );
+        v.iter()
+            .zip(&c)
+            .map(|(&v, &c)| Prediction {
+                path_length: softplus(v) * self.scale,
+                collision: sigmoid(c),
+            })
+            .collect()
+    }
+
+    /// The grasp cost C = V̂ + w_c·[p̂ ≥ τ] and its gradient with respect to the pose.
+    pub fn grasp_cost(
+        &self,
+        poses: &[[f32; 9]],
+        collision_weight: f32,
+        threshold: f32,
+    ) -> Vec<GraspCost> {
+        let scale = self.scale;
+        let (v, c) = rayon::join(
+            // d(softplus(z)·s)/dz = sigmoid(z)·s.
+            || {
+                self.path_length
+                    .forward_backward(poses, |z| sigmoid(z) * scale)
+            },
+            || self.collision.forward(poses),
+        );
+        v.into_iter()
+            .zip(c)
+            .map(|((z, gradient), c)| {
+                let prediction = Prediction {
+                    path_length: softplus(z) * scale,
+                    collision: sigmoid(c),
+                };
+                let hit = if prediction.collision >= threshold {
+                    collision_weight
+                } else {
+                    0.0
+                };
+                GraspCost {
+                    cost: prediction.path_length + hit,
+                    prediction,
+                    gradient,
+                }
+            })
+            .collect()
+    }
+}
+
+/// The 9 pose numbers of a gripper pose in the object frame.
+pub fn pose9(pose: &nmf_core::Pose) -> [f32; 9] {
+    nmf_core::se3::pose_to_vec9(pose).map(|v| v as f32)
+}
+
+/// A gradient with respect to the 9 pose numbers as one with respect to a twist: the
+/// translation (object frame) and a rotation ω applied on the left, R ← exp([ω]×)·R.
+pub fn twist_gradient(pose: &[f32; 9], gradient: &[f32; 9]) -> [f32; 6] {
+    let cross = |a: &[f32], b: &[f32]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    // ∂(g·(ω×c))/∂ω = c×g for each rotation column c.
+    let r1 = cross(&pose[0..3], &gradient[0..3]);
+    let r2 = cross(&pose[3..6], &gradient[3..6]);
+    [
+        gradient[6],
+        gradient[7],
+        gradient[8],
+        r1[0] + r2[0],
+        r1[1] + r2[1],
+        r1[2] + r2[2],
+    ]
+}

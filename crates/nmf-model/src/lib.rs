@@ -1,0 +1,51 @@
+//! The learned fields of Neural Motion Fields: for an object's point cloud and a gripper
+//! pose, the **path-length field** predicts the remaining path length to a grasp and the
+//! **collision field** the probability that the gripper collides with the object.
+//!
+//! Each field is a DGCNN encoder and a 20-layer MLP head in burn ([`net`]); [`train()`]
+//! fits both on datasets of `nmf-data` and writes checkpoints ([`checkpoint`]:
+//! safetensors weights + a JSON description); [`ValueField`] is the controller's side:
+//! the cloud is encoded once, folded into the first layer, and thousands of poses are
+//! evaluated (with the gradient of the grasp cost) by a fused f32 kernel.
+
+pub mod checkpoint;
+pub mod config;
+pub mod data;
+pub mod device;
+pub mod infer;
+pub mod metrics;
+pub mod net;
+pub mod train;
+pub mod weights;
+
+pub use checkpoint::Description;
+pub use config::{ModelConfig, TrainConfig};
+pub use device::DeviceKind;
+pub use infer::{Embedded, Prediction, ValueField};
+pub use train::{EpochMetrics, TrainOptions, train};
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// An invalid architecture or recipe; names the key.
+    #[error("{0}")]
+    Config(String),
+    /// A dataset that cannot be trained on.
+    #[error("{0}")]
+    Data(String),
+    /// A missing, truncated or mismatched checkpoint.
+    #[error("{0}")]
+    Checkpoint(String),
+    /// The loss became NaN or infinite.
+    #[error("{0}")]
+    Diverged(String),
+    #[error("{0}")]
+    Io(String),
+}
+
+impl From<nmf_data::Error> for Error {
+    fn from(e: nmf_data::Error) -> Self {
+        Error::Data(e.to_string())
+    }
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

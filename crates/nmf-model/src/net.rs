@@ -1,0 +1,257 @@
+//! The networks in burn: a DGCNN encoder and an MLP head per field.
+
+use burn::module::{Module, Param, ParamId};
+use burn::nn::Linear;
+use burn::tensor::activation::{leaky_relu, relu};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+
+use crate::config::ModelConfig;
+use crate::weights::{Array, FIELDS, Weights, layout};
+
+/// One EdgeConv block (see `weights` for the θ/φ form).
+#[derive(Module, Debug)]
+pub struct EdgeConv {
+    pub theta: Linear,
+    pub phi: Linear,
+}
+
+/// DGCNN: EdgeConv blocks on a k-NN graph rebuilt in each block's input space, their
+/// outputs concatenated, a shared linear layer, and a max-pool over the points.
+#[derive(Module, Debug)]
+pub struct Encoder {
+    pub edges: Vec<EdgeConv>,
+    pub global: Linear,
+}
+
+/// The head: `layers` fully connected layers with ReLU between them.
+#[derive(Module, Debug)]
+pub struct Head {
+    pub layers: Vec<Linear>,
+}
+
+/// One field: encoder and head with their own weights.
+#[derive(Module, Debug)]
+pub struct Field {
+    pub encoder: Encoder,
+    pub head: Head,
+}
+
+/// Both fields of the paper.
+#[derive(Module, Debug)]
+pub struct Fields {
+    pub path_length: Field,
+    pub collision: Field,
+}
+
+impl Encoder {
+    /// `clouds` `[B, N, 3]` → global features `[B, feature]`.
+    pub fn forward(&self, clouds: Tensor<3>, cfg: &ModelConfig) -> Tensor<2> {
+        let [b, n, _] = clouds.dims();
+        let mut x = clouds.reshape([b * n, 3]);
+        let mut outs = Vec::with_capacity(self.edges.len());
+        for edge in &self.edges {
+            let c = x.dims()[1];
+            let idx = knn(x.clone().detach().reshape([b, n, c]), cfg.k);
+            let nb = edge.theta.forward(x.clone());
+            let c_out = nb.dims()[1];
+            let max_nb = nb
+                .select(0, idx)
+                .reshape([b * n, cfg.k, c_out])
+                .max_dim(1)
+                .reshape([b * n, c_out]);
+            x = leaky_relu(edge.phi.forward(x) + max_nb, cfg.leaky_slope);
+            outs.push(x.clone());
+        }
+        let f = leaky_relu(self.global.forward(Tensor::cat(outs, 1)), cfg.leaky_slope);
+        f.reshape([b, n, cfg.feature])
+            .max_dim(1)
+            .reshape([b, cfg.feature])
+    }
+}
+
+/// Flat indices (into the `[B·N, ·]` point rows) of each point's k nearest neighbours,
+/// itself included, in feature space: `[B·N·k]`.
+fn knn(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
+    let [b, n, _] = x.dims();
+    let device = x.device();
+    let sq = x.clone().powf_scalar(2.0).sum_dim(2); // [b, n, 1]
+    let inner = x.clone().matmul(x.swap_dims(1, 2)); // [b, n, n]
+    let neg_dist = inner.mul_scalar(2.0) - sq.clone() - sq.swap_dims(1, 2);
+    let (_, idx) = neg_dist.topk_with_indices(k, 2); // [b, n, k]
+    let offsets = Tensor::<1, Int>::arange(0..b as i64, &device)
+        .mul_scalar(n as i64)
+        .reshape([b, 1, 1]);
+    (idx + offsets).reshape([b * n * k])
+}
+
+impl Head {
+    /// Raw outputs `[M]` for poses `[M, 9]` (already normalised), pose m belonging to the
+    /// cloud `cloud_of[m]` whose feature is row `cloud_of[m]` of `features` `[C, feature]`.
+    /// The first layer is applied to the feature once per cloud, not once per pose.
+    pub fn forward(
+        &self,
+        features: Tensor<2>,
+        cloud_of: Tensor<1, Int>,
+        poses: Tensor<2>,
+    ) -> Tensor<1> {
+        let first = &self.layers[0];
+        let w = first.weight.val(); // burn's layout: [in, out]
+        let [fin, hidden] = w.dims();
+        let feat = fin - 9;
+        let wf = w.clone().slice([0..feat, 0..hidden]);
+        let wp = w.slice([feat..fin, 0..hidden]);
+        let mut per_cloud = features.matmul(wf);
+        if let Some(b) = &first.bias {
+            per_cloud = per_cloud + b.val().unsqueeze_dim(0);
+        }
+        let mut x = relu(poses.matmul(wp) + per_cloud.select(0, cloud_of));
+        let last = self.layers.len() - 1;
+        for layer in &self.layers[1..last] {
+            x = relu(layer.forward(x));
+        }
+        let out = self.layers[last].forward(x);
+        let m = out.dims()[0];
+        out.reshape([m])
+    }
+}
+
+impl Field {
+    pub fn forward(
+        &self,
+        clouds: Tensor<3>,
+        cloud_of: Tensor<1, Int>,
+        poses: Tensor<2>,
+        cfg: &ModelConfig,
+    ) -> Tensor<1> {
+        let f = self.encoder.forward(clouds, cfg);
+        self.head.forward(f, cloud_of, poses)
+    }
+}
+
+impl Fields {
+    /// Builds both fields from `weights` (which `weights::check` accepted). Parameter ids
+    /// follow the layout order, so an optimiser state saved with one model applies to a
+    /// model rebuilt from its checkpoint.
+    pub fn from_weights(weights: &Weights, cfg: &ModelConfig, device: &Device) -> Fields {
+        let ids: std::collections::HashMap<String, u64> = layout(cfg)
+            .into_iter()
+            .enumerate()
+            .map(|(i, (n, _))| (n, i as u64 + 1))
+            .collect();
+        let linear = |name: &str, bias: bool| -> Linear {
+            let w = &weights[&format!("{name}.weight")];
+            let weight = param2(transpose(w), ids[&format!("{name}.weight")], device);
+            let bias = bias.then(|| {
+                let b = &weights[&format!("{name}.bias")];
+                param1(&b.data, ids[&format!("{name}.bias")], device)
+            });
+            Linear { weight, bias }
+        };
+        let field = |f: &str| Field {
+            encoder: Encoder {
+                edges: (0..cfg.edge_channels.len())
+                    .map(|i| EdgeConv {
+                        theta: linear(&format!("{f}.encoder.edge{i}.theta"), false),
+                        phi: linear(&format!("{f}.encoder.edge{i}.phi"), true),
+                    })
+                    .collect(),
+                global: linear(&format!("{f}.encoder.global"), true),
+            },
+            head: Head {
+                layers: (0..cfg.layers)
+                    .map(|l| linear(&format!("{f}.head.{l}"), true))
+                    .collect(),
+            },
+        };
+        Fields {
+            path_length: field(FIELDS[0]),
+            collision: field(FIELDS[1]),
+        }
+    }
+
+    /// The parameters in PyTorch's layout, under the names of `weights`.
+    pub fn to_weights(&self) -> Weights {
+        let mut out = Weights::new();
+        let mut linear = |name: String, l: &Linear| {
+            let w = l.weight.val();
+            let [i, o] = w.dims();
+            let data = to_vec(w.into_data());
+            // burn's [in, out] → PyTorch's [out, in].
+            let mut t = vec![0.0; i * o];
+            for r in 0..i {
+                for c in 0..o {
+                    t[c * i + r] = data[r * o + c];
+                }
+            }
+            out.insert(
+                format!("{name}.weight"),
+                Array {
+                    shape: vec![o, i],
+                    data: t,
+                },
+            );
+            if let Some(b) = &l.bias {
+                out.insert(
+                    format!("{name}.bias"),
+                    Array {
+                        shape: vec![o],
+                        data: to_vec(b.val().into_data()),
+                    },
+                );
+            }
+        };
+        for (f, field) in [(FIELDS[0], &self.path_length), (FIELDS[1], &self.collision)] {
+            for (i, e) in field.encoder.edges.iter().enumerate() {
+                linear(format!("{f}.encoder.edge{i}.theta"), &e.theta);
+                linear(format!("{f}.encoder.edge{i}.phi"), &e.phi);
+            }
+            linear(format!("{f}.encoder.global"), &field.encoder.global);
+            for (l, layer) in field.head.layers.iter().enumerate() {
+                linear(format!("{f}.head.{l}"), layer);
+            }
+        }
+        out
+    }
+}
+
+fn to_vec(data: TensorData) -> Vec<f32> {
+    data.convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("float tensor data")
+}
+
+/// `[out, in]` → burn's `[in, out]` data and shape.
+fn transpose(a: &Array) -> (Vec<f32>, [usize; 2]) {
+    let (o, i) = (a.shape[0], a.shape[1]);
+    let mut t = vec![0.0; i * o];
+    for r in 0..o {
+        for c in 0..i {
+            t[c * o + r] = a.data[r * i + c];
+        }
+    }
+    (t, [i, o])
+}
+
+fn param2((data, shape): (Vec<f32>, [usize; 2]), id: u64, device: &Device) -> Param<Tensor<2>> {
+    param(
+        Tensor::<2>::from_data(TensorData::new(data, shape), device),
+        id,
+    )
+}
+
+fn param1(data: &[f32], id: u64, device: &Device) -> Param<Tensor<1>> {
+    param(
+        Tensor::<1>::from_data(TensorData::new(data.to_vec(), [data.len()]), device),
+        id,
+    )
+}
+
+/// A parameter with a fixed id; trainable where the device records gradients.
+fn param<const D: usize>(t: Tensor<D>, id: u64) -> Param<Tensor<D>> {
+    let t = if t.device().is_autodiff() {
+        t.require_grad()
+    } else {
+        t
+    };
+    Param::initialized(ParamId::from(id), t)
+}

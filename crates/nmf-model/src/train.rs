@@ -1,0 +1,446 @@
+//! Training both fields: each step encodes a few fresh surface samples of the objects and
+//! pairs each cloud with many poses (encoding a cloud costs far more than a pose); L1 on
+//! the normalised path length, binary cross-entropy on the collision logits; one Adam
+//! (PyTorch semantics) over both fields' parameters. Every step's randomness derives from
+//! the seed and the step number, so a resumed run equals an uninterrupted one.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{self, Description, FORMAT};
+use crate::config::{ModelConfig, TrainConfig};
+use crate::data::{self, Normalisation, ObjectData, Samples, mix};
+use crate::device::DeviceKind;
+use crate::infer::{ValueField, cloud_tensor};
+use crate::metrics::{classification, quantile};
+use crate::net::Fields;
+use crate::weights;
+use crate::{Error, Result};
+
+/// What `train` is asked to do.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// Dataset directories, one object each.
+    pub data: Vec<PathBuf>,
+    /// Model directory (checkpoints go there every epoch).
+    pub out: PathBuf,
+    pub model: ModelConfig,
+    pub train: TrainConfig,
+    pub seed: u64,
+    pub device: DeviceKind,
+    /// Continue from the checkpoint in `out` up to `train.epochs`.
+    pub resume: bool,
+}
+
+/// One epoch's figures (a row of `metrics.csv`). Path lengths in metres.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochMetrics {
+    pub epoch: usize,
+    pub steps: u64,
+    pub samples: u64,
+    /// Training time so far (all epochs, validation included).
+    pub seconds: f64,
+    pub train_path_l1: f64,
+    pub train_collision_bce: f64,
+    pub val_path_l1: f64,
+    pub val_path_l1_p50: f64,
+    pub val_path_l1_p90: f64,
+    pub val_path_l1_p99: f64,
+    /// L1 of predicting the training mean for every validation pose.
+    pub val_mean_predictor_l1: f64,
+    pub val_collision_bce: f64,
+    pub val_collision_accuracy: f64,
+    pub val_collision_precision: f64,
+    pub val_collision_recall: f64,
+    pub val_collision_auroc: f64,
+}
+
+const CSV_HEADER: &str = "epoch,steps,samples,seconds,train_path_l1,train_collision_bce,val_path_l1,val_path_l1_p50,val_path_l1_p90,val_path_l1_p99,val_mean_predictor_l1,val_collision_bce,val_collision_accuracy,val_collision_precision,val_collision_recall,val_collision_auroc";
+
+impl EpochMetrics {
+    fn csv(&self) -> String {
+        format!(
+            "{},{},{},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+            self.epoch,
+            self.steps,
+            self.samples,
+            self.seconds,
+            self.train_path_l1,
+            self.train_collision_bce,
+            self.val_path_l1,
+            self.val_path_l1_p50,
+            self.val_path_l1_p90,
+            self.val_path_l1_p99,
+            self.val_mean_predictor_l1,
+            self.val_collision_bce,
+            self.val_collision_accuracy,
+            self.val_collision_precision,
+            self.val_collision_recall,
+            self.val_collision_auroc
+        )
+    }
+}
+
+/// What training reports as it goes.
+pub enum Event<'a> {
+    /// Epoch `epoch` (1-based) starts with `steps` steps.
+    EpochStart {
+        epoch: usize,
+        steps: u64,
+    },
+    /// A step finished with these losses (path L1 in metres, collision BCE).
+    Step {
+        path_l1: f64,
+        collision_bce: f64,
+    },
+    Validating,
+    EpochEnd(&'a EpochMetrics),
+}
+
+/// Trains (or resumes) and returns the final description.
+pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Description> {
+    opts.model.validate()?;
+    opts.train.validate()?;
+    if opts.data.is_empty() {
+        return Err(Error::Config("at least one dataset is needed".into()));
+    }
+    let started = Instant::now();
+    let objects: Vec<ObjectData> = opts
+        .data
+        .iter()
+        .map(|d| data::load(d, opts.seed, opts.train.validation_fraction))
+        .collect::<Result<_>>()?;
+    let cfg = &opts.model;
+    let tc = &opts.train;
+
+    let (mut desc, w, optimizer_state) = if opts.resume {
+        resume_state(opts, &objects)?
+    } else {
+        if opts.out.join(checkpoint::DESCRIPTION).exists() {
+            return Err(Error::Config(format!(
+                "{} already holds a model; pass --resume to continue it or choose another --out",
+                opts.out.display()
+            )));
+        }
+        let desc = Description {
+            format: FORMAT.into(),
+            model: cfg.clone(),
+            train: tc.clone(),
+            seed: opts.seed,
+            normalisation: Normalisation::fit(&objects),
+            datasets: objects.iter().map(|o| o.source.clone()).collect(),
+            epochs: 0,
+            steps: 0,
+            metrics: Vec::new(),
+            weights_sha256: String::new(),
+            optimizer_sha256: None,
+        };
+        (desc, weights::init(cfg, opts.seed), None)
+    };
+    // Training time of earlier sessions, for the seconds column.
+    let earlier = desc.metrics.last().map_or(0.0, |m| m.seconds);
+
+    let device = opts.device.device()?.autodiff();
+    let mut model = Fields::from_weights(&w, cfg, &device);
+    let mut optim = AdamConfig::new()
+        .with_beta_1(tc.beta1 as f32)
+        .with_beta_2(tc.beta2 as f32)
+        .with_epsilon(tc.epsilon as f32)
+        .with_weight_decay(Some(WeightDecayConfig::new(tc.weight_decay as f32)))
+        .init();
+    if let Some(bytes) = optimizer_state {
+        optim = optim
+            .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+            .map_err(|e| {
+                Error::Checkpoint(format!(
+                    "{}: optimiser state does not fit the model: {e:?}",
+                    opts.out.join(checkpoint::OPTIMIZER).display()
+                ))
+            })?;
+    }
+
+    let per_step = (tc.clouds_per_step * tc.poses_per_cloud) as u64;
+    let total_train: usize = objects.iter().map(|o| o.path_train.len()).sum();
+    let per_epoch = if tc.samples_per_epoch > 0 {
+        tc.samples_per_epoch
+    } else {
+        total_train
+    };
+    let steps_per_epoch = (per_epoch as u64).div_ceil(per_step).max(1);
+
+    for epoch in desc.epochs..tc.epochs {
+        progress(Event::EpochStart {
+            epoch: epoch + 1,
+            steps: steps_per_epoch,
+        });
+        let (mut sum_l1, mut sum_bce) = (0.0, 0.0);
+        for _ in 0..steps_per_epoch {
+            let step = desc.steps + 1;
+            let batch = Batch::sample(&objects, &desc.normalisation, cfg, tc, opts.seed, step);
+            let (next, l1, bce) = train_step(model, &mut optim, &batch, cfg, tc, &device);
+            model = next;
+            let l1_m = l1 * desc.normalisation.path_length_scale as f64;
+            if !l1.is_finite() || !bce.is_finite() {
+                return Err(Error::Diverged(format!(
+                    "training diverged at epoch {} step {step}: path L1 {l1_m}, collision BCE \
+                     {bce}; the last good checkpoint is in {} (try a lower train.learning_rate)",
+                    epoch + 1,
+                    opts.out.display()
+                )));
+            }
+            sum_l1 += l1_m;
+            sum_bce += bce;
+            desc.steps = step;
+            progress(Event::Step {
+                path_l1: l1_m,
+                collision_bce: bce,
+            });
+        }
+        progress(Event::Validating);
+        let w = model.to_weights();
+        weights::check(&w, cfg).map_err(|e| {
+            Error::Diverged(format!("training diverged in epoch {}: {e}", epoch + 1))
+        })?;
+        let mut m = validate(&desc, &w, &objects, opts.seed)?;
+        m.epoch = epoch + 1;
+        m.steps = desc.steps;
+        m.samples = desc.steps * per_step;
+        m.seconds = earlier + started.elapsed().as_secs_f64();
+        m.train_path_l1 = sum_l1 / steps_per_epoch as f64;
+        m.train_collision_bce = sum_bce / steps_per_epoch as f64;
+        desc.metrics.push(m);
+        desc.epochs = epoch + 1;
+        let state = optim
+            .into_bytes()
+            .map_err(|e| Error::Io(format!("optimiser state: {e:?}")))?;
+        checkpoint::save(&opts.out, &mut desc, &w, Some(&state[..]))?;
+        write_csv(&opts.out, &desc.metrics)?;
+        progress(Event::EpochEnd(desc.metrics.last().expect("pushed")));
+    }
+    Ok(desc)
+}
+
+type Resumed = (Description, weights::Weights, Option<Vec<u8>>);
+
+fn resume_state(opts: &TrainOptions, objects: &[ObjectData]) -> Result<Resumed> {
+    let (desc, w) = checkpoint::load(&opts.out)?;
+    let differs = |what: &str| {
+        Err(Error::Config(format!(
+            "{}: cannot resume with another {what} than the checkpoint's",
+            opts.out.display()
+        )))
+    };
+    if desc.model != opts.model {
+        return differs("architecture ([model])");
+    }
+    let same_recipe = TrainConfig {
+        epochs: desc.train.epochs,
+        ..opts.train.clone()
+    };
+    if desc.train != same_recipe {
+        return differs("training recipe ([train], apart from epochs)");
+    }
+    if desc.seed != opts.seed {
+        return differs("seed");
+    }
+    let shas: Vec<_> = objects.iter().map(|o| &o.source.manifest_sha256).collect();
+    if desc
+        .datasets
+        .iter()
+        .map(|d| &d.manifest_sha256)
+        .collect::<Vec<_>>()
+        != shas
+    {
+        return differs("dataset");
+    }
+    let state = checkpoint::load_optimizer(&opts.out, &desc)?;
+    let mut desc = desc;
+    desc.train.epochs = opts.train.epochs;
+    Ok((desc, w, Some(state)))
+}
+
+fn write_csv(dir: &Path, metrics: &[EpochMetrics]) -> Result<()> {
+    let mut text = String::from(CSV_HEADER);
+    text.push('\n');
+    for m in metrics {
+        text.push_str(&m.csv());
+        text.push('\n');
+    }
+    let path = dir.join("metrics.csv");
+    nmf_core::io::write_atomically(&path, |w| w.write_all(text.as_bytes()))
+        .map_err(|e| Error::Io(e.to_string()))
+}
+
+/// One step's inputs.
+struct Batch {
+    clouds: Vec<Vec<[f32; 3]>>,
+    cloud_of: Vec<i32>,
+    path_x: Vec<f32>,
+    path_y: Vec<f32>,
+    collision_x: Vec<f32>,
+    collision_y: Vec<f32>,
+}
+
+impl Batch {
+    fn sample(
+        objects: &[ObjectData],
+        norm: &Normalisation,
+        cfg: &ModelConfig,
+        tc: &TrainConfig,
+        seed: u64,
+        step: u64,
+    ) -> Batch {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(seed ^ mix(step)));
+        let p = tc.poses_per_cloud;
+        let mut b = Batch {
+            clouds: Vec::new(),
+            cloud_of: Vec::new(),
+            path_x: Vec::new(),
+            path_y: Vec::new(),
+            collision_x: Vec::new(),
+            collision_y: Vec::new(),
+        };
+        for c in 0..tc.clouds_per_step {
+            let o = &objects[rng.random_range(0..objects.len())];
+            b.clouds
+                .push(data::cloud(&o.object, cfg.points, rng.next_u64()));
+            let mut take = |s: &Samples, x: &mut Vec<f32>, y: &mut Vec<f32>, scale: f32| {
+                for _ in 0..p {
+                    let i = rng.random_range(0..s.len());
+                    x.extend(norm.input(&s.poses[i]));
+                    y.push(s.labels[i] / scale);
+                }
+            };
+            take(
+                &o.path_train,
+                &mut b.path_x,
+                &mut b.path_y,
+                norm.path_length_scale,
+            );
+            take(
+                &o.collision_train,
+                &mut b.collision_x,
+                &mut b.collision_y,
+                1.0,
+            );
+            b.cloud_of.extend(std::iter::repeat_n(c as i32, p));
+        }
+        b
+    }
+}
+
+/// Binary cross-entropy on logits, stable for large |z|.
+fn bce_with_logits(z: Tensor<1>, y: Tensor<1>) -> Tensor<1> {
+    (relu(z.clone()) + z.clone().abs().neg().exp().log1p() - y * z).mean()
+}
+
+fn softplus(z: Tensor<1>) -> Tensor<1> {
+    relu(z.clone()) + z.abs().neg().exp().log1p()
+}
+
+fn train_step(
+    model: Fields,
+    optim: &mut burn::optim::ModuleOptimizer,
+    b: &Batch,
+    cfg: &ModelConfig,
+    tc: &TrainConfig,
+    device: &Device,
+) -> (Fields, f64, f64) {
+    let m = b.path_y.len();
+    let clouds: Vec<&[[f32; 3]]> = b.clouds.iter().map(|c| c.as_slice()).collect();
+    let clouds = cloud_tensor(&clouds, device);
+    let cloud_of = Tensor::<1, Int>::from_data(TensorData::new(b.cloud_of.clone(), [m]), device);
+    let t2 = |x: &[f32]| Tensor::<2>::from_data(TensorData::new(x.to_vec(), [m, 9]), device);
+    let t1 = |y: &[f32]| Tensor::<1>::from_data(TensorData::new(y.to_vec(), [m]), device);
+    let zv = model
+        .path_length
+        .forward(clouds.clone(), cloud_of.clone(), t2(&b.path_x), cfg);
+    let l1 = (softplus(zv) - t1(&b.path_y)).abs().mean();
+    let zc = model
+        .collision
+        .forward(clouds, cloud_of, t2(&b.collision_x), cfg);
+    let bce = bce_with_logits(zc, t1(&b.collision_y));
+    let values = Tensor::cat(vec![l1.clone(), bce.clone()], 0)
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32");
+    let grads = (l1 + bce).backward();
+    let grads = GradientsParams::from_grads(grads, &model);
+    let model = optim.step(tc.learning_rate, model, grads);
+    (model, values[0] as f64, values[1] as f64)
+}
+
+/// Validation figures of weights `w` on every object's held-out samples, each object's
+/// cloud a fixed sample.
+fn validate(
+    desc: &Description,
+    w: &weights::Weights,
+    objects: &[ObjectData],
+    seed: u64,
+) -> Result<EpochMetrics> {
+    let vf = ValueField::new(desc.clone(), w.clone());
+    let max = desc.train.validation_max;
+    let mean = desc.normalisation.path_length_scale;
+    let (mut errors, mut baseline) = (Vec::new(), 0f64);
+    let (mut probs, mut labels, mut bce) = (Vec::new(), Vec::new(), 0f64);
+    for (i, o) in objects.iter().enumerate() {
+        let emb = vf.embed_object(&o.object, mix(seed ^ 0x7a11d ^ mix(i as u64)))?;
+        let share = (max / objects.len()).max(1);
+        let pv = subsample(&o.path_val, share);
+        for (pred, label) in emb.query(&pv.poses).iter().zip(&pv.labels) {
+            errors.push((pred.path_length - label).abs());
+            baseline += (mean - label).abs() as f64;
+        }
+        let cv = subsample(&o.collision_val, share);
+        for (pred, &label) in emb.query(&cv.poses).iter().zip(&cv.labels) {
+            let p = pred.collision.clamp(1e-7, 1.0 - 1e-7) as f64;
+            bce -= if label >= 0.5 { p.ln() } else { (1.0 - p).ln() };
+            probs.push(pred.collision);
+            labels.push(label);
+        }
+    }
+    let n = errors.len().max(1) as f64;
+    let l1 = errors.iter().map(|&e| e as f64).sum::<f64>() / n;
+    let c = classification(&probs, &labels, 0.5);
+    Ok(EpochMetrics {
+        epoch: 0,
+        steps: 0,
+        samples: 0,
+        seconds: 0.0,
+        train_path_l1: 0.0,
+        train_collision_bce: 0.0,
+        val_path_l1: l1,
+        val_path_l1_p50: quantile(&mut errors, 0.5) as f64,
+        val_path_l1_p90: quantile(&mut errors, 0.9) as f64,
+        val_path_l1_p99: quantile(&mut errors, 0.99) as f64,
+        val_mean_predictor_l1: baseline / n,
+        val_collision_bce: bce / labels.len().max(1) as f64,
+        val_collision_accuracy: c.accuracy,
+        val_collision_precision: c.precision,
+        val_collision_recall: c.recall,
+        val_collision_auroc: c.auroc,
+    })
+}
+
+/// At most `max` samples, evenly strided (deterministic).
+fn subsample(s: &Samples, max: usize) -> Samples {
+    if s.len() <= max {
+        return s.clone();
+    }
+    let mut out = Samples::default();
+    for k in 0..max {
+        let i = k * s.len() / max;
+        out.poses.push(s.poses[i]);
+        out.labels.push(s.labels[i]);
+    }
+    out
+}

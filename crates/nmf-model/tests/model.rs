@@ -1,0 +1,269 @@
+//! The fields on a tiny generated dataset: training reduces both losses, checkpoints
+//! round-trip and are checked, resume equals an uninterrupted run, the folded inference
+//! equals the plain forward, and the grasp-cost gradient is the true one.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use nmf_core::{Gripper, Object};
+use nmf_data::{DatasetSpec, SceneConfig, Setup, Shard, generate};
+use nmf_model::checkpoint;
+use nmf_model::{DeviceKind, ModelConfig, TrainConfig, TrainOptions, ValueField, train};
+use nmf_robot::{IkOptions, Robot};
+
+/// A small box_a dataset, made once per test binary.
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &DIR.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("box_a");
+        let scene = SceneConfig {
+            anchors: 4,
+            ..Default::default()
+        };
+        let grasps = nmf_grasp::GraspConfig {
+            samples: 200,
+            ..Default::default()
+        };
+        let (setup, _) = Setup::new(
+            Object::builtin("box_a").unwrap(),
+            &scene,
+            Gripper::default(),
+            &grasps,
+            Robot::panda(),
+            IkOptions::default(),
+        )
+        .unwrap();
+        let spec = DatasetSpec {
+            object: "box_a".into(),
+            scale: 1.0,
+            seed: 3,
+            trajectories: 60,
+            retries: 4,
+            chunk: 30,
+            scene,
+            planner: Default::default(),
+            start: Default::default(),
+            densify: Default::default(),
+            collision: nmf_data::CollisionLabelConfig {
+                per_trajectory: 16,
+                ..Default::default()
+            },
+            config: serde_json::json!({ "test": true }),
+        };
+        generate(&dir, &setup, &spec, Shard::WHOLE, false, &|_| {}).unwrap();
+        (tmp, dir)
+    })
+    .1
+}
+
+fn tiny_model() -> ModelConfig {
+    ModelConfig {
+        points: 96,
+        k: 8,
+        edge_channels: vec![16, 16],
+        feature: 32,
+        layers: 5,
+        hidden: 32,
+        leaky_slope: 0.2,
+    }
+}
+
+fn options(out: &Path, epochs: usize) -> TrainOptions {
+    TrainOptions {
+        data: vec![dataset().to_path_buf()],
+        out: out.to_path_buf(),
+        model: tiny_model(),
+        train: TrainConfig {
+            epochs,
+            clouds_per_step: 2,
+            poses_per_cloud: 64,
+            samples_per_epoch: 1024,
+            validation_fraction: 0.2,
+            ..Default::default()
+        },
+        seed: 11,
+        device: DeviceKind::Cpu,
+        resume: false,
+    }
+}
+
+#[test]
+fn a_few_steps_reduce_both_losses() {
+    let tmp = tempfile::tempdir().unwrap();
+    let desc = train(&options(tmp.path(), 4), &mut |_| {}).unwrap();
+    let (first, last) = (&desc.metrics[0], desc.metrics.last().unwrap());
+    assert_eq!(desc.epochs, 4);
+    assert_eq!(desc.steps, 32);
+    assert!(
+        last.train_path_l1 < 0.8 * first.train_path_l1,
+        "path L1 {} -> {}",
+        first.train_path_l1,
+        last.train_path_l1
+    );
+    assert!(
+        last.train_collision_bce < first.train_collision_bce,
+        "BCE {} -> {}",
+        first.train_collision_bce,
+        last.train_collision_bce
+    );
+    assert!(last.val_path_l1.is_finite() && last.val_collision_auroc.is_finite());
+    let csv = std::fs::read_to_string(tmp.path().join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+    // A second run into the same directory is refused (nothing is overwritten).
+    let err = train(&options(tmp.path(), 1), &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("--resume"), "{err}");
+}
+
+#[test]
+fn resume_equals_an_uninterrupted_run() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    train(&options(a.path(), 2), &mut |_| {}).unwrap();
+    train(&options(b.path(), 1), &mut |_| {}).unwrap();
+    let mut resumed = options(b.path(), 2);
+    resumed.resume = true;
+    let desc = train(&resumed, &mut |_| {}).unwrap();
+    assert_eq!(desc.epochs, 2);
+    let read = |d: &Path| std::fs::read(d.join("model.safetensors")).unwrap();
+    assert!(read(a.path()) == read(b.path()), "resumed weights differ");
+    // Resuming with another recipe is refused.
+    let mut other = options(b.path(), 3);
+    other.resume = true;
+    other.train.learning_rate = 1e-3;
+    let err = train(&other, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("cannot resume"), "{err}");
+}
+
+fn trained() -> &'static (tempfile::TempDir, ValueField) {
+    static MODEL: OnceLock<(tempfile::TempDir, ValueField)> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        train(&options(tmp.path(), 1), &mut |_| {}).unwrap();
+        let field = ValueField::load(tmp.path()).unwrap();
+        (tmp, field)
+    })
+}
+
+fn random_poses(n: usize, seed: u64) -> Vec<[f32; 9]> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            nmf_model::infer::pose9(&nmf_core::se3::random_pose(&mut rng, [-0.25; 3], [0.25; 3]))
+        })
+        .collect()
+}
+
+#[test]
+fn save_load_gives_identical_outputs() {
+    let (dir, field) = trained();
+    let (desc, weights) = checkpoint::load(dir.path()).unwrap();
+    let copy = tempfile::tempdir().unwrap();
+    let mut d = desc.clone();
+    checkpoint::save(copy.path(), &mut d, &weights, None).unwrap();
+    let again = ValueField::load(copy.path()).unwrap();
+    let cloud = nmf_model::data::cloud(&Object::builtin("box_a").unwrap(), 96, 5);
+    let poses = random_poses(300, 1);
+    let a = field.embed(&cloud).unwrap().query(&poses);
+    let b = again.embed(&cloud).unwrap().query(&poses);
+    assert_eq!(a, b);
+    assert_eq!(checkpoint::load(copy.path()).unwrap().1, weights);
+}
+
+#[test]
+fn folded_inference_equals_the_plain_forward() {
+    let (_, field) = trained();
+    let cloud = nmf_model::data::cloud(&Object::builtin("box_a").unwrap(), 96, 9);
+    let poses = random_poses(500, 2);
+    let folded = field.embed(&cloud).unwrap().query(&poses);
+    let plain = field.forward_plain(&cloud, &poses);
+    for (f, p) in folded.iter().zip(&plain) {
+        assert!((f.path_length - p.path_length).abs() <= 1e-4 * (1.0 + p.path_length.abs()));
+        assert!((f.collision - p.collision).abs() <= 1e-4, "{f:?} vs {p:?}");
+    }
+}
+
+#[test]
+fn grasp_cost_gradient_matches_finite_differences() {
+    let (_, field) = trained();
+    let emb = field
+        .embed_object(&Object::builtin("box_a").unwrap(), 4)
+        .unwrap();
+    let poses = random_poses(20, 3);
+    let costs = emb.grasp_cost(&poses, 1.0, 0.25);
+    let v = |p: [f32; 9]| emb.query(&[p])[0].path_length as f64;
+    // The field is piecewise linear (ReLU); a difference that straddles a kink is off,
+    // so nearly all, not all, components must agree.
+    let (mut agree, mut total) = (0, 0);
+    for (p, c) in poses.iter().zip(&costs) {
+        // Alone or in a batch, a pose gets the same prediction (to the kernels' rounding).
+        let alone = emb.query(&[*p])[0];
+        assert!((c.prediction.path_length - alone.path_length).abs() < 1e-5);
+        assert!((c.prediction.collision - alone.collision).abs() < 1e-5);
+        assert_eq!(
+            c.cost,
+            c.prediction.path_length
+                + if c.prediction.collision >= 0.25 {
+                    1.0
+                } else {
+                    0.0
+                }
+        );
+        for j in 0..9 {
+            let h = 1e-4f32;
+            let (mut a, mut b) = (*p, *p);
+            a[j] += h;
+            b[j] -= h;
+            let fd = (v(a) - v(b)) / (2.0 * h as f64);
+            let g = c.gradient[j] as f64;
+            total += 1;
+            if (fd - g).abs() <= 1e-3 + 0.02 * g.abs() {
+                agree += 1;
+            }
+        }
+    }
+    assert!(
+        agree * 100 >= total * 95,
+        "{agree} of {total} components agree"
+    );
+}
+
+#[test]
+fn bad_checkpoints_are_clear_errors() {
+    let (dir, _) = trained();
+    let copy = tempfile::tempdir().unwrap();
+    for f in ["model.safetensors", "model.json"] {
+        std::fs::copy(dir.path().join(f), copy.path().join(f)).unwrap();
+    }
+    // Truncated weights.
+    let w = copy.path().join("model.safetensors");
+    let bytes = std::fs::read(&w).unwrap();
+    std::fs::write(&w, &bytes[..bytes.len() / 2]).unwrap();
+    let err = ValueField::load(copy.path()).err().unwrap().to_string();
+    assert!(
+        err.contains("model.safetensors") && err.contains("does not match"),
+        "{err}"
+    );
+    // Weights that parse but belong to another architecture.
+    std::fs::write(&w, &bytes).unwrap();
+    let j = copy.path().join("model.json");
+    let mut desc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    desc["model"]["hidden"] = 48.into();
+    std::fs::write(&j, serde_json::to_string(&desc).unwrap()).unwrap();
+    let err = ValueField::load(copy.path()).err().unwrap().to_string();
+    assert!(err.contains("shape"), "{err}");
+    // Not a description; no description.
+    std::fs::write(&j, "{ not json").unwrap();
+    let err = ValueField::load(copy.path()).err().unwrap().to_string();
+    assert!(err.contains("model.json"), "{err}");
+    std::fs::remove_file(&j).unwrap();
+    let err = ValueField::load(copy.path()).err().unwrap().to_string();
+    assert!(err.contains("missing"), "{err}");
+    // A dataset directory that is not one.
+    let mut o = options(copy.path(), 1);
+    o.data = vec![copy.path().to_path_buf()];
+    let err = train(&o, &mut |_| {}).unwrap_err().to_string();
+    assert!(err.contains("manifest.json"), "{err}");
+}
