@@ -91,7 +91,8 @@ pub struct TrainConfig {
     pub validation_fraction: f64,
     /// At most this many validation poses per field are evaluated each epoch.
     pub validation_max: usize,
-    /// Training samples per epoch (0: one pass over the path-length training set).
+    /// Training poses per epoch and field (0: one pass over the path-length training
+    /// set). The default, 200 steps, checkpoints every few minutes on a CPU.
     pub samples_per_epoch: usize,
 }
 
@@ -104,11 +105,11 @@ impl Default for TrainConfig {
             beta1: 0.9,
             beta2: 0.999,
             epsilon: 1e-8,
-            clouds_per_step: 2,
-            poses_per_cloud: 512,
+            clouds_per_step: 1,
+            poses_per_cloud: 1024,
             validation_fraction: 0.05,
             validation_max: 20_000,
-            samples_per_epoch: 0,
+            samples_per_epoch: 204_800,
         }
     }
 }

@@ -70,8 +70,20 @@ impl Encoder {
 }
 
 /// Flat indices (into the `[B·N, ·]` point rows) of each point's k nearest neighbours,
-/// itself included, in feature space: `[B·N·k]`.
-fn knn(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
+/// itself included, in feature space: `[B·N·k]`. On the CPU backend the selection runs on
+/// the host (`knn_host`: a partial selection per row, 10× faster than flex's `topk`,
+/// `cargo bench -p nmf-model --bench fields -- knn`); on GPU backends burn's `topk`
+/// keeps the data on the device.
+pub fn knn(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
+    if x.device().inner() == Device::flex() {
+        knn_host(x, k)
+    } else {
+        knn_topk(x, k)
+    }
+}
+
+/// k-NN with burn's `topk` on negative squared distances.
+pub fn knn_topk(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
     let [b, n, _] = x.dims();
     let device = x.device();
     let sq = x.clone().powf_scalar(2.0).sum_dim(2); // [b, n, 1]
@@ -82,6 +94,70 @@ fn knn(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
         .mul_scalar(n as i64)
         .reshape([b, 1, 1]);
     (idx + offsets).reshape([b * n * k])
+}
+
+/// k-NN on the host: Gram matrix by GEMM, then `select_nth_unstable` per row.
+pub fn knn_host(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
+    use rayon::prelude::*;
+    let [b, n, c] = x.dims();
+    let device = x.device();
+    let data = x
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32");
+    let mut idx = vec![0i32; b * n * k];
+    let mut gram = vec![0f32; n * n];
+    for (cloud, out) in idx.chunks_mut(n * k).enumerate() {
+        let pts = &data[cloud * n * c..(cloud + 1) * n * c];
+        let sq: Vec<f32> = pts
+            .chunks(c)
+            .map(|p| p.iter().map(|v| v * v).sum())
+            .collect();
+        // SAFETY: gram is n×n, pts n×c; the strides describe pts·ptsᵀ.
+        unsafe {
+            gemm::gemm(
+                n,
+                n,
+                c,
+                gram.as_mut_ptr(),
+                1,
+                n as isize,
+                false,
+                pts.as_ptr(),
+                1,
+                c as isize,
+                pts.as_ptr(),
+                c as isize,
+                1,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::Rayon(0),
+            );
+        }
+        let base = (cloud * n) as i32;
+        out.par_chunks_mut(k)
+            .zip(gram.par_chunks(n))
+            .for_each(|(row_out, g)| {
+                // |x_i − x_j|² up to the row's constant |x_i|².
+                let mut d: Vec<(f32, u32)> = g
+                    .iter()
+                    .zip(&sq)
+                    .enumerate()
+                    .map(|(j, (gij, sj))| (sj - 2.0 * gij, j as u32))
+                    .collect();
+                if k < n {
+                    d.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                }
+                for (o, (_, j)) in row_out.iter_mut().zip(&d[..k]) {
+                    *o = base + *j as i32;
+                }
+            });
+    }
+    Tensor::<1, Int>::from_data(TensorData::new(idx, [b * n * k]), &device)
 }
 
 impl Head {

@@ -7,8 +7,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, MultiGradientsParams};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::{Rng, RngExt, SeedableRng};
@@ -35,7 +36,10 @@ pub struct TrainOptions {
     pub model: ModelConfig,
     pub train: TrainConfig,
     pub seed: u64,
-    pub device: DeviceKind,
+    /// burn devices; with several (GPUs), each step's clouds are split among them and
+    /// their gradients summed (burn's multi-device step), weighted so the update equals
+    /// one device's.
+    pub devices: Vec<DeviceKind>,
     /// Continue from the checkpoint in `out` up to `train.epochs`.
     pub resume: bool,
 }
@@ -112,6 +116,14 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
     if opts.data.is_empty() {
         return Err(Error::Config("at least one dataset is needed".into()));
     }
+    if opts.devices.is_empty() || opts.devices.len() > opts.train.clouds_per_step {
+        return Err(Error::Config(format!(
+            "{} devices given; between 1 and train.clouds_per_step ({}) are needed, as each \
+             device encodes at least one cloud per step",
+            opts.devices.len(),
+            opts.train.clouds_per_step
+        )));
+    }
     let started = Instant::now();
     let objects: Vec<ObjectData> = opts
         .data
@@ -148,8 +160,12 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
     // Training time of earlier sessions, for the seconds column.
     let earlier = desc.metrics.last().map_or(0.0, |m| m.seconds);
 
-    let device = opts.device.device()?.autodiff();
-    let mut model = Fields::from_weights(&w, cfg, &device);
+    let devices: Vec<Device> = opts
+        .devices
+        .iter()
+        .map(|d| d.device().map(Device::autodiff))
+        .collect::<Result<_>>()?;
+    let mut model = Fields::from_weights(&w, cfg, &devices[0]);
     let mut optim = AdamConfig::new()
         .with_beta_1(tc.beta1 as f32)
         .with_beta_2(tc.beta2 as f32)
@@ -185,7 +201,7 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         for _ in 0..steps_per_epoch {
             let step = desc.steps + 1;
             let batch = Batch::sample(&objects, &desc.normalisation, cfg, tc, opts.seed, step);
-            let (next, l1, bce) = train_step(model, &mut optim, &batch, cfg, tc, &device);
+            let (next, l1, bce) = train_step(model, &mut optim, &batch, cfg, tc, &devices);
             model = next;
             let l1_m = l1 * desc.normalisation.path_length_scale as f64;
             if !l1.is_finite() || !bce.is_finite() {
@@ -352,31 +368,57 @@ fn train_step(
     b: &Batch,
     cfg: &ModelConfig,
     tc: &TrainConfig,
-    device: &Device,
+    devices: &[Device],
 ) -> (Fields, f64, f64) {
-    let m = b.path_y.len();
-    let clouds: Vec<&[[f32; 3]]> = b.clouds.iter().map(|c| c.as_slice()).collect();
-    let clouds = cloud_tensor(&clouds, device);
-    let cloud_of = Tensor::<1, Int>::from_data(TensorData::new(b.cloud_of.clone(), [m]), device);
-    let t2 = |x: &[f32]| Tensor::<2>::from_data(TensorData::new(x.to_vec(), [m, 9]), device);
-    let t1 = |y: &[f32]| Tensor::<1>::from_data(TensorData::new(y.to_vec(), [m]), device);
-    let zv = model
-        .path_length
-        .forward(clouds.clone(), cloud_of.clone(), t2(&b.path_x), cfg);
-    let l1 = (softplus(zv) - t1(&b.path_y)).abs().mean();
-    let zc = model
-        .collision
-        .forward(clouds, cloud_of, t2(&b.collision_x), cfg);
-    let bce = bce_with_logits(zc, t1(&b.collision_y));
-    let values = Tensor::cat(vec![l1.clone(), bce.clone()], 0)
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("f32");
-    let grads = (l1 + bce).backward();
-    let grads = GradientsParams::from_grads(grads, &model);
-    let model = optim.step(tc.learning_rate, model, grads);
-    (model, values[0] as f64, values[1] as f64)
+    let (c, p) = (b.clouds.len(), tc.poses_per_cloud);
+    let mut grads = Vec::with_capacity(devices.len());
+    let (mut l1_sum, mut bce_sum) = (0.0, 0.0);
+    for (i, device) in devices.iter().enumerate() {
+        // Device i takes clouds lo..hi and their poses.
+        let (lo, hi) = (i * c / devices.len(), (i + 1) * c / devices.len());
+        let m = (hi - lo) * p;
+        let replica = if i == 0 {
+            model.clone()
+        } else {
+            model.clone().fork(device)
+        };
+        let clouds: Vec<&[[f32; 3]]> = b.clouds[lo..hi].iter().map(|c| c.as_slice()).collect();
+        let clouds = cloud_tensor(&clouds, device);
+        let cloud_of: Vec<i32> = b.cloud_of[lo * p..hi * p]
+            .iter()
+            .map(|&k| k - lo as i32)
+            .collect();
+        let cloud_of = Tensor::<1, Int>::from_data(TensorData::new(cloud_of, [m]), device);
+        let rows = lo * p..hi * p;
+        let t2 = |x: &[f32]| {
+            let x = x[rows.start * 9..rows.end * 9].to_vec();
+            Tensor::<2>::from_data(TensorData::new(x, [m, 9]), device)
+        };
+        let t1 = |y: &[f32]| {
+            Tensor::<1>::from_data(TensorData::new(y[rows.clone()].to_vec(), [m]), device)
+        };
+        let zv = replica
+            .path_length
+            .forward(clouds.clone(), cloud_of.clone(), t2(&b.path_x), cfg);
+        let l1 = (softplus(zv) - t1(&b.path_y)).abs().mean();
+        let zc = replica
+            .collision
+            .forward(clouds, cloud_of, t2(&b.collision_x), cfg);
+        let bce = bce_with_logits(zc, t1(&b.collision_y));
+        let values = Tensor::cat(vec![l1.clone(), bce.clone()], 0)
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .expect("f32");
+        // Shards' means weighted by their share add up to the whole batch's mean.
+        let share = (hi - lo) as f64 / c as f64;
+        l1_sum += values[0] as f64 * share;
+        bce_sum += values[1] as f64 * share;
+        let g = (l1 + bce).mul_scalar(share).backward();
+        grads.push((GradientsParams::from_grads(g, &replica), device.clone()));
+    }
+    let model = optim.step_multi(tc.learning_rate, model, MultiGradientsParams { grads });
+    (model, l1_sum, bce_sum)
 }
 
 /// Validation figures of weights `w` on every object's held-out samples, each object's

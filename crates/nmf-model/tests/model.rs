@@ -83,7 +83,7 @@ fn options(out: &Path, epochs: usize) -> TrainOptions {
             ..Default::default()
         },
         seed: 11,
-        device: DeviceKind::Cpu,
+        devices: vec![DeviceKind::Cpu],
         resume: false,
     }
 }
@@ -133,6 +133,31 @@ fn resume_equals_an_uninterrupted_run() {
     other.train.learning_rate = 1e-3;
     let err = train(&other, &mut |_| {}).unwrap_err();
     assert!(err.to_string().contains("cannot resume"), "{err}");
+}
+
+#[test]
+fn two_devices_train_like_one() {
+    // The multi-device path (here twice the CPU) splits each step's clouds and sums the
+    // weighted gradients: the same updates as one device, up to rounding.
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let one = train(&options(a.path(), 1), &mut |_| {}).unwrap();
+    let mut o = options(b.path(), 1);
+    o.devices = vec![DeviceKind::Cpu, DeviceKind::Cpu];
+    let two = train(&o, &mut |_| {}).unwrap();
+    let (m1, m2) = (&one.metrics[0], &two.metrics[0]);
+    assert!(
+        (m1.train_path_l1 - m2.train_path_l1).abs() < 1e-4 * m1.train_path_l1,
+        "{m1:?} vs {m2:?}"
+    );
+    assert!(
+        (m1.val_path_l1 - m2.val_path_l1).abs() < 1e-3 * m1.val_path_l1,
+        "{m1:?} vs {m2:?}"
+    );
+    let mut o = options(b.path(), 1);
+    o.devices = vec![DeviceKind::Cpu; 3];
+    let err = train(&o, &mut |_| {}).unwrap_err().to_string();
+    assert!(err.contains("devices"), "{err}");
 }
 
 fn trained() -> &'static (tempfile::TempDir, ValueField) {

@@ -168,26 +168,31 @@ leaky_slope = 0.2
 [train]
 # Epochs of `nmf train` (--epochs overrides); a checkpoint is written after each.
 epochs = 10
-# Adam with PyTorch's semantics (paper: learning rate 2e-3, weight decay 1e-6, added to
-# the gradient as an L2 term; PyTorch's epsilon 1e-8, not burn's default 1e-5).
+# Adam with PyTorch's semantics: the learning rate (paper: 2e-3) ...
 learning_rate = 0.002
+# ... weight decay added to the gradient as an L2 term (paper: 1e-6) ...
 weight_decay = 1e-6
+# ... the decay rate of the gradient's running mean ...
 beta1 = 0.9
+# ... and of its running square ...
 beta2 = 0.999
+# ... and PyTorch's epsilon 1e-8 (burn's default is 1e-5).
 epsilon = 1e-8
 # Point clouds per step, each a fresh surface sample of a dataset's object. The paper's
-# batch of 32 counts clouds; on a CPU the encoders dominate a step, so the default
-# encodes 2 clouds and pairs each with poses_per_cloud poses (1,024 poses a step).
-clouds_per_step = 2
+# batch of 32 counts clouds; on a CPU the encoders dominate a step (a cloud costs as
+# much as ~2,500 poses), so the default encodes 1 cloud and pairs it with
+# poses_per_cloud poses. With several datasets, raise it so steps mix objects.
+clouds_per_step = 1
 # Poses per cloud and step, for each field.
-poses_per_cloud = 512
+poses_per_cloud = 1024
 # Share of trajectories (path-length field) and of collision samples held out for
 # validation.
 validation_fraction = 0.05
 # Validation poses evaluated per field after each epoch (evenly strided subset).
 validation_max = 20000
-# Training poses per epoch per field (0: one pass over the path-length training set).
-samples_per_epoch = 0
+# Training poses per epoch and field (0: one pass over the path-length training set).
+# The default, 200 steps, checkpoints every few minutes on a CPU.
+samples_per_epoch = 204800
 "#;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -28,9 +28,10 @@ pub struct TrainArgs {
     /// Continue the training in MODEL_DIR from its last checkpoint.
     #[arg(long)]
     resume: bool,
-    /// burn backend: cpu, cuda[:N] (feature `cuda`) or wgpu (feature `wgpu`).
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    /// burn backend: cpu, cuda[:N] (feature `cuda`) or wgpu (feature `wgpu`); a comma
+    /// list (cuda:0,cuda:1) trains on several devices.
+    #[arg(long, default_value = "cpu", value_delimiter = ',')]
+    device: Vec<String>,
     /// Random seed (default: the config's seed).
     #[arg(long)]
     seed: Option<u64>,
@@ -54,7 +55,6 @@ pub struct QueryArgs {
         required = true,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        num_args = 7,
         value_name = "X,Y,Z,QW,QX,QY,QZ",
         action = clap::ArgAction::Append
     )]
@@ -75,7 +75,11 @@ pub fn run_train(out: &Output, config: &Config, args: &TrainArgs) -> Result<()> 
         model: config.model.clone(),
         train: recipe,
         seed: args.seed.unwrap_or(config.seed),
-        device: args.device.parse()?,
+        devices: args
+            .device
+            .iter()
+            .map(|d| d.parse())
+            .collect::<Result<_, _>>()?,
         resume: args.resume,
     };
     let mut bar: Option<indicatif::ProgressBar> = None;
@@ -159,7 +163,7 @@ pub fn run_query(out: &Output, config: &Config, args: &QueryArgs) -> Result<()> 
         }
     };
     let object = nmf_core::Object::resolve(&name, scale)?;
-    if args.pose.len() % 7 != 0 || args.pose.is_empty() {
+    if !args.pose.len().is_multiple_of(7) || args.pose.is_empty() {
         bail!("--pose needs 7 numbers x,y,z,qw,qx,qy,qz");
     }
     let poses = args

@@ -377,3 +377,73 @@ fn generate_and_inspect_a_small_dataset() {
     assert!(fails(&["generate", "box_d", "--shard", "3/2", "--out", o]).contains("--shard"));
     assert!(fails(&["dataset", "info", dir.path().to_str().unwrap()]).contains("no manifest.json"));
 }
+
+#[test]
+fn train_and_query_a_tiny_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        "[grasps]\nsamples = 200\nanchors = 4\n[collision_labels]\nper_trajectory = 8\n\
+         [model]\npoints = 64\nk = 8\nedge_channels = [8, 8]\nfeature = 16\nlayers = 3\nhidden = 16\n\
+         [train]\nclouds_per_step = 1\nposes_per_cloud = 64\nsamples_per_epoch = 256\nvalidation_fraction = 0.25\n",
+    )
+    .unwrap();
+    let (data, model) = (dir.path().join("data"), dir.path().join("model"));
+    let (c, d, m) = (
+        config.to_str().unwrap(),
+        data.to_str().unwrap(),
+        model.to_str().unwrap(),
+    );
+    json(&[
+        "--config",
+        c,
+        "generate",
+        "box_a",
+        "--trajectories",
+        "16",
+        "--out",
+        d,
+    ]);
+    let trained = json(&[
+        "--config", c, "train", "--data", d, "--out", m, "--epochs", "2",
+    ]);
+    assert_eq!(trained["epochs"], 2);
+    assert!(
+        trained["metrics"]["val_path_l1"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+    let q = json(&[
+        "query",
+        "--model",
+        m,
+        "--pose",
+        "0,0,0.1,0,1,0,0",
+        "--pose",
+        "0.3,0,0.2,1,0,0,0",
+    ]);
+    let preds = q["predictions"].as_array().unwrap();
+    assert_eq!(preds.len(), 2);
+    for p in preds {
+        assert!(p["path_length"].as_f64().unwrap() >= 0.0);
+        let c = p["collision_probability"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&c));
+    }
+    // Bad input: no model, a corrupted one, a malformed pose, training over a model.
+    assert!(fails(&["query", "--model", d, "--pose", "0,0,0,1,0,0,0"]).contains("model.json"));
+    assert!(fails(&["query", "--model", m, "--pose", "0,0,0,0,0,0,0"]).contains("quaternion"));
+    assert!(
+        fails(&[
+            "--config", c, "train", "--data", d, "--out", m, "--epochs", "1"
+        ])
+        .contains("--resume")
+    );
+    let w = model.join("model.safetensors");
+    let bytes = std::fs::read(&w).unwrap();
+    std::fs::write(&w, &bytes[..100]).unwrap();
+    assert!(
+        fails(&["query", "--model", m, "--pose", "0,0,0,1,0,0,0"]).contains("model.safetensors")
+    );
+}

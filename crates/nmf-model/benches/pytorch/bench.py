@@ -91,6 +91,12 @@ poses, target = torch.randn(1024, 9), torch.rand(1024)
 def train_step():
     opt.zero_grad(); loss = (F.softplus(head(feats, cloud_of, poses)) - target).abs().mean()
     loss.backward(); opt.step()
+def forward():
+    with torch.no_grad(): head(feats, cloud_of, poses)
+def forward_backward():
+    head.zero_grad(); (F.softplus(head(feats, cloud_of, poses)) - target).abs().mean().backward()
+out["mlp_forward_s"] = timeit(forward, 20)
+out["mlp_forward_backward_s"] = timeit(forward_backward, 20)
 t = timeit(train_step, 20)
 out["mlp_train_step_s"] = t; out["mlp_train_samples_per_s"] = 1024 / t
 # 2. DGCNN forward + backward, batch 8.
