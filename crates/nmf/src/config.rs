@@ -180,7 +180,7 @@ beta2 = 0.999
 epsilon = 1e-8
 # Point clouds per step, each a fresh surface sample of a dataset's object. The paper's
 # batch of 32 counts clouds; on a CPU the encoders dominate a step (a cloud costs as
-# much as ~2,500 poses), so the default encodes 1 cloud and pairs it with
+# much as ~1,000 poses), so the default encodes 1 cloud and pairs it with
 # poses_per_cloud poses. With several datasets, raise it so steps mix objects.
 clouds_per_step = 1
 # Poses per cloud and step, for each field.
