@@ -62,9 +62,12 @@ pub struct Embedded {
     scale: f32,
 }
 
-/// Poses per chunk of the fused kernel: the chunk's activations stay in cache and the
-/// chunks spread over the rayon threads.
-const CHUNK: usize = 128;
+/// Poses per chunk of the fused kernel: at least two chunks per thread for small
+/// batches, at most 512 rows (measured for 15,000 poses on 2 cores: 64 rows 932 ms,
+/// 128 875 ms, 512 830 ms, 2,048 825 ms).
+fn chunk_rows(n: usize) -> usize {
+    n.div_ceil(2 * rayon::current_num_threads()).clamp(32, 512)
+}
 
 impl ValueField {
     /// Loads a model directory (see [`checkpoint`]).
@@ -318,7 +321,7 @@ impl FoldedHead {
     /// Outputs for all poses.
     fn forward(&self, poses: &[[f32; 9]]) -> Vec<f32> {
         poses
-            .par_chunks(CHUNK)
+            .par_chunks(chunk_rows(poses.len()))
             .flat_map_iter(|c| self.forward_chunk(c, None))
             .collect()
     }
@@ -331,7 +334,7 @@ impl FoldedHead {
         dz: impl Fn(f32) -> f32 + Sync,
     ) -> Vec<(f32, [f32; 9])> {
         poses
-            .par_chunks(CHUNK)
+            .par_chunks(chunk_rows(poses.len()))
             .flat_map_iter(|c| {
                 let rows = c.len();
                 let mut acts = Vec::new();
