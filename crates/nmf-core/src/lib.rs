@@ -21,6 +21,7 @@ pub mod io;
 pub mod object;
 pub mod path;
 pub mod se3;
+pub mod seed;
 pub mod spheres;
 
 pub use collision::{CollisionChecker, TABLE_HEIGHT};

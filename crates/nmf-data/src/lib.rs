@@ -303,14 +303,6 @@ fn fingerprint(spec: &DatasetSpec, goals: &[[[f64; 4]; 4]]) -> String {
         .collect()
 }
 
-fn mix(mut z: u64) -> u64 {
-    // splitmix64: independent seeds for neighbouring slots.
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 struct Slot {
     trajectory: Option<(usize, nmf_plan::Trajectory)>,
     samples: Vec<(Pose, bool, Source)>,
@@ -318,7 +310,8 @@ struct Slot {
 }
 
 fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecker) -> Slot {
-    let mut rng = ChaCha8Rng::seed_from_u64(mix(spec.seed ^ mix(k)));
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(spec.seed ^ nmf_core::seed::mix(k)));
     let mut counts = Counts {
         slots: 1,
         ..Default::default()

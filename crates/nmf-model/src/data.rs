@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use nmf_core::seed::mix;
 use serde::{Deserialize, Serialize};
 use sha2::Digest;
 
@@ -117,14 +118,6 @@ impl Normalisation {
             ))
         }
     }
-}
-
-/// splitmix64, for seeded per-item decisions independent of iteration order.
-pub(crate) fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
 
 fn held_out(seed: u64, key: u64, fraction: f64) -> bool {

@@ -251,19 +251,12 @@ impl Fields {
         let mut linear = |name: String, l: &Linear| {
             let w = l.weight.val();
             let [i, o] = w.dims();
-            let data = to_vec(w.into_data());
             // burn's [in, out] → PyTorch's [out, in].
-            let mut t = vec![0.0; i * o];
-            for r in 0..i {
-                for c in 0..o {
-                    t[c * i + r] = data[r * o + c];
-                }
-            }
             out.insert(
                 format!("{name}.weight"),
                 Array {
                     shape: vec![o, i],
-                    data: t,
+                    data: transposed(&to_vec(w.into_data()), i, o),
                 },
             );
             if let Some(b) = &l.bias {
@@ -296,16 +289,21 @@ fn to_vec(data: TensorData) -> Vec<f32> {
         .expect("float tensor data")
 }
 
+/// A row-major `rows × cols` matrix transposed.
+fn transposed(data: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0.0; rows * cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            t[c * rows + r] = data[r * cols + c];
+        }
+    }
+    t
+}
+
 /// `[out, in]` → burn's `[in, out]` data and shape.
 fn transpose(a: &Array) -> (Vec<f32>, [usize; 2]) {
     let (o, i) = (a.shape[0], a.shape[1]);
-    let mut t = vec![0.0; i * o];
-    for r in 0..o {
-        for c in 0..i {
-            t[c * o + r] = a.data[r * i + c];
-        }
-    }
-    (t, [i, o])
+    (transposed(&a.data, o, i), [i, o])
 }
 
 fn param2((data, shape): (Vec<f32>, [usize; 2]), id: u64, device: &Device) -> Param<Tensor<2>> {

@@ -18,13 +18,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, Description, FORMAT};
 use crate::config::{ModelConfig, TrainConfig};
-use crate::data::{self, Normalisation, ObjectData, Samples, mix};
+use crate::data::{self, Normalisation, ObjectData, Samples};
 use crate::device::DeviceKind;
 use crate::infer::{ValueField, cloud_tensor};
 use crate::metrics::{classification, quantile};
 use crate::net::Fields;
 use crate::weights;
 use crate::{Error, Result};
+use nmf_core::seed::mix;
 
 /// What `train` is asked to do.
 #[derive(Clone, Debug)]
