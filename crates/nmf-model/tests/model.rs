@@ -292,3 +292,16 @@ fn bad_checkpoints_are_clear_errors() {
     let err = train(&o, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("manifest.json"), "{err}");
 }
+
+#[test]
+fn divergence_is_a_clear_error() {
+    // Adam's steps are about the learning rate in size: 1e30 sends the weights past f32.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut o = options(tmp.path(), 1);
+    o.train.learning_rate = 1e30;
+    let err = train(&o, &mut |_| {}).unwrap_err();
+    assert!(matches!(err, nmf_model::Error::Diverged(_)), "{err}");
+    assert!(err.to_string().contains("diverged"), "{err}");
+    // Nothing that looks like a finished model was written.
+    assert!(!tmp.path().join("model.json").exists());
+}
