@@ -26,7 +26,6 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sha2::Digest;
 
 pub use labels::{CollisionLabelConfig, Source};
 
@@ -297,10 +296,7 @@ const FORMAT: &str = "nmf-dataset/1";
 
 fn fingerprint(spec: &DatasetSpec, goals: &[[[f64; 4]; 4]]) -> String {
     let text = serde_json::to_string(&(spec, goals)).expect("serialisable");
-    sha2::Sha256::digest(text.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    files::sha256_hex(text.as_bytes())
 }
 
 struct Slot {

@@ -11,13 +11,13 @@ use std::path::{Path, PathBuf};
 
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
-use sha2::Digest;
 
 use crate::config::{ModelConfig, TrainConfig};
-use crate::data::{DatasetRef, Normalisation, hex};
+use crate::data::{DatasetRef, Normalisation};
 use crate::train::EpochMetrics;
 use crate::weights::{self, Array, Weights};
 use crate::{Error, Result};
+use nmf_data::files::sha256_hex as sha;
 
 pub const FORMAT: &str = "nmf-model/1";
 pub const WEIGHTS: &str = "model.safetensors";
@@ -40,10 +40,6 @@ pub struct Description {
     pub weights_sha256: String,
     #[serde(default)]
     pub optimizer_sha256: Option<String>,
-}
-
-fn sha(bytes: &[u8]) -> String {
-    hex(&sha2::Sha256::digest(bytes))
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 
 use nmf_core::seed::mix;
 use serde::{Deserialize, Serialize};
-use sha2::Digest;
 
 use nmf_data::files::{POSE_COLUMNS, read_bool_column, read_f32_column, read_i64_column};
 
@@ -172,7 +171,7 @@ pub fn load(dir: &Path, seed: u64, validation_fraction: f64) -> Result<ObjectDat
             dir: dir.to_path_buf(),
             object: manifest.spec.object.clone(),
             scale: manifest.spec.scale,
-            manifest_sha256: hex(&sha2::Sha256::digest(&bytes)),
+            manifest_sha256: nmf_data::files::sha256_hex(&bytes),
         },
         object,
         path_train: Samples::default(),
@@ -241,10 +240,6 @@ fn hash_str(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ b as u64).wrapping_mul(0x1000_0000_01b3)
     })
-}
-
-pub(crate) fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// A fresh surface sample of `object` as an `[N, 3]` f32 cloud.

@@ -106,10 +106,10 @@ impl ValueField {
         if cloud.iter().flatten().any(|v| !v.is_finite()) {
             return Err(Error::Data("the cloud holds NaN or infinite values".into()));
         }
+        let t = cloud_tensor(&[cloud], &self.device);
         let features = [&self.fields.path_length, &self.fields.collision].map(|f| {
-            let t = cloud_tensor(&[cloud], &self.device);
             f.encoder
-                .forward(t, cfg)
+                .forward(t.clone(), cfg)
                 .into_data()
                 .convert::<f32>()
                 .try_into_vec::<f32>()

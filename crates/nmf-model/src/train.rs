@@ -354,13 +354,14 @@ impl Batch {
     }
 }
 
-/// Binary cross-entropy on logits, stable for large |z|.
-fn bce_with_logits(z: Tensor<1>, y: Tensor<1>) -> Tensor<1> {
-    (relu(z.clone()) + z.clone().abs().neg().exp().log1p() - y * z).mean()
-}
-
+/// log(1 + eˣ), stable for large |z|.
 fn softplus(z: Tensor<1>) -> Tensor<1> {
     relu(z.clone()) + z.abs().neg().exp().log1p()
+}
+
+/// Binary cross-entropy on logits: softplus(z) − y·z.
+fn bce_with_logits(z: Tensor<1>, y: Tensor<1>) -> Tensor<1> {
+    (softplus(z.clone()) - y * z).mean()
 }
 
 fn train_step(

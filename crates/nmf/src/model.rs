@@ -83,7 +83,7 @@ pub fn run_train(out: &Output, config: &Config, args: &TrainArgs) -> Result<()> 
         resume: args.resume,
     };
     let mut bar: Option<indicatif::ProgressBar> = None;
-    let (mut sum, mut n) = (0.0, 0u64);
+    let (mut sum, mut n, mut current) = (0.0, 0u64, 0usize);
     let desc = train(&opts, &mut |event| match event {
         Event::EpochStart { epoch, steps } => {
             let b = indicatif::ProgressBar::new(steps).with_style(
@@ -94,7 +94,7 @@ pub fn run_train(out: &Output, config: &Config, args: &TrainArgs) -> Result<()> 
             );
             b.set_message(format!("epoch {epoch}/{}", opts.train.epochs));
             bar = Some(b);
-            (sum, n) = (0.0, 0);
+            (sum, n, current) = (0.0, 0, epoch);
         }
         Event::Step { path_l1, .. } => {
             if let Some(b) = &bar {
