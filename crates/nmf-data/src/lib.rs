@@ -4,7 +4,8 @@
 //! A dataset is a directory: `manifest.json` (the specification and configuration, the
 //! goal poses, counts, and the SHA-256 of every file) and Parquet files in chunks of
 //! trajectory slots (columns in [`files`]). Slot `k` draws from its own seeded stream:
-//! up to `retries` attempts (a random goal, a start near it, a plan, densification)
+//! up to `retries` attempts (a random goal, a start near it, plans to the goals nearest
+//! the start, densification of the shortest plan that densifies)
 //! until one is accepted, then its collision samples. So the output is the same for a
 //! seed whatever the number of threads; a shard (`chunk % N == I`) writes exactly the
 //! chunks of the whole run, and [`merge`] joins shard manifests into the manifest the
@@ -223,8 +224,9 @@ pub struct Counts {
     pub attempts: u64,
     pub no_start: u64,
     pub plan_failed: u64,
-    /// Planned, then rejected: IK failures, IK branch jumps, collisions of the dense
-    /// path; and dropped: start path length above φ.
+    /// Plans that failed, and plans rejected after planning: IK failures, IK branch
+    /// jumps, collisions of the dense path; and dropped: start path length above φ.
+    /// Counted per plan (an attempt plans to `start.goals` goals).
     pub ik_failed: u64,
     pub ik_jump: u64,
     pub collision: u64,
@@ -318,33 +320,54 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
         counts.attempts += 1;
         let g = rng.random_range(0..setup.goals_world.len());
         last_goal = g;
-        let goal = &setup.goals_world[g];
-        let Some(start) = sample_start(goal, &setup.scene, &spec.start, &mut rng) else {
+        let Some(start) = sample_start(&setup.goals_world[g], &setup.scene, &spec.start, &mut rng)
+        else {
             counts.no_start += 1;
             continue;
         };
-        let Ok(path) = plan(&start, goal, &setup.scene, &spec.planner, &mut rng) else {
-            counts.plan_failed += 1;
-            continue;
-        };
-        match densify(
-            &path.poses,
-            &setup.goal_qs[g],
-            &setup.scene,
-            &setup.robot,
-            &setup.ik,
-            &spec.densify,
-        ) {
-            Ok(t) => {
-                counts.accepted += 1;
-                counts.waypoints += t.poses.len() as u64;
-                trajectory = Some((g, t));
-                break;
+        // Plan to the `start.goals` goals nearest the start; densify the shortest plan,
+        // or the next shortest when that fails: the label becomes the length to the
+        // nearest goal the arm can follow a path to. (Densification, the expensive
+        // part, usually runs once.)
+        let mut plans = Vec::new();
+        for goal in nearest_goals(&start, &setup.goals_world, spec.start.goals) {
+            match plan(
+                &start,
+                &setup.goals_world[goal],
+                &setup.scene,
+                &spec.planner,
+                &mut rng,
+            ) {
+                Ok(path) => plans.push((nmf_core::path_length(&path.poses), goal, path)),
+                Err(_) => counts.plan_failed += 1,
             }
-            Err(DensifyFailure::Ik(_)) => counts.ik_failed += 1,
-            Err(DensifyFailure::Jump(_)) => counts.ik_jump += 1,
-            Err(DensifyFailure::Collision(_)) => counts.collision += 1,
-            Err(DensifyFailure::TooLong(_)) => counts.dropped_too_long += 1,
+        }
+        plans.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut best = None;
+        for (_, goal, path) in plans {
+            match densify(
+                &path.poses,
+                &setup.goal_qs[goal],
+                &setup.scene,
+                &setup.robot,
+                &setup.ik,
+                &spec.densify,
+            ) {
+                Ok(t) => {
+                    best = Some((goal, t));
+                    break;
+                }
+                Err(DensifyFailure::Ik(_)) => counts.ik_failed += 1,
+                Err(DensifyFailure::Jump(_)) => counts.ik_jump += 1,
+                Err(DensifyFailure::Collision(_)) => counts.collision += 1,
+                Err(DensifyFailure::TooLong(_)) => counts.dropped_too_long += 1,
+            }
+        }
+        if let Some((goal, t)) = best {
+            counts.accepted += 1;
+            counts.waypoints += t.poses.len() as u64;
+            trajectory = Some((goal, t));
+            break;
         }
     }
     if trajectory.is_none() {
@@ -370,6 +393,18 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
         samples,
         counts,
     }
+}
+
+/// Indices of the `n` goals nearest `start` by mean keypoint distance, nearest first
+/// (ties by index, so the order is deterministic).
+fn nearest_goals(start: &Pose, goals: &[Pose], n: usize) -> Vec<usize> {
+    let mut by_distance: Vec<(f64, usize)> = goals
+        .iter()
+        .enumerate()
+        .map(|(i, g)| (nmf_core::path::step_length(start, g), i))
+        .collect();
+    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    by_distance.into_iter().take(n).map(|(_, i)| i).collect()
 }
 
 fn push_pose(cols: &mut [Vec<f32>; 9], p: &Pose) {

@@ -12,35 +12,13 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use criterion::{Criterion, criterion_group, criterion_main};
-use nmf_model::checkpoint::{Description, FORMAT};
-use nmf_model::data::Normalisation;
 use nmf_model::net::Fields;
-use nmf_model::{ModelConfig, TrainConfig, ValueField, weights};
+use nmf_model::{ModelConfig, ValueField, weights};
 use rand::{RngExt, SeedableRng};
 
 fn random(n: usize, seed: u64) -> Vec<f32> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
-}
-
-fn description(cfg: &ModelConfig) -> Description {
-    Description {
-        format: FORMAT.into(),
-        model: cfg.clone(),
-        train: TrainConfig::default(),
-        seed: 0,
-        normalisation: Normalisation {
-            translation_mean: [0.0; 3],
-            translation_std: [0.1; 3],
-            path_length_scale: 0.3,
-        },
-        datasets: Vec::new(),
-        epochs: 0,
-        steps: 0,
-        metrics: Vec::new(),
-        weights_sha256: String::new(),
-        optimizer_sha256: None,
-    }
 }
 
 fn bench(c: &mut Criterion) {
@@ -108,7 +86,7 @@ fn bench(c: &mut Criterion) {
     });
 
     // Inference, 15,000 poses, both fields.
-    let field = ValueField::new(description(&cfg), w.clone());
+    let field = ValueField::untrained(&cfg, 0);
     let object = nmf_core::Object::builtin("box_a").unwrap();
     let emb = field.embed_object(&object, 0).unwrap();
     let poses: Vec<[f32; 9]> = random(15_000 * 9, 5)

@@ -88,6 +88,30 @@ impl ValueField {
         }
     }
 
+    /// A field of architecture `model` with seeded initial weights and unit
+    /// normalisation: untrained, for benchmarks and tests of what only depends on the
+    /// architecture (speed, shapes).
+    pub fn untrained(model: &ModelConfig, seed: u64) -> ValueField {
+        let description = Description {
+            format: checkpoint::FORMAT.into(),
+            model: model.clone(),
+            train: crate::TrainConfig::default(),
+            seed,
+            normalisation: crate::data::Normalisation {
+                translation_mean: [0.0; 3],
+                translation_std: [0.1; 3],
+                path_length_scale: 0.3,
+            },
+            datasets: Vec::new(),
+            epochs: 0,
+            steps: 0,
+            metrics: Vec::new(),
+            weights_sha256: String::new(),
+            optimizer_sha256: None,
+        };
+        ValueField::new(description, crate::weights::init(model, seed))
+    }
+
     pub fn config(&self) -> &ModelConfig {
         &self.description.model
     }

@@ -119,6 +119,17 @@ pub struct StartConfig {
     pub rotation: f64,
     /// Draws before giving up on a goal.
     pub attempts: usize,
+    /// Goals nearest the start (mean keypoint distance) that the generator plans to,
+    /// keeping the shortest plan that densifies, so a waypoint's label is its path
+    /// length to the nearest goal rather than to the one its start was drawn around.
+    /// 1 is the paper's (one plan, to that goal); datasets made before this field read
+    /// as 1.
+    #[serde(default = "one_goal")]
+    pub goals: usize,
+}
+
+fn one_goal() -> usize {
+    1
 }
 
 impl Default for StartConfig {
@@ -127,6 +138,7 @@ impl Default for StartConfig {
             translation: [0.05, 0.3],
             rotation: std::f64::consts::FRAC_PI_2,
             attempts: 100,
+            goals: 4,
         }
     }
 }

@@ -91,6 +91,11 @@ translation = [0.05, 0.3]
 rotation = 1.5707963267948966
 # Draws of a valid start before the attempt gives up.
 attempts = 100
+# Goals nearest the start (mean keypoint distance) that each attempt plans to; the
+# shortest plan that densifies is kept, so every label is a path length to the
+# nearest goal. 1 is the paper's: one plan, to the goal the start was drawn around,
+# which labels nearby poses with lengths to different goals (see BENCHMARKS.md).
+goals = 4
 
 [densify]
 # Largest keypoint distance between IK waypoints along the planned path (m).
@@ -193,6 +198,92 @@ validation_max = 20000
 # Training poses per epoch and field (0: one pass over the path-length training set).
 # The default, 200 steps, checkpoints every few minutes on a CPU.
 samples_per_epoch = 204800
+
+[mpc]
+# MPPI in joint space over joint accelerations (STORM's Franka reacher where it has a
+# number). Sampled acceleration sequences per control step (STORM: 500; fewer here,
+# since each costs 10 poses through both fields: see BENCHMARKS.md).
+particles = 128
+# Steps of the horizon (STORM: 30).
+horizon = 30
+# Step length (s) of the first half of the horizon; also the control and simulation
+# period (50 Hz).
+dt = 0.02
+# Step length (s) the second half of the horizon ramps up to (a 1.95 s look-ahead).
+dt_last = 0.2
+# B-spline knots per joint of the Halton noise over the horizon.
+knots = 5
+# Discount of the cost along the horizon.
+gamma = 0.98
+# Temperature of the exponential sample weights.
+temperature = 1.0
+# Step size of the mean update.
+step_size = 0.98
+# Noise variance per joint, in units of the joint's acceleration limit squared.
+covariance = 0.005
+# Share of the samples that apply zero acceleration.
+zero_fraction = 0.02
+# Updates of the mean per control step.
+iterations = 1
+
+[cost]
+# Weight of the task cost: the learned grasp cost V + w_c [p >= tau] (metres of path
+# length), or the oracle's pose reaching (metres).
+task = 100.0
+# The task cost is evaluated at every task_every-th horizon step and the last: one pose
+# through both fields costs ~57 us on 2 cores, so particles x horizon / task_every
+# poses set the model's share of a step. Sparser than 3 steps reaches poorly (the plan
+# defers the approach to the unevaluated long steps).
+task_every = 3
+# Weight w_c of the collision indicator inside the grasp cost, and its threshold tau.
+grasp_collision = 1.0
+# Threshold tau on the predicted collision probability.
+grasp_threshold = 0.25
+# Weight of the stop cost: joint speed a stop_deceleration share of the acceleration
+# limit could not bring to rest before the horizon ends (squared excess).
+stop = 10.0
+# Share of the acceleration limit the stop cost assumes for braking.
+stop_deceleration = 0.5
+# Weight of the joint-limit cost (linear excess past the margins).
+joint_limits = 1000.0
+# Margin (rad) inside the position limits where the joint-limit cost starts.
+limit_margin = 0.1
+# Share of the velocity limit above which the joint-limit cost starts.
+velocity_fraction = 0.9
+# Cost of a sample state in self-collision (sphere model).
+self_collision = 1000.0
+# Cost of a sample state whose arm spheres touch the table or the object (the gripper's
+# contact with the object is the learned collision field's).
+world_collision = 1000.0
+# Collision and manipulability terms are checked at every collision_every-th horizon
+# step and the last.
+collision_every = 5
+# Weight of the manipulability cost, (t - m) / t below t = manipulability_threshold of
+# m = sqrt(det(J J^T)).
+manipulability = 10.0
+# Manipulability threshold t (STORM: 0.1 for its normalisation).
+manipulability_threshold = 0.05
+# Oracle pose reaching: weight of the rotation part (keypoint distance about the TCP)
+# beside the TCP translation.
+reach_rotation = 3.0
+
+[reach]
+# Simulation (= control) steps per episode of `nmf eval reach` (paper: 1,000).
+steps = 1000
+# World x range (m) of the object's place; its yaw is uniform.
+place_x = [0.4, 0.6]
+# World y range (m) of the object's place. A moving object stays in this area.
+place_y = [-0.2, 0.2]
+# Speed range (m/s) of a moving object, in a random direction in the table plane.
+speed = [0.005, 0.015]
+# Distance range (m) of the start TCP from a random grasp's TCP.
+start_translation = [0.15, 0.3]
+# Largest rotation (rad) of the start away from that grasp's orientation.
+start_rotation = 0.7853981633974483
+# A grasp is reached when the last step is within this TCP distance (m) ...
+reach_translation = 0.02
+# ... and this rotation (degrees) of the closest grasp, with no collision.
+reach_rotation_deg = 15.0
 "#;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -212,6 +303,9 @@ pub struct Config {
     pub ik: IkConfig,
     pub model: nmf_model::ModelConfig,
     pub train: nmf_model::TrainConfig,
+    pub mpc: nmf_mpc::MppiConfig,
+    pub cost: nmf_mpc::CostConfig,
+    pub reach: nmf_sim::ReachConfig,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -443,6 +537,9 @@ impl Config {
         }
         self.model.validate()?;
         self.train.validate()?;
+        self.mpc.validate()?;
+        self.cost.validate()?;
+        self.reach.validate()?;
         let d = &self.dataset;
         if d.retries == 0 || d.chunk == 0 || d.trajectories == 0 {
             bail!("dataset.trajectories, dataset.retries and dataset.chunk must be at least 1");
@@ -491,6 +588,9 @@ impl Config {
         )?;
         if st.attempts == 0 {
             bail!("start.attempts must be at least 1");
+        }
+        if st.goals == 0 || st.goals > 1000 {
+            bail!("start.goals = {} is out of range 1 ..= 1000", st.goals);
         }
         let ds = &self.densify;
         check(
@@ -648,6 +748,9 @@ mod tests {
         assert!(err("[planner]\nplanner = \"prm\"\n").contains("prm"));
         assert!(err("[planner]\nrange = 2.0\n").contains("planner.range"));
         assert!(err("[densify]\nphi = -1\n").contains("densify.phi"));
+        assert!(err("[mpc]\nparticles = 1\n").contains("mpc.particles"));
+        assert!(err("[cost]\ntask_every = 0\n").contains("cost.task_every"));
+        assert!(err("[reach]\nspeed = [0.1, 0.01]\n").contains("reach.speed"));
         assert!(err("[dataset]\nbounds = [[1, 0, 0], [0, 1, 1]]\n").contains("dataset.bounds"));
     }
 }

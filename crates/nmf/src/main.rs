@@ -4,6 +4,7 @@
 
 mod config;
 mod dataset;
+mod eval;
 mod grasps;
 mod model;
 mod robot;
@@ -73,6 +74,9 @@ enum Command {
     /// The robot arm: description, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Evaluate a model (or the oracle) in simulation.
+    #[command(subcommand)]
+    Eval(eval::EvalCommand),
 }
 
 #[derive(Subcommand)]
@@ -179,6 +183,7 @@ fn run(cli: Cli) -> Result<u8> {
         Command::Train(args) => done(model::run_train(&out, &config, &args)),
         Command::Query(args) => done(model::run_query(&out, &config, &args)),
         Command::Robot(command) => robot::run(&out, &config, command),
+        Command::Eval(command) => done(eval::run(&out, &config, &command)),
     }
 }
 

@@ -44,6 +44,7 @@ fn every_command_has_help() {
         vec!["objects", "list", "--help"],
         vec!["objects", "info", "--help"],
         vec!["objects", "sample", "--help"],
+        vec!["eval", "reach", "--help"],
     ] {
         let out = nmf().args(&args).output().unwrap();
         assert!(out.status.success(), "{args:?}");
@@ -431,6 +432,72 @@ fn train_and_query_a_tiny_model() {
         let c = p["collision_probability"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&c));
     }
+    // Reaching episodes with the tiny model and with the oracle: same seed, same bytes.
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "--config",
+            c,
+            "eval",
+            "reach",
+            "--episodes",
+            "1",
+            "--steps",
+            "30",
+            "--seed",
+            "2",
+            "--out",
+        ];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(extra);
+        let doc = json(&args);
+        (out, doc)
+    };
+    let (r1, doc) = run("reach1", &["--model", m, "--mode", "dynamic"]);
+    assert_eq!(doc["episodes"], 1);
+    assert!(
+        doc["final_translation_error"]["mean"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+    let (r2, _) = run("reach2", &["--model", m, "--mode", "dynamic"]);
+    for f in ["steps.csv", "summary.json", "episodes.json"] {
+        assert_eq!(
+            std::fs::read(r1.join(f)).unwrap(),
+            std::fs::read(r2.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let steps = std::fs::read_to_string(r1.join("steps.csv")).unwrap();
+    assert_eq!(steps.lines().count(), 31);
+    assert!(
+        std::fs::read(r1.join("curves.png"))
+            .unwrap()
+            .starts_with(b"\x89PNG")
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(r1.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["controller"], "learned");
+    assert_eq!(summary["mode"], "dynamic");
+    assert_eq!(
+        summary["summary"]["translation_error"]["mean"]
+            .as_array()
+            .unwrap()
+            .len(),
+        30
+    );
+    let (_, oracle) = run("oracle", &["--oracle", "--object", "box_a"]);
+    assert_eq!(oracle["limit_violation_steps"], 0);
+    // A finished run is not overwritten; the oracle needs an object or a model.
+    assert!(
+        fails(&["eval", "reach", "--model", m, "--out", r1.to_str().unwrap()])
+            .contains("finished run")
+    );
+    let none = dir.path().join("none");
+    let none = none.to_str().unwrap();
+    assert!(fails(&["eval", "reach", "--oracle", "--out", none]).contains("--object"));
+    assert!(fails(&["eval", "reach", "--model", d, "--out", none]).contains("model.json"));
     // Bad input: no model, a corrupted one, a malformed pose, training over a model.
     assert!(fails(&["query", "--model", d, "--pose", "0,0,0,1,0,0,0"]).contains("model.json"));
     assert!(fails(&["query", "--model", m, "--pose", "0,0,0,0,0,0,0"]).contains("quaternion"));

@@ -1,0 +1,151 @@
+//! Cost terms. The task term (learned grasp cost, or the oracle's pose reaching) is a
+//! [`TaskCost`], evaluated for a whole batch of gripper poses at once so the model runs
+//! batched; the others are per state.
+
+use nalgebra::Matrix6;
+use nmf_core::{Gripper, Pose, SdfGrid};
+use nmf_model::Embedded;
+use nmf_model::infer::pose9;
+use nmf_robot::{Robot, WorldSpheres};
+
+use crate::CostConfig;
+
+/// A cost of gripper poses (the hand frame, world coordinates): lower is better.
+pub trait TaskCost: Sync {
+    /// Writes the cost of every pose into `out` (same length). May write NaN or ∞; the
+    /// controller discards such samples.
+    fn evaluate(&self, gripper_poses: &[Pose], out: &mut [f64]);
+}
+
+/// The grasp cost of the learned fields, C = V̂ + w_c·[p̂ ≥ τ], of the gripper pose in the
+/// object frame — the object's pose as observed at this control step.
+pub struct GraspCost<'a> {
+    pub field: &'a Embedded,
+    /// The object's pose in the world.
+    pub object_pose: Pose,
+    pub collision_weight: f64,
+    pub threshold: f64,
+}
+
+impl TaskCost for GraspCost<'_> {
+    fn evaluate(&self, gripper_poses: &[Pose], out: &mut [f64]) {
+        let to_object = self.object_pose.inverse();
+        let poses: Vec<[f32; 9]> = gripper_poses
+            .iter()
+            .map(|g| pose9(&(to_object * g)))
+            .collect();
+        for (o, p) in out.iter_mut().zip(self.field.query(&poses)) {
+            let hit = if f64::from(p.collision) >= self.threshold {
+                self.collision_weight
+            } else {
+                0.0
+            };
+            *o = f64::from(p.path_length) + hit;
+        }
+    }
+}
+
+/// Pose reaching (the oracle): the mean keypoint distance to the nearest of `goals`
+/// (world frame), its rotation part weighted by `rotation_weight`: the translation of
+/// the TCP plus `rotation_weight` × (keypoint distance with the TCPs made to coincide).
+pub struct PoseReaching {
+    pub goals: Vec<Pose>,
+    pub rotation_weight: f64,
+}
+
+impl PoseReaching {
+    /// The cost of one pose against one goal.
+    pub fn distance(&self, pose: &Pose, goal: &Pose) -> f64 {
+        let tcp = Gripper::tcp();
+        let (a, b) = (pose * tcp, goal * tcp);
+        let translation = (a.translation.vector - b.translation.vector).norm();
+        // Rotation part: keypoints about a common TCP.
+        let aligned = Pose::from_parts(b.translation, a.rotation) * tcp.inverse();
+        translation + self.rotation_weight * nmf_core::step_length(&aligned, goal)
+    }
+}
+
+impl TaskCost for PoseReaching {
+    fn evaluate(&self, gripper_poses: &[Pose], out: &mut [f64]) {
+        for (o, p) in out.iter_mut().zip(gripper_poses) {
+            *o = self
+                .goals
+                .iter()
+                .map(|g| self.distance(p, g))
+                .fold(f64::INFINITY, f64::min);
+        }
+    }
+}
+
+/// What the per-state terms need to know of the world.
+pub struct World<'a> {
+    pub robot: &'a Robot,
+    /// The object's signed-distance grid and pose (world), if collision with it counts.
+    pub object: Option<(&'a SdfGrid, Pose)>,
+    /// Link whose spheres are left out of the object check (the gripper, whose contact
+    /// with the object the learned field judges).
+    pub gripper_link: Option<usize>,
+}
+
+/// Stop and joint-limit cost of one state; `remaining` is the horizon time after it.
+pub(crate) fn state_cost(
+    robot: &Robot,
+    acceleration_limits: &[f64],
+    config: &CostConfig,
+    q: &[f64],
+    qd: &[f64],
+    remaining: f64,
+) -> f64 {
+    let mut stop = 0.0;
+    let mut limits = 0.0;
+    for (j, joint) in robot.joints().iter().enumerate() {
+        let can_stop = config.stop_deceleration * acceleration_limits[j] * remaining;
+        stop += (qd[j].abs() - can_stop).max(0.0).powi(2);
+        let lo = joint.lower + config.limit_margin;
+        let hi = joint.upper - config.limit_margin;
+        limits += (q[j] - hi).max(0.0) + (lo - q[j]).max(0.0);
+        limits += (qd[j].abs() - config.velocity_fraction * joint.velocity).max(0.0);
+    }
+    config.stop * stop + config.joint_limits * limits
+}
+
+/// Self-collision, world collision and manipulability cost of one configuration, and the
+/// gripper pose (world) there. `spheres` is scratch.
+pub(crate) fn configuration_cost(
+    world: &World,
+    config: &CostConfig,
+    q: &[f64],
+    spheres: &mut WorldSpheres,
+) -> (f64, Pose) {
+    let (tcp, jac) = world.robot.tcp_and_jacobian(q);
+    let gripper = tcp * Gripper::tcp().inverse();
+    let mut cost = 0.0;
+    if config.self_collision > 0.0 || config.world_collision > 0.0 {
+        world.robot.world_spheres(q, spheres);
+        if config.self_collision > 0.0 && world.robot.self_collides(spheres) {
+            cost += config.self_collision;
+        }
+        if config.world_collision > 0.0 {
+            let table = world
+                .robot
+                .hits_table(spheres, nmf_core::TABLE_HEIGHT, None);
+            let object = world.object.as_ref().is_some_and(|(grid, pose)| {
+                world
+                    .robot
+                    .hits_object(spheres, pose, grid, world.gripper_link)
+            });
+            if table || object {
+                cost += config.world_collision;
+            }
+        }
+    }
+    if config.manipulability > 0.0 {
+        let jjt: Matrix6<f64> = &jac * jac.transpose();
+        let m = jjt.determinant().max(0.0).sqrt();
+        let t = config.manipulability_threshold;
+        if t > 0.0 && m < t {
+            cost += config.manipulability * (t - m) / t;
+        }
+    }
+    (cost, gripper)
+}

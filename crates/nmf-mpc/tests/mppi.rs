@@ -1,0 +1,137 @@
+//! MPPI on small real problems: the Panda reaching a fixed pose goal; NaN samples.
+
+use nmf_core::{Gripper, Pose};
+use nmf_mpc::{CostConfig, Mppi, MppiConfig, PoseReaching, State, TaskCost, World};
+use nmf_robot::Robot;
+
+const ACC: [f64; 7] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+
+fn small() -> MppiConfig {
+    MppiConfig {
+        particles: 128,
+        seed: 1,
+        ..MppiConfig::default()
+    }
+}
+
+/// Follows the controller for `steps` steps with a plain double integrator.
+fn drive(
+    mpc: &mut Mppi,
+    robot: &Robot,
+    task: &dyn TaskCost,
+    q: &[f64],
+    steps: usize,
+) -> (State, usize) {
+    let world = World {
+        robot,
+        object: None,
+        gripper_link: None,
+    };
+    let mut s = State {
+        q: q.to_vec(),
+        qd: vec![0.0; 7],
+    };
+    let mut discarded = 0;
+    for _ in 0..steps {
+        let r = mpc.step(&world, task, &s);
+        discarded += r.discarded;
+        for j in 0..7 {
+            s.qd[j] += r.action[j] * 0.02;
+            s.q[j] += s.qd[j] * 0.02;
+        }
+    }
+    (s, discarded)
+}
+
+fn gripper_at(robot: &Robot, q: &[f64]) -> Pose {
+    robot.tcp(q) * Gripper::tcp().inverse()
+}
+
+#[test]
+fn mppi_drives_the_tcp_to_a_pose_goal() {
+    let robot = Robot::panda();
+    let home = robot.home().to_vec();
+    let mut target_q = home.clone();
+    target_q[0] += 0.3;
+    target_q[1] += 0.2;
+    target_q[3] += 0.25;
+    let goal = gripper_at(&robot, &target_q);
+    let task = PoseReaching {
+        goals: vec![goal],
+        rotation_weight: 1.0,
+    };
+    let start_error = task.distance(&gripper_at(&robot, &home), &goal);
+    let costs = CostConfig {
+        task_every: 10,
+        ..CostConfig::default()
+    };
+    let mut mpc = Mppi::new(&robot, &ACC, small(), costs).unwrap();
+    let (s, discarded) = drive(&mut mpc, &robot, &task, &home, 250);
+    let end_error = task.distance(&gripper_at(&robot, &s.q), &goal);
+    assert_eq!(discarded, 0);
+    assert!(start_error > 0.1, "{start_error}");
+    assert!(
+        end_error < 0.02,
+        "from {start_error:.4} to {end_error:.4} m"
+    );
+}
+
+/// A cost that is NaN for half the poses.
+struct Poisoned(PoseReaching);
+
+impl TaskCost for Poisoned {
+    fn evaluate(&self, poses: &[Pose], out: &mut [f64]) {
+        self.0.evaluate(poses, out);
+        for (i, o) in out.iter_mut().enumerate() {
+            if i % 2 == 1 {
+                *o = f64::NAN;
+            }
+        }
+    }
+}
+
+#[test]
+fn nan_samples_are_discarded_and_counted() {
+    let robot = Robot::panda();
+    let home = robot.home().to_vec();
+    let mut target_q = home.clone();
+    target_q[0] += 0.3;
+    let goal = gripper_at(&robot, &target_q);
+    let task = Poisoned(PoseReaching {
+        goals: vec![goal],
+        rotation_weight: 1.0,
+    });
+    let config = MppiConfig {
+        horizon: 10,
+        ..small()
+    };
+    let costs = CostConfig {
+        task_every: 10,
+        ..CostConfig::default()
+    };
+    let mut mpc = Mppi::new(&robot, &ACC, config, costs).unwrap();
+    let (s, discarded) = drive(&mut mpc, &robot, &task, &home, 60);
+    // One task pose per sample: every odd sample is NaN each step.
+    assert_eq!(discarded, 60 * 64);
+    assert!(s.q.iter().chain(&s.qd).all(|v| v.is_finite()));
+    let before = task.0.distance(&gripper_at(&robot, &home), &goal);
+    let after = task.0.distance(&gripper_at(&robot, &s.q), &goal);
+    assert!(after < before, "{before} -> {after}");
+}
+
+#[test]
+fn bad_parameters_are_errors() {
+    let robot = Robot::panda();
+    let bad = MppiConfig {
+        particles: 1,
+        ..small()
+    };
+    let e = Mppi::new(&robot, &ACC, bad, CostConfig::default())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("mpc.particles"), "{e}");
+    let e = Mppi::new(&robot, &[1.0; 3], small(), CostConfig::default())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("acceleration limits"), "{e}");
+}

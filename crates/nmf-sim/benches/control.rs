@@ -1,0 +1,75 @@
+//! MPC control-step latency at the default settings (`MppiConfig::default()`,
+//! `CostConfig::default()`) with the learned grasp cost of the default architecture (the
+//! latency does not depend on the weights, so an untrained field stands in for a trained
+//! one), along a real box_a reaching episode. Prints the median, p99 and the model's
+//! share over 300 steps of one episode, then criterion's estimate of one step from a
+//! fixed state.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nmf_core::Object;
+use nmf_model::{ModelConfig, ValueField};
+use nmf_mpc::{CostConfig, GraspCost, Mppi, MppiConfig, State, World};
+use nmf_sim::{Bench, Controller, Mode, ReachConfig};
+
+fn bench(c: &mut Criterion) {
+    let bench = Bench::panda(Object::builtin("box_a").unwrap()).unwrap();
+    let field = ValueField::untrained(&ModelConfig::default(), 0);
+    let embedded = field.embed_object(&bench.object, 0).unwrap();
+    let costs = CostConfig::default();
+    let mut mpc = Mppi::new(
+        &bench.robot,
+        &bench.acceleration_limits,
+        MppiConfig::default(),
+        costs.clone(),
+    )
+    .unwrap();
+    let config = ReachConfig {
+        steps: 300,
+        ..ReachConfig::default()
+    };
+    let spec = bench.draw_episode(&config, Mode::Static, 0, 0).unwrap();
+    let r = bench.run_episode(
+        &config,
+        &mut mpc,
+        &Controller::Learned(&embedded),
+        &spec,
+        &mut |_| {},
+    );
+    let mut t: Vec<f64> = r.steps.iter().map(|s| s.control_seconds).collect();
+    let model: f64 = r.steps.iter().map(|s| s.task_seconds).sum();
+    let total: f64 = t.iter().sum();
+    t.sort_by(f64::total_cmp);
+    eprintln!(
+        "control step over {} steps ({} threads): median {:.2} ms, p99 {:.2} ms, model share {:.0} %",
+        t.len(),
+        rayon::current_num_threads(),
+        1e3 * t[t.len() / 2],
+        1e3 * t[(t.len() * 99) / 100],
+        100.0 * model / total
+    );
+
+    let world = World {
+        robot: &bench.robot,
+        object: Some((&bench.grid, spec.object_pose)),
+        gripper_link: bench.gripper_link,
+    };
+    let task = GraspCost {
+        field: &embedded,
+        object_pose: spec.object_pose,
+        collision_weight: costs.grasp_collision,
+        threshold: costs.grasp_threshold,
+    };
+    let state = State {
+        q: spec.start.clone(),
+        qd: vec![0.0; 7],
+    };
+    let mut g = c.benchmark_group("control");
+    g.sample_size(30);
+    g.bench_function("mppi_step_learned_default", |b| {
+        b.iter(|| mpc.step(&world, &task, &state))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

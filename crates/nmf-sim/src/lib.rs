@@ -1,0 +1,96 @@
+//! Evaluation of Neural Motion Fields (`nmf`): reaching episodes with a static or moving
+//! object ([`Bench::run_episode`]), the pose errors to the closest grasp at every step,
+//! collisions and joint-limit violations, and their summary over a run ([`Summary`]).
+
+mod reach;
+mod summary;
+
+pub use reach::{Bench, Controller, EpisodeResult, EpisodeSpec, Mode, ReachConfig, StepRecord};
+pub use summary::{Curve, Stats, Summary, Timing, summarise, timing};
+
+use nmf_core::{CollisionChecker, Gripper, Object, SdfGrid};
+use nmf_robot::{IkOptions, Robot};
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("{0}")]
+    Config(String),
+    #[error("{0}")]
+    Episode(String),
+    #[error("{0}")]
+    Setup(String),
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// The Panda's acceleration limits (Franka's datasheet ddq_max, rad/s²).
+pub const PANDA_ACCELERATION_LIMITS: [f64; 7] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+
+impl Bench {
+    /// The bench for `object` in its most likely stable pose with the built-in Panda,
+    /// the open Franka hand and the default grasp sampler and IK.
+    pub fn panda(object: Object) -> Result<Bench> {
+        let robot = Robot::panda();
+        let gripper_link = robot.link_index("nmf_gripper");
+        Bench::new(
+            object,
+            0,
+            Gripper::default(),
+            &nmf_grasp::GraspConfig::default(),
+            robot,
+            PANDA_ACCELERATION_LIMITS.to_vec(),
+            gripper_link,
+            IkOptions::default(),
+        )
+    }
+
+    /// The bench for `object` resting in its stable pose `stable_pose` (most likely
+    /// first): its grid, its grasp set (sampled as for the dataset), the robot.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        object: Object,
+        stable_pose: usize,
+        gripper: Gripper,
+        grasps: &nmf_grasp::GraspConfig,
+        robot: Robot,
+        acceleration_limits: Vec<f64>,
+        gripper_link: Option<usize>,
+        ik: IkOptions,
+    ) -> Result<Bench> {
+        let setup = |e: &dyn std::fmt::Display| Error::Setup(format!("{}: {e}", object.name()));
+        let poses = nmf_grasp::stable_poses(&object).map_err(|e| setup(&e))?;
+        let rest = poses
+            .get(stable_pose)
+            .ok_or_else(|| {
+                setup(&format!(
+                    "stable pose {stable_pose} does not exist (it has {})",
+                    poses.len()
+                ))
+            })?
+            .pose;
+        let set =
+            nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps).map_err(|e| setup(&e))?;
+        if set.grasps.is_empty() {
+            return Err(setup(&"no grasp found; nothing to reach"));
+        }
+        if acceleration_limits.len() != robot.dof() {
+            return Err(Error::Config(format!(
+                "{} acceleration limits for a robot of {} joints",
+                acceleration_limits.len(),
+                robot.dof()
+            )));
+        }
+        let grid = SdfGrid::with_spec(&object, &grasps.sdf).map_err(|e| setup(&e))?;
+        Ok(Bench {
+            robot,
+            acceleration_limits,
+            grid,
+            checker: CollisionChecker::new(gripper),
+            rest,
+            grasps: set.grasps.iter().map(|g| g.pose).collect(),
+            gripper_link,
+            ik,
+            object,
+        })
+    }
+}

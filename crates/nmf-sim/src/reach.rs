@@ -1,0 +1,404 @@
+//! Reaching episodes (the paper's ablation setting): the object placed at a random pose
+//! on the table, static or moving with a constant velocity; the arm, started near it,
+//! driven by MPPI on the learned grasp cost (or, for the oracle, by pose reaching to the
+//! closest ground-truth grasp), one control step per simulation step.
+
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use nmf_core::se3::{random_rotation, rotation_angle};
+use nmf_core::{CollisionChecker, Gripper, Object, Pose, SdfGrid, TABLE_HEIGHT};
+use nmf_model::Embedded;
+use nmf_mpc::{GraspCost, Mppi, PoseReaching, State, TaskCost, World};
+use nmf_robot::{IkOptions, Robot, WorldSpheres};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// How episodes are drawn and judged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReachConfig {
+    /// Simulation (= control) steps per episode (paper: 1,000).
+    pub steps: usize,
+    /// Where the object's frame may be placed on the table (world x and y ranges, m);
+    /// its yaw is uniform. A moving object stays inside this area all episode.
+    pub place_x: [f64; 2],
+    pub place_y: [f64; 2],
+    /// Speed range of a moving object (m/s), in a random direction in the table plane.
+    pub speed: [f64; 2],
+    /// The start: the TCP this far (m) from a random grasp's TCP, turned up to
+    /// `start_rotation` (rad) away from its orientation, solved by IK from home.
+    pub start_translation: [f64; 2],
+    pub start_rotation: f64,
+    /// A grasp counts as reached within these errors at the episode's last step.
+    pub reach_translation: f64,
+    pub reach_rotation_deg: f64,
+}
+
+impl Default for ReachConfig {
+    fn default() -> Self {
+        ReachConfig {
+            steps: 1000,
+            place_x: [0.4, 0.6],
+            place_y: [-0.2, 0.2],
+            speed: [0.005, 0.015],
+            start_translation: [0.15, 0.3],
+            start_rotation: std::f64::consts::FRAC_PI_4,
+            reach_translation: 0.02,
+            reach_rotation_deg: 15.0,
+        }
+    }
+}
+
+impl ReachConfig {
+    pub fn validate(&self) -> Result<()> {
+        let range = |name: &str, r: [f64; 2], lo: f64, hi: f64| {
+            if r[0].is_finite() && r[1].is_finite() && lo <= r[0] && r[0] <= r[1] && r[1] <= hi {
+                Ok(())
+            } else {
+                Err(Error::Config(format!(
+                    "reach.{name} = {r:?} must be [min, max] with {lo} <= min <= max <= {hi}"
+                )))
+            }
+        };
+        if self.steps == 0 || self.steps > 1_000_000 {
+            return Err(Error::Config(format!(
+                "reach.steps = {} is out of range 1 ..= 1000000",
+                self.steps
+            )));
+        }
+        range("place_x", self.place_x, -2.0, 2.0)?;
+        range("place_y", self.place_y, -2.0, 2.0)?;
+        range("speed", self.speed, 0.0, 1.0)?;
+        range("start_translation", self.start_translation, 0.0, 1.0)?;
+        let positive = |name: &str, v: f64, hi: f64| {
+            if v.is_finite() && v >= 0.0 && v <= hi {
+                Ok(())
+            } else {
+                Err(Error::Config(format!(
+                    "reach.{name} = {v} must be in [0, {hi}]"
+                )))
+            }
+        };
+        positive("start_rotation", self.start_rotation, std::f64::consts::PI)?;
+        positive("reach_translation", self.reach_translation, 1.0)?;
+        positive("reach_rotation_deg", self.reach_rotation_deg, 180.0)
+    }
+}
+
+/// Static or moving object.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    Static,
+    Dynamic,
+}
+
+/// What drives the arm.
+pub enum Controller<'a> {
+    /// MPPI on the learned grasp cost of this embedded object.
+    Learned(&'a Embedded),
+    /// MPPI on pose reaching to the closest ground-truth grasp, recomputed each step.
+    Oracle,
+}
+
+/// The object, the robot and the grasp set an evaluation runs on.
+pub struct Bench {
+    pub robot: Robot,
+    pub acceleration_limits: Vec<f64>,
+    pub object: Object,
+    pub grid: SdfGrid,
+    pub checker: CollisionChecker,
+    /// The object resting on the table at the world origin (a stable pose).
+    pub rest: Pose,
+    /// Ground-truth grasps, gripper frame in the object frame.
+    pub grasps: Vec<Pose>,
+    /// The link carrying the gripper's spheres.
+    pub gripper_link: Option<usize>,
+    pub ik: IkOptions,
+}
+
+/// One episode's draw.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeSpec {
+    pub index: usize,
+    /// The object's world pose at step 0 and its velocity (m/s, world).
+    #[serde(serialize_with = "nmf_core::se3::serialize_pose")]
+    pub object_pose: Pose,
+    pub velocity: [f64; 3],
+    pub start: Vec<f64>,
+}
+
+/// The state of one simulation step (after the step's motion).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StepRecord {
+    pub episode: usize,
+    pub step: usize,
+    pub time: f64,
+    /// Errors to the closest grasp (by keypoint distance): between TCP positions (m),
+    /// and between orientations (degrees); and that grasp's index.
+    pub translation_error: f64,
+    pub rotation_error_deg: f64,
+    pub grasp: usize,
+    /// The open gripper intersects the object (exact check) or the table.
+    pub gripper_collision: bool,
+    /// An arm sphere (the gripper's left out) touches the table or the object.
+    pub arm_collision: bool,
+    /// The commanded motion would have left the joint position or velocity limits (the
+    /// simulation holds the arm at them).
+    pub limit_violation: bool,
+    /// MPPI samples discarded for a NaN or infinite cost.
+    pub discarded: usize,
+    /// Wall time of the control step and its task-cost (model) part, seconds.
+    pub control_seconds: f64,
+    pub task_seconds: f64,
+}
+
+/// One episode's outcome.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeResult {
+    pub spec: EpisodeSpec,
+    pub steps: Vec<StepRecord>,
+    /// Within the thresholds at the last step, with no collision there.
+    pub reached: bool,
+    pub within_thresholds: bool,
+    pub collision_at_end: bool,
+}
+
+impl Bench {
+    /// The object's world pose at time `t` of an episode.
+    fn object_at(&self, spec: &EpisodeSpec, t: f64) -> Pose {
+        let v = Vector3::from(spec.velocity) * t;
+        Translation3::from(v) * spec.object_pose
+    }
+
+    /// Draws episode `index` (its own seeded stream): the object's pose and velocity,
+    /// then a start configuration near a random grasp that is collision-free and within
+    /// the limits.
+    pub fn draw_episode(
+        &self,
+        config: &ReachConfig,
+        mode: Mode,
+        seed: u64,
+        index: usize,
+    ) -> Result<EpisodeSpec> {
+        let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
+            seed ^ nmf_core::seed::mix(index as u64 + 1),
+        ));
+        let duration = config.steps as f64 * 0.02;
+        let uniform = |rng: &mut ChaCha8Rng, r: [f64; 2]| {
+            if r[1] > r[0] {
+                rng.random_range(r[0]..=r[1])
+            } else {
+                r[0]
+            }
+        };
+        for _ in 0..1000 {
+            let x = uniform(&mut rng, config.place_x);
+            let y = uniform(&mut rng, config.place_y);
+            let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+            let velocity = match mode {
+                Mode::Static => [0.0; 3],
+                Mode::Dynamic => {
+                    let speed = uniform(&mut rng, config.speed);
+                    let a = rng.random_range(0.0..std::f64::consts::TAU);
+                    [speed * a.cos(), speed * a.sin(), 0.0]
+                }
+            };
+            let (ex, ey) = (x + velocity[0] * duration, y + velocity[1] * duration);
+            let inside = |v: f64, r: [f64; 2]| v >= r[0] - 1e-9 && v <= r[1] + 1e-9;
+            if !(inside(ex, config.place_x) && inside(ey, config.place_y)) {
+                continue;
+            }
+            let object_pose = Translation3::new(x, y, 0.0)
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+                * self.rest;
+            let mut spec = EpisodeSpec {
+                index,
+                object_pose,
+                velocity,
+                start: Vec::new(),
+            };
+            if let Some(q) = self.draw_start(config, &spec, &mut rng) {
+                spec.start = q;
+                return Ok(spec);
+            }
+        }
+        Err(Error::Episode(format!(
+            "episode {index}: no collision-free start the arm reaches near the object in 1000 draws"
+        )))
+    }
+
+    fn draw_start(
+        &self,
+        config: &ReachConfig,
+        spec: &EpisodeSpec,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<Vec<f64>> {
+        if self.grasps.is_empty() {
+            return None;
+        }
+        let mut spheres = WorldSpheres::default();
+        for _ in 0..20 {
+            let g = spec.object_pose * self.grasps[rng.random_range(0..self.grasps.len())];
+            let tcp = g * Gripper::tcp();
+            let dir = random_rotation(rng) * Vector3::x();
+            let dist = rng.random_range(config.start_translation[0]..=config.start_translation[1]);
+            let axis = nalgebra::Unit::new_normalize(random_rotation(rng) * Vector3::z());
+            let angle = rng.random_range(0.0..=config.start_rotation);
+            let target = Translation3::from(dir * dist)
+                * tcp
+                * UnitQuaternion::from_axis_angle(&axis, angle);
+            let r = self.robot.ik(&target, self.robot.home(), &self.ik);
+            if !r.success || !self.robot.within_limits(&r.q) {
+                continue;
+            }
+            let (gripper, arm) = self.collisions(&r.q, &spec.object_pose, &mut spheres);
+            if !gripper && !arm && !self.robot.self_collides(&spheres) {
+                return Some(r.q);
+            }
+        }
+        None
+    }
+
+    /// (gripper collides with object or table, arm collides with table or object) at `q`;
+    /// leaves the world spheres of `q` in `spheres`.
+    fn collisions(
+        &self,
+        q: &[f64],
+        object_pose: &Pose,
+        spheres: &mut WorldSpheres,
+    ) -> (bool, bool) {
+        let gripper = self.robot.tcp(q) * Gripper::tcp().inverse();
+        let in_object = object_pose.inverse() * gripper;
+        let g = self.checker.collides_exact(&self.object, &in_object)
+            || self.checker.hits_table_exact(&gripper);
+        self.robot.world_spheres(q, spheres);
+        let arm = self
+            .robot
+            .hits_table(spheres, TABLE_HEIGHT, self.gripper_link)
+            || self
+                .robot
+                .hits_object(spheres, object_pose, &self.grid, self.gripper_link);
+        (g, arm)
+    }
+
+    /// The closest grasp (world frame) to a gripper pose, by mean keypoint distance.
+    fn closest_grasp(&self, gripper: &Pose, object_pose: &Pose) -> (usize, Pose) {
+        let mut best = (usize::MAX, f64::INFINITY, Pose::identity());
+        for (i, g) in self.grasps.iter().enumerate() {
+            let w = object_pose * g;
+            let d = nmf_core::step_length(gripper, &w);
+            if d < best.1 {
+                best = (i, d, w);
+            }
+        }
+        (best.0, best.2)
+    }
+
+    /// Runs one episode; `on_step` sees every step's record as it is made (progress).
+    pub fn run_episode(
+        &self,
+        config: &ReachConfig,
+        mpc: &mut Mppi,
+        controller: &Controller,
+        spec: &EpisodeSpec,
+        on_step: &mut dyn FnMut(&StepRecord),
+    ) -> EpisodeResult {
+        let dt = mpc.config().dt;
+        mpc.reset();
+        let mut state = State {
+            q: spec.start.clone(),
+            qd: vec![0.0; self.robot.dof()],
+        };
+        let mut spheres = WorldSpheres::default();
+        let mut steps = Vec::with_capacity(config.steps);
+        for step in 0..config.steps {
+            let t = step as f64 * dt;
+            // The object's pose as observed now.
+            let object_pose = self.object_at(spec, t);
+            let world = World {
+                robot: &self.robot,
+                object: Some((&self.grid, object_pose)),
+                gripper_link: self.gripper_link,
+            };
+            let gripper_now = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
+            let report = match controller {
+                Controller::Learned(field) => {
+                    let task = GraspCost {
+                        field,
+                        object_pose,
+                        collision_weight: mpc.costs().grasp_collision,
+                        threshold: mpc.costs().grasp_threshold,
+                    };
+                    mpc.step(&world, &task as &dyn TaskCost, &state)
+                }
+                Controller::Oracle => {
+                    let (_, goal) = self.closest_grasp(&gripper_now, &object_pose);
+                    let task = PoseReaching {
+                        goals: vec![goal],
+                        rotation_weight: mpc.costs().reach_rotation,
+                    };
+                    mpc.step(&world, &task as &dyn TaskCost, &state)
+                }
+            };
+            let violation = self.integrate(&mut state, &report.action, dt);
+            let t1 = t + dt;
+            let object_next = self.object_at(spec, t1);
+            let gripper = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
+            let (grasp, goal) = self.closest_grasp(&gripper, &object_next);
+            let (a, b) = (gripper * Gripper::tcp(), goal * Gripper::tcp());
+            let (gc, ac) = self.collisions(&state.q, &object_next, &mut spheres);
+            steps.push(StepRecord {
+                episode: spec.index,
+                step,
+                time: t1,
+                translation_error: (a.translation.vector - b.translation.vector).norm(),
+                rotation_error_deg: rotation_angle(&a.rotation, &b.rotation).to_degrees(),
+                grasp,
+                gripper_collision: gc,
+                arm_collision: ac,
+                limit_violation: violation,
+                discarded: report.discarded,
+                control_seconds: report.seconds,
+                task_seconds: report.task_seconds,
+            });
+            on_step(steps.last().expect("just pushed"));
+        }
+        let last = steps.last().expect("at least one step");
+        let within = last.translation_error <= config.reach_translation
+            && last.rotation_error_deg <= config.reach_rotation_deg;
+        let collision_at_end = last.gripper_collision || last.arm_collision;
+        EpisodeResult {
+            spec: spec.clone(),
+            reached: within && !collision_at_end,
+            within_thresholds: within,
+            collision_at_end,
+            steps,
+        }
+    }
+
+    /// The arm follows the commanded accelerations within its limits (semi-implicit
+    /// Euler); returns whether a position or velocity limit had to be enforced.
+    fn integrate(&self, state: &mut State, action: &[f64], dt: f64) -> bool {
+        let mut violated = false;
+        for (j, joint) in self.robot.joints().iter().enumerate() {
+            let a = action[j].clamp(-self.acceleration_limits[j], self.acceleration_limits[j]);
+            let mut v = state.qd[j] + a * dt;
+            if v.abs() > joint.velocity {
+                violated = true;
+                v = v.clamp(-joint.velocity, joint.velocity);
+            }
+            let mut q = state.q[j] + v * dt;
+            if q < joint.lower || q > joint.upper {
+                violated = true;
+                q = q.clamp(joint.lower, joint.upper);
+                v = 0.0;
+            }
+            state.q[j] = q;
+            state.qd[j] = v;
+        }
+        violated
+    }
+}

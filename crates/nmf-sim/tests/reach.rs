@@ -1,0 +1,83 @@
+//! Reaching episodes on the built-in box with the oracle controller (no model needed).
+
+use nmf_core::Object;
+use nmf_mpc::{CostConfig, Mppi, MppiConfig};
+use nmf_sim::{Bench, Controller, Mode, ReachConfig, summarise};
+
+fn bench() -> Bench {
+    Bench::panda(Object::builtin("box_a").unwrap()).unwrap()
+}
+
+fn mpc(bench: &Bench) -> Mppi {
+    let config = MppiConfig {
+        particles: 64,
+        seed: 5,
+        ..MppiConfig::default()
+    };
+    let costs = CostConfig {
+        task_every: 10,
+        ..CostConfig::default()
+    };
+    Mppi::new(&bench.robot, &bench.acceleration_limits, config, costs).unwrap()
+}
+
+#[test]
+fn oracle_episodes_approach_a_grasp_within_the_limits() {
+    let bench = bench();
+    let config = ReachConfig {
+        steps: 200,
+        ..ReachConfig::default()
+    };
+    let mut mpc = mpc(&bench);
+    let mut results = Vec::new();
+    for (i, mode) in [Mode::Static, Mode::Dynamic].into_iter().enumerate() {
+        let spec = bench.draw_episode(&config, mode, 3, i).unwrap();
+        assert_eq!(spec, bench.draw_episode(&config, mode, 3, i).unwrap());
+        if mode == Mode::Dynamic {
+            let speed = (spec.velocity[0].powi(2) + spec.velocity[1].powi(2)).sqrt();
+            assert!(speed >= config.speed[0] - 1e-12 && speed <= config.speed[1] + 1e-12);
+        }
+        let mut seen = 0;
+        let r = bench.run_episode(&config, &mut mpc, &Controller::Oracle, &spec, &mut |_| {
+            seen += 1
+        });
+        assert_eq!(seen, 200);
+        assert_eq!(r.steps.len(), 200);
+        // Never outside the joint limits, nothing discarded.
+        assert!(r.steps.iter().all(|s| !s.limit_violation));
+        assert!(r.steps.iter().all(|s| s.discarded == 0));
+        let first = r.steps[0].translation_error;
+        let last = r.steps[199].translation_error;
+        assert!(last < 0.5 * first, "{mode:?}: {first:.3} -> {last:.3} m");
+        results.push(r);
+    }
+    let s = summarise(&results, &config, 0.02);
+    assert_eq!(s.episodes, 2);
+    assert_eq!(s.translation_error.mean.len(), 200);
+    assert_eq!(s.limit_violation_steps, 0);
+    assert!(s.final_translation_error.mean < s.translation_error.mean[0]);
+}
+
+#[test]
+fn bad_reach_parameters_are_errors() {
+    let c = ReachConfig {
+        speed: [0.1, 0.01],
+        ..ReachConfig::default()
+    };
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("reach.speed")
+    );
+    let c = ReachConfig {
+        steps: 0,
+        ..ReachConfig::default()
+    };
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("reach.steps")
+    );
+}

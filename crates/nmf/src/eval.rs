@@ -1,0 +1,286 @@
+//! `nmf eval reach`: reaching episodes with the learned cost or the oracle.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use nmf_core::Gripper;
+use nmf_model::ValueField;
+use nmf_mpc::Mppi;
+use nmf_sim::{Bench, Controller, EpisodeResult, Mode, summarise, timing};
+use serde_json::json;
+
+use crate::Output;
+use crate::config::Config;
+
+#[derive(Subcommand)]
+pub enum EvalCommand {
+    /// Reaching episodes (static or moving object): pose errors to the closest grasp
+    /// over time, collisions, joint-limit violations; steps.csv, episodes.json,
+    /// curves.png, summary.json (and the control-step latency in timing.csv and
+    /// timing.json) in --out.
+    Reach(ReachArgs),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ModeArg {
+    Static,
+    Dynamic,
+}
+
+#[derive(Args)]
+pub struct ReachArgs {
+    /// Model directory written by `nmf train` (not needed with --oracle).
+    #[arg(long, value_name = "MODEL_DIR")]
+    model: Option<PathBuf>,
+    /// The object: a built-in name or an OBJ/STL path (default: the model's first
+    /// dataset's object).
+    #[arg(long)]
+    object: Option<String>,
+    /// Scale of a mesh given with --object.
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
+    /// Static object, or one moving with a constant velocity.
+    #[arg(long, value_enum, default_value = "static")]
+    mode: ModeArg,
+    #[arg(long, default_value_t = 50)]
+    episodes: usize,
+    /// Steps per episode (default: the config's reach.steps).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Random seed of the episodes and the MPPI noise (default: the config's seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output directory (created; an existing run there is not overwritten).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Pose reaching to the ground-truth closest grasp instead of the learned cost.
+    #[arg(long)]
+    oracle: bool,
+}
+
+fn write_file(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
+    nmf_core::io::write_atomically(path, write)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn steps_csv(w: &mut dyn Write, results: &[EpisodeResult]) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "episode,step,time,translation_error,rotation_error_deg,grasp,gripper_collision,arm_collision,limit_violation,discarded"
+    )?;
+    for r in results {
+        for s in &r.steps {
+            writeln!(
+                w,
+                "{},{},{:.3},{:.6},{:.4},{},{},{},{},{}",
+                s.episode,
+                s.step,
+                s.time,
+                s.translation_error,
+                s.rotation_error_deg,
+                s.grasp,
+                s.gripper_collision as u8,
+                s.arm_collision as u8,
+                s.limit_violation as u8,
+                s.discarded
+            )?;
+        }
+    }
+    Ok(())
+}
+
+fn timing_csv(w: &mut dyn Write, results: &[EpisodeResult]) -> std::io::Result<()> {
+    writeln!(w, "episode,step,control_seconds,task_seconds")?;
+    for r in results {
+        for s in &r.steps {
+            writeln!(
+                w,
+                "{},{},{:.6},{:.6}",
+                s.episode, s.step, s.control_seconds, s.task_seconds
+            )?;
+        }
+    }
+    Ok(())
+}
+
+pub fn run(out: &Output, config: &Config, command: &EvalCommand) -> Result<()> {
+    match command {
+        EvalCommand::Reach(args) => run_reach(out, config, args),
+    }
+}
+
+fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let summary_path = args.out.join("summary.json");
+    if summary_path.exists() {
+        bail!(
+            "{}: a finished run is there; choose another --out",
+            args.out.display()
+        );
+    }
+    let seed = args.seed.unwrap_or(config.seed);
+    let mut reach = config.reach.clone();
+    if let Some(s) = args.steps {
+        reach.steps = s;
+    }
+    reach.validate()?;
+    let field = match (&args.model, args.oracle) {
+        (Some(m), _) => Some(ValueField::load(m)?),
+        (None, true) => None,
+        (None, false) => bail!("--model is needed (or --oracle)"),
+    };
+    let (name, scale) = match (&args.object, &field) {
+        (Some(o), _) => (o.clone(), args.scale),
+        (None, Some(f)) => {
+            let d = &f.description.datasets[0];
+            (d.object.clone(), d.scale)
+        }
+        (None, None) => bail!("--object is needed with --oracle and no --model"),
+    };
+    let object = nmf_core::Object::resolve(&name, scale)?;
+    let embedded = match (&field, args.oracle) {
+        (Some(f), false) => Some(f.embed_object(&object, seed)?),
+        _ => None,
+    };
+    let robot = crate::robot::load(config, None, None)?;
+    let gripper_link = robot.link_index(if config.robot.gripper_link.is_empty() {
+        "nmf_gripper"
+    } else {
+        &config.robot.gripper_link
+    });
+    let bench = Bench::new(
+        object,
+        config.grasps.stable_pose,
+        Gripper::franka(config.gripper.opening)?,
+        &config.grasps.sampler(config.sdf, seed),
+        robot,
+        config.robot.acceleration_limits.clone(),
+        gripper_link,
+        config.ik.options(seed),
+    )?;
+    let mut mpc_config = config.mpc.clone();
+    mpc_config.seed = seed;
+    let mut mpc = Mppi::new(
+        &bench.robot,
+        &bench.acceleration_limits,
+        mpc_config,
+        config.cost.clone(),
+    )?;
+    let mode = match args.mode {
+        ModeArg::Static => Mode::Static,
+        ModeArg::Dynamic => Mode::Dynamic,
+    };
+    let controller = match &embedded {
+        Some(e) => Controller::Learned(e),
+        None => Controller::Oracle,
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let bar = indicatif::ProgressBar::new((args.episodes * reach.steps) as u64).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} steps (ETA {eta})",
+        )
+        .expect("valid template"),
+    );
+    let mut results = Vec::with_capacity(args.episodes);
+    for i in 0..args.episodes {
+        bar.set_message(format!("episode {}/{}", i + 1, args.episodes));
+        let spec = bench.draw_episode(&reach, mode, seed, i)?;
+        let r = bench.run_episode(&reach, &mut mpc, &controller, &spec, &mut |_| bar.inc(1));
+        log::info!(
+            "episode {i}: final {:.4} m, {:.1} deg, reached {}",
+            r.steps.last().map_or(f64::NAN, |s| s.translation_error),
+            r.steps.last().map_or(f64::NAN, |s| s.rotation_error_deg),
+            r.reached
+        );
+        results.push(r);
+    }
+    bar.finish_and_clear();
+    let summary = summarise(&results, &reach, config.mpc.dt);
+    let timing = timing(&results);
+    write_file(&args.out.join("steps.csv"), |w| steps_csv(w, &results))?;
+    write_file(&args.out.join("timing.csv"), |w| timing_csv(w, &results))?;
+    write_file(&args.out.join("timing.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &timing).map_err(std::io::Error::other)
+    })?;
+    let specs: Vec<_> = results
+        .iter()
+        .map(|r| {
+            json!({
+                "spec": r.spec,
+                "reached": r.reached,
+                "within_thresholds": r.within_thresholds,
+                "collision_at_end": r.collision_at_end,
+            })
+        })
+        .collect();
+    write_file(&args.out.join("episodes.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &specs).map_err(std::io::Error::other)
+    })?;
+    let doc = json!({
+        "object": name,
+        "model": args.model,
+        "controller": if args.oracle { "oracle" } else { "learned" },
+        "mode": mode,
+        "seed": seed,
+        "mpc": config.mpc,
+        "cost": config.cost,
+        "reach": reach,
+        "summary": summary,
+    });
+    let label = if args.oracle { "oracle" } else { "learned" };
+    let series = |c| [nmf_viz::Series { label, curve: c }];
+    nmf_viz::reach_curves(
+        &args.out.join("curves.png"),
+        &format!(
+            "{name}, {} object: error to the closest grasp (mean, 25-75 % band)",
+            match mode {
+                Mode::Static => "static",
+                Mode::Dynamic => "moving",
+            }
+        ),
+        config.mpc.dt,
+        &series(&summary.translation_error),
+        &series(&summary.rotation_error_deg),
+    )?;
+    // summary.json last: its presence marks a complete run.
+    write_file(&summary_path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &doc).map_err(std::io::Error::other)
+    })?;
+    let s = &summary;
+    let brief = json!({
+        "out": args.out, "episodes": s.episodes, "reached": s.reached, "reached_rate": s.reached_rate,
+        "final_translation_error": s.final_translation_error, "final_rotation_error_deg": s.final_rotation_error_deg,
+        "collisions_at_end": s.collisions_at_end, "limit_violation_steps": s.limit_violation_steps,
+        "timing": timing,
+    });
+    out.emit(&brief, || {
+        format!(
+            "{} {:?} ({}): reached {}/{} ({:.0} %) within {} m and {} deg; final error median {:.4} m, {:.1} deg; {} episodes in collision at the end, {} limit-violation steps, {} discarded samples; control step median {:.1} ms, p99 {:.1} ms ({:.0} % in the task cost)\nwrote steps.csv, timing.csv, timing.json, episodes.json, curves.png and summary.json to {}",
+            name,
+            mode,
+            if args.oracle { "oracle" } else { "learned" },
+            s.reached,
+            s.episodes,
+            100.0 * s.reached_rate,
+            s.reach_translation,
+            s.reach_rotation_deg,
+            s.final_translation_error.median,
+            s.final_rotation_error_deg.median,
+            s.collisions_at_end,
+            s.limit_violation_steps,
+            s.discarded_samples,
+            1e3 * timing.control_median_seconds,
+            1e3 * timing.control_p99_seconds,
+            100.0 * timing.task_share,
+            args.out.display()
+        )
+    })
+}
