@@ -27,7 +27,9 @@ fn bench(c: &mut Criterion) {
         steps: 300,
         ..ReachConfig::default()
     };
-    let spec = bench.draw_episode(&config, Mode::Static, 0, 0).unwrap();
+    let spec = bench
+        .draw_episode(&config, Mode::Static, mpc.config().dt, 0, 0)
+        .unwrap();
     let r = bench.run_episode(
         &config,
         &mut mpc,

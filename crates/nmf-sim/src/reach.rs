@@ -173,20 +173,22 @@ impl Bench {
         Translation3::from(v) * spec.object_pose
     }
 
-    /// Draws episode `index` (its own seeded stream): the object's pose and velocity,
-    /// then a start configuration near a random grasp that is collision-free and within
-    /// the limits.
+    /// Draws episode `index` (its own seeded stream): the object's pose and velocity
+    /// (the object stays in the area for `config.steps` steps of `dt` seconds), then a
+    /// start configuration near a random grasp that is collision-free and within the
+    /// limits.
     pub fn draw_episode(
         &self,
         config: &ReachConfig,
         mode: Mode,
+        dt: f64,
         seed: u64,
         index: usize,
     ) -> Result<EpisodeSpec> {
         let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
             seed ^ nmf_core::seed::mix(index as u64 + 1),
         ));
-        let duration = config.steps as f64 * 0.02;
+        let duration = config.steps as f64 * dt;
         let uniform = |rng: &mut ChaCha8Rng, r: [f64; 2]| {
             if r[1] > r[0] {
                 rng.random_range(r[0]..=r[1])

@@ -31,8 +31,8 @@ fn oracle_episodes_approach_a_grasp_within_the_limits() {
     let mut mpc = mpc(&bench);
     let mut results = Vec::new();
     for (i, mode) in [Mode::Static, Mode::Dynamic].into_iter().enumerate() {
-        let spec = bench.draw_episode(&config, mode, 3, i).unwrap();
-        assert_eq!(spec, bench.draw_episode(&config, mode, 3, i).unwrap());
+        let spec = bench.draw_episode(&config, mode, 0.02, 3, i).unwrap();
+        assert_eq!(spec, bench.draw_episode(&config, mode, 0.02, 3, i).unwrap());
         if mode == Mode::Dynamic {
             let speed = (spec.velocity[0].powi(2) + spec.velocity[1].powi(2)).sqrt();
             assert!(speed >= config.speed[0] - 1e-12 && speed <= config.speed[1] + 1e-12);

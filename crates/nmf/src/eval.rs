@@ -192,7 +192,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
     let mut results = Vec::with_capacity(args.episodes);
     for i in 0..args.episodes {
         bar.set_message(format!("episode {}/{}", i + 1, args.episodes));
-        let spec = bench.draw_episode(&reach, mode, seed, i)?;
+        let spec = bench.draw_episode(&reach, mode, mpc.config().dt, seed, i)?;
         let r = bench.run_episode(&reach, &mut mpc, &controller, &spec, &mut |_| bar.inc(1));
         log::info!(
             "episode {i}: final {:.4} m, {:.1} deg, reached {}",
