@@ -269,3 +269,20 @@ impl CostConfig {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_horizon_is_fine_first_then_ramps_to_dt_last() {
+        let c = MppiConfig::default();
+        let dts = c.step_lengths();
+        assert_eq!(dts.len(), 30);
+        assert!(dts[..15].iter().all(|&d| d == 0.02));
+        assert!((dts[29] - 0.2).abs() < 1e-12);
+        assert!(dts.windows(2).all(|w| w[1] >= w[0]));
+        // 15 × 0.02 + Σ_{i=1}^{15} (0.02 + 0.18 i / 15) = 2.04 s of look-ahead.
+        assert!((dts.iter().sum::<f64>() - 2.04).abs() < 1e-9);
+    }
+}

@@ -209,7 +209,7 @@ horizon = 30
 # Step length (s) of the first half of the horizon; also the control and simulation
 # period (50 Hz).
 dt = 0.02
-# Step length (s) the second half of the horizon ramps up to (a 1.95 s look-ahead).
+# Step length (s) the second half of the horizon ramps up to (a 2.04 s look-ahead).
 dt_last = 0.2
 # B-spline knots per joint of the Halton noise over the horizon.
 knots = 5
@@ -219,7 +219,7 @@ gamma = 0.98
 temperature = 1.0
 # Step size of the mean update.
 step_size = 0.98
-# Noise variance per joint, in units of the joint's acceleration limit squared.
+# Variance of the acceleration noise per joint ((rad/s²)²).
 covariance = 0.005
 # Share of the samples that apply zero acceleration.
 zero_fraction = 0.02
