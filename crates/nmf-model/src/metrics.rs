@@ -4,15 +4,16 @@
 use serde::{Deserialize, Serialize};
 
 /// The `q` quantile (0..=1) of `values` (sorted in place), by linear interpolation.
-pub fn quantile(values: &mut [f32], q: f64) -> f32 {
+pub fn quantile<T: Copy + Into<f64>>(values: &mut [T], q: f64) -> f64 {
     if values.is_empty() {
-        return f32::NAN;
+        return f64::NAN;
     }
-    values.sort_by(f32::total_cmp);
+    values.sort_by(|a, b| (*a).into().total_cmp(&(*b).into()));
     let pos = q.clamp(0.0, 1.0) * (values.len() - 1) as f64;
-    let (i, t) = (pos.floor() as usize, pos.fract() as f32);
+    let (i, t) = (pos.floor() as usize, pos.fract());
     let j = (i + 1).min(values.len() - 1);
-    values[i] + (values[j] - values[i]) * t
+    let (a, b): (f64, f64) = (values[i].into(), values[j].into());
+    a + (b - a) * t
 }
 
 /// Binary classification figures at one threshold, plus the threshold-free AUROC.

@@ -3,6 +3,8 @@
 
 use serde::Serialize;
 
+use nmf_model::metrics::quantile;
+
 use crate::{EpisodeResult, ReachConfig};
 
 /// One error over time across episodes: at each step the mean, median and the 25th and
@@ -70,21 +72,6 @@ pub fn timing(results: &[EpisodeResult]) -> Timing {
 pub struct Stats {
     pub mean: f64,
     pub median: f64,
-}
-
-/// The `q`-quantile of `v` (sorted in place), linear between order statistics.
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let x = q * (v.len() - 1) as f64;
-    let (i, f) = (x.floor() as usize, x.fract());
-    if i + 1 < v.len() {
-        v[i] * (1.0 - f) + v[i + 1] * f
-    } else {
-        v[i]
-    }
 }
 
 fn stats(mut v: Vec<f64>) -> Stats {
