@@ -117,7 +117,14 @@ pub(crate) fn configuration_cost(
     q: &[f64],
     spheres: &mut WorldSpheres,
 ) -> (f64, Pose) {
-    let (tcp, jac) = world.robot.tcp_and_jacobian(q);
+    // The Jacobian (for manipulability) comes with the TCP from one FK pass; skip it when
+    // the term is off.
+    let (tcp, jac) = if config.manipulability > 0.0 {
+        let (t, j) = world.robot.tcp_and_jacobian(q);
+        (t, Some(j))
+    } else {
+        (world.robot.tcp(q), None)
+    };
     let gripper = tcp * Gripper::tcp().inverse();
     let mut cost = 0.0;
     if config.self_collision > 0.0 || config.world_collision > 0.0 {
@@ -139,7 +146,7 @@ pub(crate) fn configuration_cost(
             }
         }
     }
-    if config.manipulability > 0.0 {
+    if let Some(jac) = jac {
         let jjt: Matrix6<f64> = &jac * jac.transpose();
         let m = jjt.determinant().max(0.0).sqrt();
         let t = config.manipulability_threshold;

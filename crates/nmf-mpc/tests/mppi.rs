@@ -4,7 +4,7 @@ use nmf_core::{Gripper, Pose};
 use nmf_mpc::{CostConfig, Mppi, MppiConfig, PoseReaching, State, TaskCost, World};
 use nmf_robot::Robot;
 
-const ACC: [f64; 7] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+const ACC: [f64; 7] = nmf_robot::PANDA_ACCELERATION_LIMITS;
 
 fn small() -> MppiConfig {
     MppiConfig {

@@ -16,6 +16,10 @@ use crate::{Error, Result};
 /// figure comes from). Its tip is `nmf_tcp`, the grasp centre of nmf's gripper frame.
 pub const PANDA_URDF: &str = include_str!("../assets/panda.urdf");
 
+/// The Panda's joint acceleration limits (Franka's datasheet ddq_max, rad/s²); the URDF
+/// has no field for them.
+pub const PANDA_ACCELERATION_LIMITS: [f64; 7] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+
 /// The Panda's "ready" configuration (franka_ros): arm up, hand pointing down.
 pub const PANDA_HOME: [f64; 7] = [
     0.0,

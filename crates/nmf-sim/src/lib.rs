@@ -23,9 +23,6 @@ pub enum Error {
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// The Panda's acceleration limits (Franka's datasheet ddq_max, rad/s²).
-pub const PANDA_ACCELERATION_LIMITS: [f64; 7] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
-
 impl Bench {
     /// The bench for `object` in its most likely stable pose with the built-in Panda,
     /// the open Franka hand and the default grasp sampler and IK.
@@ -38,7 +35,7 @@ impl Bench {
             Gripper::default(),
             &nmf_grasp::GraspConfig::default(),
             robot,
-            PANDA_ACCELERATION_LIMITS.to_vec(),
+            nmf_robot::PANDA_ACCELERATION_LIMITS.to_vec(),
             gripper_link,
             IkOptions::default(),
         )

@@ -391,7 +391,7 @@ impl Default for RobotConfig {
             tip: String::new(),
             gripper_link: String::new(),
             base: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-            acceleration_limits: vec![15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0],
+            acceleration_limits: nmf_robot::PANDA_ACCELERATION_LIMITS.to_vec(),
             jerk_limits: vec![7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0],
         }
     }

@@ -150,11 +150,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         _ => None,
     };
     let robot = crate::robot::load(config, None, None)?;
-    let gripper_link = robot.link_index(if config.robot.gripper_link.is_empty() {
-        "nmf_gripper"
-    } else {
-        &config.robot.gripper_link
-    });
+    let gripper_link = robot.link_index(crate::robot::gripper_link_name(config));
     let bench = Bench::new(
         object,
         config.grasps.stable_pose,

@@ -140,6 +140,15 @@ pub fn run(out: &Output, config: &Config, command: RobotCommand) -> Result<u8> {
     }
 }
 
+/// The link that carries the gripper's spheres: `robot.gripper_link`, or nmf_gripper.
+pub fn gripper_link_name(config: &Config) -> &str {
+    if config.robot.gripper_link.is_empty() {
+        "nmf_gripper"
+    } else {
+        &config.robot.gripper_link
+    }
+}
+
 /// The robot the configuration describes, with `urdf` / `tip` overriding it.
 pub fn load(config: &Config, urdf: Option<&Path>, tip: Option<&str>) -> Result<Robot> {
     let rc = &config.robot;
@@ -156,11 +165,7 @@ pub fn load(config: &Config, urdf: Option<&Path>, tip: Option<&str>) -> Result<R
     };
     if !builtin {
         let explicit = !rc.gripper_link.is_empty();
-        let link = if explicit {
-            rc.gripper_link.as_str()
-        } else {
-            "nmf_gripper"
-        };
+        let link = gripper_link_name(config);
         if robot.link_index(link).is_some() {
             robot.attach_spheres(link, Gripper::default().spheres())?;
         } else if explicit {
