@@ -1,23 +1,37 @@
-//! The one place where nalgebra (our API types) meets glam (parry3d's math types since
-//! parry 0.26). Keep every conversion here.
+//! The one place where nalgebra (our API types) meets glam (the math types of parry3d
+//! since 0.26, and of rapier3d). Keep every conversion here.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::math::{Pose3, Rot3, Vec3};
 
-pub(crate) fn vec(p: &Point3<f64>) -> Vec3 {
+pub fn vec(p: &Point3<f64>) -> Vec3 {
     Vec3::new(p.x, p.y, p.z)
 }
 
-pub(crate) fn vector(v: &Vector3<f64>) -> Vec3 {
+pub fn vector(v: &Vector3<f64>) -> Vec3 {
     Vec3::new(v.x, v.y, v.z)
 }
 
-pub(crate) fn pose(iso: &Isometry3<f64>) -> Pose3 {
+pub fn pose(iso: &Isometry3<f64>) -> Pose3 {
     let q = iso.rotation.quaternion();
     Pose3::from_parts(
         vector(&iso.translation.vector),
         Rot3::from_xyzw(q.i, q.j, q.k, q.w),
     )
+}
+
+/// The inverse of [`pose`].
+pub fn isometry(pose: &Pose3) -> Isometry3<f64> {
+    let (t, r) = (pose.translation, pose.rotation);
+    Isometry3::from_parts(
+        Vector3::new(t.x, t.y, t.z).into(),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z)),
+    )
+}
+
+/// A glam vector as a nalgebra point.
+pub fn point(v: Vec3) -> Point3<f64> {
+    Point3::new(v.x, v.y, v.z)
 }
 
 #[cfg(test)]
@@ -34,6 +48,8 @@ mod tests {
         let p = Point3::new(0.05, 0.07, -0.02);
         let a = iso * p;
         let b = pose(&iso).transform_point(vec(&p));
-        assert!((a - Point3::new(b.x, b.y, b.z)).norm() < 1e-12);
+        assert!((a - point(b)).norm() < 1e-12);
+        let back = isometry(&pose(&iso));
+        assert!((back.to_homogeneous() - iso.to_homogeneous()).norm() < 1e-12);
     }
 }

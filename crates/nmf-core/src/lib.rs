@@ -11,7 +11,7 @@
 //! top at z = 0; poses are [`Pose`] (`nalgebra::Isometry3<f64>`); the gripper frame has
 //! +z along the approach and the fingers closing along x.
 
-mod bridge;
+pub mod bridge;
 pub mod collision;
 pub mod distance;
 mod error;

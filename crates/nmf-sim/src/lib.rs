@@ -1,10 +1,16 @@
 //! Evaluation of Neural Motion Fields (`nmf`): reaching episodes with a static or moving
 //! object ([`Bench::run_episode`]), the pose errors to the closest grasp at every step,
-//! collisions and joint-limit violations, and their summary over a run ([`Summary`]).
+//! collisions and joint-limit violations, and their summary over a run ([`Summary`]);
+//! grasp trials ([`Bench::grasp_trial`]): a grasp pose from the learned cost or the
+//! ground truth, reached by MPC and tested in physics ([`PhysicsObject::trial`]).
 
+mod grasp;
+mod physics;
 mod reach;
 mod summary;
 
+pub use grasp::{GraspSource, GraspSummary, GraspTrial, GraspTrialConfig, summarise_grasps};
+pub use physics::{Outcome, PhysicsConfig, PhysicsObject, TrialResult};
 pub use reach::{Bench, Controller, EpisodeResult, EpisodeSpec, Mode, ReachConfig, StepRecord};
 pub use summary::{Curve, Stats, Summary, Timing, summarise, timing};
 
@@ -85,6 +91,7 @@ impl Bench {
             checker: CollisionChecker::new(gripper),
             rest,
             grasps: set.grasps.iter().map(|g| g.pose).collect(),
+            grasp_scores: set.grasps.iter().map(|g| g.score).collect(),
             gripper_link,
             ik,
             object,

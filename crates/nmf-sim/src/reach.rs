@@ -112,8 +112,10 @@ pub struct Bench {
     pub checker: CollisionChecker,
     /// The object resting on the table at the world origin (a stable pose).
     pub rest: Pose,
-    /// Ground-truth grasps, gripper frame in the object frame.
+    /// Ground-truth grasps, gripper frame in the object frame, and their antipodal
+    /// scores.
     pub grasps: Vec<Pose>,
+    pub grasp_scores: Vec<f64>,
     /// The link carrying the gripper's spheres.
     pub gripper_link: Option<usize>,
     pub ik: IkOptions,
@@ -383,7 +385,7 @@ impl Bench {
 
     /// The arm follows the commanded accelerations within its limits (semi-implicit
     /// Euler); returns whether a position or velocity limit had to be enforced.
-    fn integrate(&self, state: &mut State, action: &[f64], dt: f64) -> bool {
+    pub(crate) fn integrate(&self, state: &mut State, action: &[f64], dt: f64) -> bool {
         let mut violated = false;
         for (j, joint) in self.robot.joints().iter().enumerate() {
             let a = action[j].clamp(-self.acceleration_limits[j], self.acceleration_limits[j]);

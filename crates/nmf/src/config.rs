@@ -284,6 +284,46 @@ start_rotation = 0.7853981633974483
 reach_translation = 0.02
 # ... and this rotation (degrees) of the closest grasp, with no collision.
 reach_rotation_deg = 15.0
+
+[trial]
+# `nmf eval grasp`: the learned grasp pose by cross-entropy search over SE(3) on the
+# grasp cost: poses per iteration, ...
+samples = 500
+# ... iterations, ...
+iterations = 8
+# ... and the elite count each next distribution is fitted to.
+elites = 25
+# The first iteration draws TCP positions within this distance (m) of the object's
+# centre, orientations uniformly. (The object's place is drawn from [reach].)
+search_radius = 0.2
+# The arm reaches a pre-grasp this far (m) back along the approach first, then the grasp.
+pregrasp = 0.08
+# Simulated time (s) the pose-reaching MPC gets to bring the hand from home to the grasp.
+reach_seconds = 30.0
+# The hand is there when its TCP is within this distance (m) ...
+settle_translation = 0.003
+# ... and rotation (degrees) of the grasp; the physics trial starts then.
+settle_rotation_deg = 3.0
+
+[physics]
+# The physics grasp trial (rapier3d; also `nmf grasps --physics`): time step (s).
+dt = 0.004166666666666667
+# Coulomb friction coefficient of every contact (finger pads, object, table).
+friction = 1.0
+# Object density (kg/m³): box_a weighs 0.12 kg.
+density = 400.0
+# Most force (N) each finger pushes with when closing (Franka hand: 70 N continuous).
+grip_force = 20.0
+# Closing speed of each finger (m/s).
+finger_speed = 0.05
+# Time (s) the fingers get to close.
+close_seconds = 1.0
+# The hand then lifts this far (m) ...
+lift = 0.15
+# ... over this time (s) ...
+lift_seconds = 1.5
+# ... and holds for this time (s); success: the object is still between both fingers.
+hold_seconds = 2.0
 "#;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -306,6 +346,8 @@ pub struct Config {
     pub mpc: nmf_mpc::MppiConfig,
     pub cost: nmf_mpc::CostConfig,
     pub reach: nmf_sim::ReachConfig,
+    pub trial: nmf_sim::GraspTrialConfig,
+    pub physics: nmf_sim::PhysicsConfig,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -540,6 +582,8 @@ impl Config {
         self.mpc.validate()?;
         self.cost.validate()?;
         self.reach.validate()?;
+        self.trial.validate()?;
+        self.physics.validate()?;
         let d = &self.dataset;
         if d.retries == 0 || d.chunk == 0 || d.trajectories == 0 {
             bail!("dataset.trajectories, dataset.retries and dataset.chunk must be at least 1");
@@ -751,6 +795,8 @@ mod tests {
         assert!(err("[mpc]\nparticles = 1\n").contains("mpc.particles"));
         assert!(err("[cost]\ntask_every = 0\n").contains("cost.task_every"));
         assert!(err("[reach]\nspeed = [0.1, 0.01]\n").contains("reach.speed"));
+        assert!(err("[trial]\nelites = 1000\n").contains("trial.elites"));
+        assert!(err("[physics]\ngrip_force = 0\n").contains("physics.grip_force"));
         assert!(err("[dataset]\nbounds = [[1, 0, 0], [0, 1, 1]]\n").contains("dataset.bounds"));
     }
 }

@@ -1,4 +1,5 @@
-//! `nmf eval reach`: reaching episodes with the learned cost or the oracle.
+//! `nmf eval reach`: reaching episodes with the learned cost or the oracle; `nmf eval
+//! grasp`: grasp trials in physics.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -6,9 +7,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use nmf_core::Gripper;
+use nmf_core::object::BUILTIN_OBJECTS;
 use nmf_model::ValueField;
 use nmf_mpc::Mppi;
-use nmf_sim::{Bench, Controller, EpisodeResult, Mode, summarise, timing};
+use nmf_sim::{
+    Bench, Controller, EpisodeResult, GraspSource, GraspSummary, GraspTrial, Mode, PhysicsObject,
+    summarise, summarise_grasps, timing,
+};
 use serde_json::json;
 
 use crate::Output;
@@ -21,6 +26,40 @@ pub enum EvalCommand {
     /// curves.png, summary.json (and the control-step latency in timing.csv and
     /// timing.json) in --out.
     Reach(ReachArgs),
+    /// Grasp trials (the paper's success table): per trial the object at a random place
+    /// on the table, a grasp from the learned cost (cross-entropy search over SE(3)) and
+    /// from the oracle (the best ground-truth grasp the arm reaches), pose-reaching MPC
+    /// from home to it, then a physics trial (close, lift 0.15 m, hold 2 s). trials.json,
+    /// table.md and table.json in --out.
+    Grasp(GraspArgs),
+}
+
+#[derive(Args)]
+pub struct GraspArgs {
+    /// Model directories written by `nmf train` (repeat for several objects: each object
+    /// uses the model trained on it). Not needed with --oracle.
+    #[arg(long, value_name = "MODEL_DIR")]
+    model: Vec<PathBuf>,
+    /// Objects (built-in names or OBJ/STL paths; repeat for several; `all` = the five
+    /// built-ins). Default: the models' objects.
+    #[arg(long)]
+    object: Vec<String>,
+    /// Scale of meshes given with --object.
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
+    /// Trials per object and grasp source.
+    #[arg(long, default_value_t = 10)]
+    trials: usize,
+    /// Random seed of the placements, the search and the MPPI noise (default: the
+    /// config's seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output directory (created; an existing run there is not overwritten).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Only the oracle's trials (no model needed).
+    #[arg(long)]
+    oracle: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -111,7 +150,33 @@ fn timing_csv(w: &mut dyn Write, results: &[EpisodeResult]) -> std::io::Result<(
 pub fn run(out: &Output, config: &Config, command: &EvalCommand) -> Result<()> {
     match command {
         EvalCommand::Reach(args) => run_reach(out, config, args),
+        EvalCommand::Grasp(args) => run_grasp(out, config, args),
     }
+}
+
+/// The bench of `object` and the MPPI controller of the config.
+fn make_bench(config: &Config, object: nmf_core::Object, seed: u64) -> Result<(Bench, Mppi)> {
+    let robot = crate::robot::load(config, None, None)?;
+    let gripper_link = robot.link_index(crate::robot::gripper_link_name(config));
+    let bench = Bench::new(
+        object,
+        config.grasps.stable_pose,
+        Gripper::franka(config.gripper.opening)?,
+        &config.grasps.sampler(config.sdf, seed),
+        robot,
+        config.robot.acceleration_limits.clone(),
+        gripper_link,
+        config.ik.options(seed),
+    )?;
+    let mut mpc_config = config.mpc.clone();
+    mpc_config.seed = seed;
+    let mpc = Mppi::new(
+        &bench.robot,
+        &bench.acceleration_limits,
+        mpc_config,
+        config.cost.clone(),
+    )?;
+    Ok((bench, mpc))
 }
 
 fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
@@ -149,26 +214,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         (Some(f), false) => Some(f.embed_object(&object, seed)?),
         _ => None,
     };
-    let robot = crate::robot::load(config, None, None)?;
-    let gripper_link = robot.link_index(crate::robot::gripper_link_name(config));
-    let bench = Bench::new(
-        object,
-        config.grasps.stable_pose,
-        Gripper::franka(config.gripper.opening)?,
-        &config.grasps.sampler(config.sdf, seed),
-        robot,
-        config.robot.acceleration_limits.clone(),
-        gripper_link,
-        config.ik.options(seed),
-    )?;
-    let mut mpc_config = config.mpc.clone();
-    mpc_config.seed = seed;
-    let mut mpc = Mppi::new(
-        &bench.robot,
-        &bench.acceleration_limits,
-        mpc_config,
-        config.cost.clone(),
-    )?;
+    let (bench, mut mpc) = make_bench(config, object, seed)?;
     let mode = match args.mode {
         ModeArg::Static => Mode::Static,
         ModeArg::Dynamic => Mode::Dynamic,
@@ -276,6 +322,190 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
             1e3 * timing.control_median_seconds,
             1e3 * timing.control_p99_seconds,
             100.0 * timing.task_share,
+            args.out.display()
+        )
+    })
+}
+
+/// One object's trials of one grasp source.
+struct SourceRun {
+    object: String,
+    source: &'static str,
+    trials: Vec<GraspTrial>,
+    summary: GraspSummary,
+}
+
+fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
+    if args.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    let table_path = args.out.join("table.json");
+    if table_path.exists() {
+        bail!(
+            "{}: a finished run is there; choose another --out",
+            args.out.display()
+        );
+    }
+    if !args.oracle && args.model.is_empty() {
+        bail!("--model is needed (or --oracle)");
+    }
+    let seed = args.seed.unwrap_or(config.seed);
+    let fields = if args.oracle {
+        Vec::new()
+    } else {
+        args.model
+            .iter()
+            .map(|m| ValueField::load(m).map(|f| (m.clone(), f)))
+            .collect::<Result<Vec<_>, _>>()?
+    };
+    // (name, scale) of every object.
+    let mut objects: Vec<(String, f64)> = Vec::new();
+    for o in &args.object {
+        if o == "all" {
+            objects.extend(BUILTIN_OBJECTS.iter().map(|b| (b.to_string(), 1.0)));
+        } else {
+            objects.push((o.clone(), args.scale));
+        }
+    }
+    if objects.is_empty() {
+        for (_, f) in &fields {
+            let d = &f.description.datasets[0];
+            objects.push((d.object.clone(), d.scale));
+        }
+    }
+    if objects.is_empty() {
+        bail!("--object is needed with --oracle");
+    }
+    let model_for = |name: &str| {
+        fields
+            .iter()
+            .find(|(_, f)| f.description.datasets.iter().any(|d| d.object == name))
+    };
+    if !args.oracle
+        && let Some((name, _)) = objects.iter().find(|(n, _)| model_for(n).is_none())
+    {
+        bail!(
+            "no --model was trained on {name} (models: {})",
+            args.model
+                .iter()
+                .map(|m| m.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let sources = if args.oracle { 1 } else { 2 };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let bar = indicatif::ProgressBar::new((objects.len() * sources * args.trials) as u64)
+        .with_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} trials (ETA {eta})",
+            )
+            .expect("valid template"),
+        );
+    let mut runs: Vec<SourceRun> = Vec::new();
+    for (name, scale) in &objects {
+        let object = nmf_core::Object::resolve(name, *scale)?;
+        let physics = PhysicsObject::new(&object)?;
+        let (bench, mut mpc) = make_bench(config, object, seed)?;
+        let embedded = match model_for(name) {
+            Some((_, f)) if !args.oracle => Some(f.embed_object(&bench.object, seed)?),
+            _ => None,
+        };
+        let mut list: Vec<(&'static str, GraspSource)> = vec![("oracle", GraspSource::Oracle)];
+        if let Some(e) = &embedded {
+            list.push(("learned", GraspSource::Learned(e)));
+        }
+        for (label, source) in &list {
+            let mut trials = Vec::with_capacity(args.trials);
+            for i in 0..args.trials {
+                bar.set_message(format!("{name} {label} {}/{}", i + 1, args.trials));
+                let t = bench.grasp_trial(
+                    &physics,
+                    source,
+                    &mut mpc,
+                    &config.trial,
+                    &config.reach,
+                    &config.physics,
+                    seed,
+                    i,
+                )?;
+                log::info!(
+                    "{name} {label} trial {i}: target {:.4} m / {:.1} deg from a grasp, reached to {:.4} m / {:.1} deg in {:.1} s, {:?}",
+                    t.target_translation_error,
+                    t.target_rotation_error_deg,
+                    t.reach_translation_error,
+                    t.reach_rotation_error_deg,
+                    t.reach_seconds,
+                    t.physics.outcome
+                );
+                trials.push(t);
+                bar.inc(1);
+            }
+            runs.push(SourceRun {
+                object: name.clone(),
+                source: label,
+                summary: summarise_grasps(&trials),
+                trials,
+            });
+        }
+    }
+    bar.finish_and_clear();
+    let trials: Vec<_> = runs
+        .iter()
+        .flat_map(|r| {
+            r.trials
+                .iter()
+                .map(|t| json!({ "object": r.object, "source": r.source, "trial": t }))
+        })
+        .collect();
+    write_file(&args.out.join("trials.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &trials).map_err(std::io::Error::other)
+    })?;
+    let cell = |object: &str, source: &str| {
+        runs.iter()
+            .find(|r| r.object == object && r.source == source)
+            .map(|r| &r.summary)
+    };
+    let mut table = String::from("| object | oracle | learned |\n|---|---:|---:|\n");
+    let mut rows = Vec::new();
+    for (name, _) in &objects {
+        let text = |s: Option<&GraspSummary>| {
+            s.map_or("—".to_string(), |s| {
+                format!(
+                    "{}/{} ({:.0} %)",
+                    s.successes,
+                    s.trials,
+                    100.0 * s.success_rate
+                )
+            })
+        };
+        let (o, l) = (cell(name, "oracle"), cell(name, "learned"));
+        table.push_str(&format!("| {name} | {} | {} |\n", text(o), text(l)));
+        rows.push(json!({ "object": name, "oracle": o, "learned": l }));
+    }
+    write_file(&args.out.join("table.md"), |w| {
+        w.write_all(table.as_bytes())
+    })?;
+    let doc = json!({
+        "models": args.model,
+        "seed": seed,
+        "trial": config.trial,
+        "physics": config.physics,
+        "place_x": config.reach.place_x,
+        "place_y": config.reach.place_y,
+        "table": rows,
+    });
+    // table.json last: its presence marks a complete run.
+    write_file(&table_path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &doc).map_err(std::io::Error::other)
+    })?;
+    out.emit(&doc, || {
+        format!(
+            "grasp success ({} trials per cell; success = still between both fingers after lifting {} m and holding {} s):\n{table}wrote trials.json, table.md and table.json to {}",
+            args.trials,
+            config.physics.lift,
+            config.physics.hold_seconds,
             args.out.display()
         )
     })

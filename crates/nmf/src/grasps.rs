@@ -29,6 +29,10 @@ pub struct GraspsArgs {
     /// Output JSON file.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+    /// Test every grasp in physics (the `[physics]` trial: close, lift, hold, with the
+    /// object on the table in the stable pose) and record each verdict as "physics".
+    #[arg(long)]
+    physics: bool,
 }
 
 pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
@@ -61,7 +65,12 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         )
     });
     spinner.finish_and_clear();
-    let set = set?;
+    let mut set = set?;
+    let held = if args.physics {
+        Some(physics_check(&object, &rest.pose, &mut set.grasps, config)?)
+    } else {
+        None
+    };
     let checker = CollisionChecker::new(gripper.clone());
     let goals = anchor_grasps(&set, k, &object, &rest.pose, &checker);
     let anchors = goals.iter().filter(|g| g.kind == GoalKind::Anchor).count();
@@ -109,6 +118,7 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
             "anchors": anchors,
             "goals": goals.len(),
             "flipped_colliding": flipped_colliding,
+            "physics_held": held,
         },
         "grasps": set.grasps,
         "goals": goals,
@@ -120,12 +130,19 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         "grasps": set.grasps.len(),
         "goals": goals.len(),
         "flipped_colliding": flipped_colliding,
+        "physics_held": held,
         "seconds": seconds,
         "out": args.out.display().to_string(),
     });
+    let physics_line = held.map_or(String::new(), |h| {
+        format!(
+            "; in physics {h} of {} hold the object when lifted",
+            set.grasps.len()
+        )
+    });
     out.emit(&summary, || {
         format!(
-            "{}: {} valid grasps in stable pose {index} (p = {:.2}) of {}, {} goals ({anchors} anchors + flips, {flipped_colliding} flips colliding) in {seconds:.2} s\nwrote {}",
+            "{}: {} valid grasps in stable pose {index} (p = {:.2}) of {}, {} goals ({anchors} anchors + flips, {flipped_colliding} flips colliding){physics_line} in {seconds:.2} s\nwrote {}",
             object.name(),
             set.grasps.len(),
             rest.probability,
@@ -134,6 +151,31 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
             args.out.display()
         )
     })
+}
+
+/// Runs the physics trial of every grasp (the object resting in `rest` at the world
+/// origin) in parallel; records each verdict in the grasp and returns how many held.
+fn physics_check(
+    object: &nmf_core::Object,
+    rest: &nmf_core::Pose,
+    grasps: &mut [nmf_grasp::Grasp],
+    config: &Config,
+) -> Result<usize> {
+    use rayon::prelude::*;
+    let physics = nmf_sim::PhysicsObject::new(object)?;
+    let bar = indicatif::ProgressBar::new(grasps.len() as u64).with_style(
+        indicatif::ProgressStyle::with_template(
+            "physics trials [{elapsed_precise}] {wide_bar} {pos}/{len} grasps (ETA {eta})",
+        )
+        .expect("valid template"),
+    );
+    grasps.par_iter_mut().for_each(|g| {
+        let r = physics.trial(&(rest * g.pose), rest, &config.physics);
+        g.physics = Some(r.success);
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    Ok(grasps.iter().filter(|g| g.physics == Some(true)).count())
 }
 
 fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {

@@ -3,6 +3,7 @@
 //! document with `--json`); logs, warnings and progress go to stderr.
 
 mod config;
+mod costmap;
 mod dataset;
 mod eval;
 mod grasps;
@@ -74,6 +75,8 @@ enum Command {
     /// The robot arm: description, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// The learned path length over the table plane for one grasp's orientation (PNG).
+    Costmap(costmap::CostmapArgs),
     /// Evaluate a model (or the oracle) in simulation.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
@@ -183,6 +186,7 @@ fn run(cli: Cli) -> Result<u8> {
         Command::Train(args) => done(model::run_train(&out, &config, &args)),
         Command::Query(args) => done(model::run_query(&out, &config, &args)),
         Command::Robot(command) => robot::run(&out, &config, command),
+        Command::Costmap(args) => done(costmap::run(&out, &config, &args)),
         Command::Eval(command) => done(eval::run(&out, &config, &command)),
     }
 }

@@ -45,6 +45,7 @@ fn every_command_has_help() {
         vec!["objects", "info", "--help"],
         vec!["objects", "sample", "--help"],
         vec!["eval", "reach", "--help"],
+        vec!["eval", "grasp", "--help"],
     ] {
         let out = nmf().args(&args).output().unwrap();
         assert!(out.status.success(), "{args:?}");
@@ -318,6 +319,26 @@ fn grasps_writes_grasps_and_goals() {
     std::fs::write(&wide, cube).unwrap();
     let e = fails(&["grasps", wide.to_str().unwrap(), "--out", p]);
     assert!(e.contains("no grasp fits") && e.contains("wide.obj"), "{e}");
+    // Physics validation: every grasp gets a verdict; box grasps hold.
+    let config = dir.path().join("few.toml");
+    std::fs::write(&config, "[grasps]\nsamples = 100\n").unwrap();
+    let checked = dir.path().join("checked.json");
+    let summary = json(&[
+        "--config",
+        config.to_str().unwrap(),
+        "grasps",
+        "box_a",
+        "--physics",
+        "--out",
+        checked.to_str().unwrap(),
+    ]);
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&checked).unwrap()).unwrap();
+    let grasps = doc["grasps"].as_array().unwrap();
+    assert!(grasps.iter().all(|g| g["physics"].is_boolean()));
+    let held = grasps.iter().filter(|g| g["physics"] == true).count();
+    assert_eq!(summary["physics_held"], held);
+    assert!(held * 10 >= grasps.len() * 9, "{held} of {}", grasps.len());
 }
 
 #[test]
@@ -498,6 +519,58 @@ fn train_and_query_a_tiny_model() {
     let none = none.to_str().unwrap();
     assert!(fails(&["eval", "reach", "--oracle", "--out", none]).contains("--object"));
     assert!(fails(&["eval", "reach", "--model", d, "--out", none]).contains("model.json"));
+    // Grasp trials, learned and oracle, shortened: both rows, same bytes for one seed.
+    let short = dir.path().join("short.toml");
+    std::fs::write(
+        &short,
+        std::fs::read_to_string(&config).unwrap()
+            + "[trial]\nsamples = 40\niterations = 2\nelites = 4\nreach_seconds = 0.6\n\
+               [physics]\nclose_seconds = 0.3\nlift_seconds = 0.3\nhold_seconds = 0.2\n",
+    )
+    .unwrap();
+    let grasp = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "--config",
+            short.to_str().unwrap(),
+            "eval",
+            "grasp",
+            "--trials",
+            "2",
+            "--seed",
+            "4",
+            "--out",
+        ];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(extra);
+        (json(&args), out)
+    };
+    let (table, g1) = grasp("grasp1", &["--model", m]);
+    let row = &table["table"][0];
+    assert_eq!(row["object"], "box_a");
+    assert_eq!(row["oracle"]["trials"], 2);
+    assert_eq!(row["learned"]["trials"], 2);
+    let (_, g2) = grasp("grasp2", &["--model", m]);
+    for f in ["trials.json", "table.md", "table.json"] {
+        assert_eq!(
+            std::fs::read(g1.join(f)).unwrap(),
+            std::fs::read(g2.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let md = std::fs::read_to_string(g1.join("table.md")).unwrap();
+    assert!(md.starts_with("| object | oracle | learned |") && md.contains("| box_a |"));
+    let (oracle_only, _) = grasp("grasp3", &["--oracle", "--object", "box_a"]);
+    assert!(oracle_only["table"][0]["learned"].is_null());
+    let g1 = g1.to_str().unwrap();
+    assert!(fails(&["eval", "grasp", "--model", m, "--out", g1]).contains("finished run"));
+    assert!(
+        fails(&[
+            "eval", "grasp", "--model", m, "--object", "box_b", "--out", none
+        ])
+        .contains("no --model was trained on box_b")
+    );
+    assert!(fails(&["eval", "grasp", "--out", none]).contains("--model"));
     // Bad input: no model, a corrupted one, a malformed pose, training over a model.
     assert!(fails(&["query", "--model", d, "--pose", "0,0,0,1,0,0,0"]).contains("model.json"));
     assert!(fails(&["query", "--model", m, "--pose", "0,0,0,0,0,0,0"]).contains("quaternion"));
