@@ -95,6 +95,16 @@ pub enum Mode {
     Dynamic,
 }
 
+impl Mode {
+    /// "static" or "moving", for people.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Mode::Static => "static",
+            Mode::Dynamic => "moving",
+        }
+    }
+}
+
 /// What drives the arm.
 pub enum Controller<'a> {
     /// MPPI on the learned grasp cost of this embedded object.

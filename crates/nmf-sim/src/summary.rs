@@ -1,7 +1,7 @@
 //! A run's summary: the error curves over time across episodes, final errors, reach
 //! rates, collision and violation counts; and, apart, its control-step latency.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use nmf_model::metrics::quantile;
 
@@ -9,7 +9,7 @@ use crate::{EpisodeResult, ReachConfig};
 
 /// One error over time across episodes: at each step the mean, median and the 25th and
 /// 75th percentiles (the plots' band).
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Curve {
     pub mean: Vec<f64>,
     pub median: Vec<f64>,
@@ -17,7 +17,7 @@ pub struct Curve {
     pub p75: Vec<f64>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub episodes: usize,
     pub steps: usize,
@@ -44,7 +44,7 @@ pub struct Summary {
 
 /// Control-step wall time over a run (not part of [`Summary`], which is the same bytes
 /// for the same seed and configuration).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     pub steps: usize,
     pub control_median_seconds: f64,
@@ -68,7 +68,7 @@ pub fn timing(results: &[EpisodeResult]) -> Timing {
     }
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Stats {
     pub mean: f64,
     pub median: f64,

@@ -63,6 +63,74 @@ pub fn reach_curves(
     })
 }
 
+/// One line of a [`line_panels`] plot.
+pub struct Line {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel of a [`line_panels`] plot.
+pub struct Panel {
+    pub y_label: String,
+    pub lines: Vec<Line>,
+}
+
+/// Writes a PNG of panels side by side, each with labelled lines over a shared x axis
+/// (the training curves: losses and metrics per epoch).
+pub fn line_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<()> {
+    write_png(path, (700 * panels.len().max(1) as u32, 560), |root| {
+        let root = root.titled(title, ("sans-serif", 26))?;
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (area, p) in areas.iter().zip(panels) {
+            let all = || {
+                p.lines
+                    .iter()
+                    .flat_map(|l| &l.points)
+                    .filter(|q| q.0.is_finite() && q.1.is_finite())
+            };
+            let x0 = all().map(|q| q.0).fold(f64::INFINITY, f64::min);
+            let x1 = all().map(|q| q.0).fold(f64::NEG_INFINITY, f64::max);
+            let y1 = all().map(|q| q.1).fold(0.0f64, f64::max).max(1e-6) * 1.05;
+            let (x0, x1) = if x0 < x1 {
+                (x0, x1)
+            } else {
+                (0.0, x0.max(0.0) + 1.0)
+            };
+            let mut chart = ChartBuilder::on(area)
+                .margin(16)
+                .x_label_area_size(44)
+                .y_label_area_size(64)
+                .build_cartesian_2d(x0..x1, 0.0..y1)?;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(p.y_label.as_str())
+                .label_style(("sans-serif", 16))
+                .draw()?;
+            for (k, l) in p.lines.iter().enumerate() {
+                let colour = COLOURS[k % COLOURS.len()];
+                chart
+                    .draw_series(LineSeries::new(
+                        l.points.iter().copied(),
+                        colour.stroke_width(2),
+                    ))?
+                    .label(l.label.as_str())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                    });
+                chart.draw_series(l.points.iter().map(|&q| Circle::new(q, 3, colour.filled())))?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 16))
+                .draw()?;
+        }
+        Ok(())
+    })
+}
+
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 type Drawn = std::result::Result<(), Box<dyn std::error::Error>>;
 
@@ -311,6 +379,28 @@ mod tests {
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
         assert!(bytes.len() > 5_000);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn writes_line_panels() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("training.png");
+        let line = |label: &str, k: f64| Line {
+            label: label.into(),
+            points: (1..=4).map(|e| (e as f64, k / e as f64)).collect(),
+        };
+        let panels = [
+            Panel {
+                y_label: "L1 (m)".into(),
+                lines: vec![line("train", 0.1), line("val", 0.12)],
+            },
+            Panel {
+                y_label: "AUROC".into(),
+                lines: vec![line("val", 1.0)],
+            },
+        ];
+        line_panels(&path, "training", "epoch", &panels).unwrap();
+        assert!(std::fs::read(&path).unwrap().starts_with(b"\x89PNG"));
     }
 
     #[test]

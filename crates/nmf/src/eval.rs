@@ -283,10 +283,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         &args.out.join("curves.png"),
         &format!(
             "{name}, {} object: error to the closest grasp (mean, 25-75 % band)",
-            match mode {
-                Mode::Static => "static",
-                Mode::Dynamic => "moving",
-            }
+            mode.describe()
         ),
         config.mpc.dt,
         &series(&summary.translation_error),
@@ -305,9 +302,9 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
     });
     out.emit(&brief, || {
         format!(
-            "{} {:?} ({}): reached {}/{} ({:.0} %) within {} m and {} deg; final error median {:.4} m, {:.1} deg; {} episodes in collision at the end, {} limit-violation steps, {} discarded samples; control step median {:.1} ms, p99 {:.1} ms ({:.0} % in the task cost)\nwrote steps.csv, timing.csv, timing.json, episodes.json, curves.png and summary.json to {}",
+            "{} {} ({}): reached {}/{} ({:.0} %) within {} m and {} deg; final error median {:.4} m, {:.1} deg; {} episodes in collision at the end, {} limit-violation steps, {} discarded samples; control step median {:.1} ms, p99 {:.1} ms ({:.0} % in the task cost)\nwrote steps.csv, timing.csv, timing.json, episodes.json, curves.png and summary.json to {}",
             name,
-            mode,
+            mode.describe(),
             if args.oracle { "oracle" } else { "learned" },
             s.reached,
             s.episodes,

@@ -5,6 +5,7 @@
 mod config;
 mod costmap;
 mod dataset;
+mod demo;
 mod eval;
 mod grasps;
 mod model;
@@ -61,6 +62,9 @@ enum Command {
     /// Built-in objects and mesh files.
     #[command(subcommand)]
     Objects(ObjectsCommand),
+    /// The whole pipeline on the built-in default (grasps, dataset, training, reaching,
+    /// grasp trials, cost map) and a report: the main job.
+    Demo(demo::DemoArgs),
     /// Grasps on an object in a stable pose, and the anchor goal set (anchors + flips).
     Grasps(grasps::GraspsArgs),
     /// Generate a trajectory dataset (planning, IK, path-length and collision labels).
@@ -127,7 +131,7 @@ fn main() -> ExitCode {
         .format_timestamp(None)
         .init();
     let cli = Cli::parse();
-    match run(cli) {
+    match run(cli, false) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -137,12 +141,16 @@ fn main() -> ExitCode {
 }
 
 /// Runs the command; returns the exit status (0, or a command's documented status).
-fn run(cli: Cli) -> Result<u8> {
+/// `quiet` keeps results off stdout (the demo's stages when it prints one JSON document).
+fn run(cli: Cli, quiet: bool) -> Result<u8> {
     let config = match &cli.config {
         Some(path) => Config::load(path)?,
         None => Config::default(),
     };
-    let out = Output { json: cli.json };
+    let out = Output {
+        json: cli.json,
+        quiet,
+    };
     let done = |r: Result<()>| r.map(|()| 0);
     match cli.command {
         Command::Config { check } => done(match check {
@@ -180,6 +188,7 @@ fn run(cli: Cli) -> Result<u8> {
             let seed = seed.unwrap_or(config.seed);
             done(objects_sample(&out, &object, points, seed, &path, format))
         }
+        Command::Demo(args) => done(demo::run(&out, &config, &args)),
         Command::Grasps(args) => done(grasps::run(&out, &config, &args)),
         Command::Generate(args) => done(dataset::run_generate(&out, &config, &args)),
         Command::Dataset(command) => dataset::run_dataset(&out, &command),
@@ -191,14 +200,17 @@ fn run(cli: Cli) -> Result<u8> {
     }
 }
 
-/// Where results go: text for people, or one JSON document.
+/// Where results go: text for people, or one JSON document; nowhere when quiet.
 struct Output {
     json: bool,
+    quiet: bool,
 }
 
 impl Output {
     fn emit<T: Serialize>(&self, value: &T, text: impl FnOnce() -> String) -> Result<()> {
-        if self.json {
+        if self.quiet {
+            Ok(())
+        } else if self.json {
             self.json_doc(value)
         } else {
             println!("{}", text());

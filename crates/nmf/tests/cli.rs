@@ -587,3 +587,74 @@ fn train_and_query_a_tiny_model() {
         fails(&["query", "--model", m, "--pose", "0,0,0,1,0,0,0"]).contains("model.safetensors")
     );
 }
+
+#[test]
+fn demo_runs_the_pipeline_and_writes_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        "[grasps]\nsamples = 200\nanchors = 4\n[collision_labels]\nper_trajectory = 8\n\
+         [model]\npoints = 64\nk = 8\nedge_channels = [8, 8]\nfeature = 16\nlayers = 3\nhidden = 16\n\
+         [train]\nclouds_per_step = 1\nposes_per_cloud = 64\nsamples_per_epoch = 256\nvalidation_fraction = 0.25\n\
+         [trial]\nsamples = 40\niterations = 2\nelites = 4\nreach_seconds = 0.6\n\
+         [physics]\nclose_seconds = 0.3\nlift_seconds = 0.3\nhold_seconds = 0.2\n",
+    )
+    .unwrap();
+    let out = dir.path().join("demo");
+    let args = [
+        "--config",
+        config.to_str().unwrap(),
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--trajectories",
+        "16",
+        "--epochs",
+        "1",
+        "--episodes",
+        "1",
+        "--steps",
+        "10",
+        "--trials",
+        "1",
+    ];
+    let doc = json(&args);
+    assert!(doc["report"].as_str().unwrap().ends_with("report.md"));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for section in [
+        "## Dataset",
+        "## Training",
+        "## Reaching",
+        "## Grasp success",
+        "## Cost map",
+        "## Configuration",
+    ] {
+        assert!(md.contains(section), "{section} missing");
+    }
+    for png in [
+        "training.png",
+        "reach-static.png",
+        "reach-dynamic.png",
+        "costmap.png",
+    ] {
+        assert!(md.contains(png), "{png}");
+        assert!(
+            std::fs::read(out.join(png))
+                .unwrap()
+                .starts_with(b"\x89PNG")
+        );
+    }
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert_eq!(html.matches("data:image/png;base64,").count(), 4);
+    // A second run keeps the finished stages and writes the report again.
+    let before = std::fs::read(out.join("grasp/trials.json")).unwrap();
+    let again = nmf().args(args).output().unwrap();
+    assert!(again.status.success());
+    let log = String::from_utf8(again.stderr).unwrap();
+    assert!(log.contains("done earlier, kept"), "{log}");
+    assert_eq!(
+        std::fs::read(out.join("grasp/trials.json")).unwrap(),
+        before
+    );
+}
