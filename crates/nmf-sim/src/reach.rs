@@ -148,6 +148,8 @@ pub struct StepRecord {
     pub episode: usize,
     pub step: usize,
     pub time: f64,
+    /// The arm's joint positions after the step.
+    pub q: Vec<f64>,
     /// Errors to the closest grasp (by keypoint distance): between TCP positions (m),
     /// and between orientations (degrees); and that grasp's index.
     pub translation_error: f64,
@@ -368,6 +370,7 @@ impl Bench {
                 episode: spec.index,
                 step,
                 time: t1,
+                q: state.q.clone(),
                 translation_error: (a.translation.vector - b.translation.vector).norm(),
                 rotation_error_deg: rotation_angle(&a.rotation, &b.rotation).to_degrees(),
                 grasp,

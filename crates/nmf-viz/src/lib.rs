@@ -2,6 +2,9 @@
 //! with the 25–75 % band) and cost maps of the learned path length. Text uses the bundled DejaVu Sans (see
 //! `assets/DejaVuSans-LICENSE`), so no system fonts are needed.
 
+#[cfg(feature = "rerun")]
+pub mod recording;
+
 use std::path::Path;
 use std::sync::Once;
 

@@ -1,6 +1,6 @@
 //! `nmf generate` and `nmf dataset …`: trajectory datasets.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -59,6 +59,17 @@ pub enum DatasetCommand {
     },
     /// Join the manifests of all shards in DIR into manifest.json.
     Merge { dir: PathBuf },
+    /// Write a Rerun recording (.rrd) of the object and the first trajectories, each TCP
+    /// path coloured by its path-length labels (needs a build with `--features rerun`).
+    Record {
+        dir: PathBuf,
+        /// How many trajectories (the first ones of the first file).
+        #[arg(long, default_value_t = 200)]
+        trajectories: usize,
+        /// Output .rrd file.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
 }
 
 pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Result<()> {
@@ -222,6 +233,17 @@ pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
                 Ok(1)
             }
         }
+        DatasetCommand::Record {
+            dir,
+            trajectories,
+            out: path,
+        } => {
+            let n = record(dir, *trajectories, path)?;
+            out.emit(&json!({ "out": path, "trajectories": n }), || {
+                format!("wrote {n} trajectories to {}", path.display())
+            })?;
+            Ok(0)
+        }
         DatasetCommand::Merge { dir } => {
             let m = merge(dir)?;
             out.emit(&json!({ "manifest": dir.join("manifest.json").display().to_string(), "counts": m.counts, "files": m.files.len() }), || {
@@ -230,4 +252,60 @@ pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
             Ok(0)
         }
     }
+}
+
+/// The first `n` trajectories of a dataset (TCP positions in the object frame with their
+/// labels) and its object.
+#[cfg(feature = "rerun")]
+fn record(dir: &Path, n: usize, path: &Path) -> Result<usize> {
+    use nmf_data::files::{read_f32_column, read_i64_column};
+    let manifest = nmf_data::read_manifest(&dir.join("manifest.json"))?;
+    let object = nmf_core::Object::resolve(&manifest.spec.object, manifest.spec.scale)?;
+    let Some(file) = manifest
+        .files
+        .keys()
+        .find(|f| f.starts_with("trajectories-"))
+    else {
+        bail!("{}: the manifest lists no trajectory file", dir.display());
+    };
+    let file = dir.join(file);
+    let ids = read_i64_column(&file, "trajectory")?;
+    let col = |name: &str| read_f32_column(&file, name);
+    let (r11, r21, r31) = (col("r11")?, col("r21")?, col("r31")?);
+    let (r12, r22, r32) = (col("r12")?, col("r22")?, col("r32")?);
+    let (tx, ty, tz, length) = (col("tx")?, col("ty")?, col("tz")?, col("path_length")?);
+    let tcp_z = nmf_core::gripper::TCP_Z as f32;
+    let mut out: Vec<nmf_viz::recording::Trajectory> = Vec::new();
+    for i in 0..ids.len() {
+        if i == 0 || ids[i] != ids[i - 1] {
+            if out.len() == n {
+                break;
+            }
+            out.push(nmf_viz::recording::Trajectory {
+                tcp: Vec::new(),
+                path_length: Vec::new(),
+            });
+        }
+        // The approach axis is the third rotation column, a × b of the first two.
+        let (a, b) = ([r11[i], r21[i], r31[i]], [r12[i], r22[i], r32[i]]);
+        let z = [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ];
+        let t = out.last_mut().expect("pushed above");
+        t.tcp.push([
+            tx[i] + tcp_z * z[0],
+            ty[i] + tcp_z * z[1],
+            tz[i] + tcp_z * z[2],
+        ]);
+        t.path_length.push(length[i]);
+    }
+    nmf_viz::recording::record_dataset(path, &object, &out)?;
+    Ok(out.len())
+}
+
+#[cfg(not(feature = "rerun"))]
+fn record(_: &Path, _: usize, _: &Path) -> Result<usize> {
+    bail!("{}", crate::NO_RERUN)
 }

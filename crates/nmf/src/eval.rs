@@ -97,6 +97,10 @@ pub struct ReachArgs {
     /// Pose reaching to the ground-truth closest grasp instead of the learned cost.
     #[arg(long)]
     oracle: bool,
+    /// Also write each episode as a Rerun recording, episode-NNN.rrd (needs a build with
+    /// `--features rerun`).
+    #[arg(long)]
+    record: bool,
 }
 
 fn write_file(
@@ -189,6 +193,9 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
             "{}: a finished run is there; choose another --out",
             args.out.display()
         );
+    }
+    if args.record && !cfg!(feature = "rerun") {
+        bail!("--record: {}", crate::NO_RERUN);
     }
     let seed = args.seed.unwrap_or(config.seed);
     let mut reach = config.reach.clone();
@@ -289,6 +296,19 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         &series(&summary.translation_error),
         &series(&summary.rotation_error_deg),
     )?;
+    #[cfg(feature = "rerun")]
+    if args.record {
+        for r in &results {
+            nmf_viz::recording::record_episode(
+                &args.out.join(format!("episode-{:03}.rrd", r.spec.index)),
+                &bench.robot,
+                &bench.object,
+                &bench.grasps,
+                bench.checker.gripper(),
+                r,
+            )?;
+        }
+    }
     // summary.json last: its presence marks a complete run.
     write_file(&summary_path, |w| {
         serde_json::to_writer_pretty(&mut *w, &doc).map_err(std::io::Error::other)

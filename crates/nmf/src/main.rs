@@ -200,6 +200,9 @@ fn run(cli: Cli, quiet: bool) -> Result<u8> {
     }
 }
 
+/// The error of a recording asked of a build without the Rerun SDK.
+pub(crate) const NO_RERUN: &str = "this nmf was built without Rerun recordings; rebuild it with `cargo build --release --features rerun`";
+
 /// Where results go: text for people, or one JSON document; nowhere when quiet.
 struct Output {
     json: bool,

@@ -518,6 +518,13 @@ fn train_and_query_a_tiny_model() {
     let none = dir.path().join("none");
     let none = none.to_str().unwrap();
     assert!(fails(&["eval", "reach", "--oracle", "--out", none]).contains("--object"));
+    #[cfg(not(feature = "rerun"))]
+    assert!(
+        fails(&[
+            "eval", "reach", "--oracle", "--object", "box_a", "--record", "--out", none
+        ])
+        .contains("--features rerun")
+    );
     assert!(fails(&["eval", "reach", "--model", d, "--out", none]).contains("model.json"));
     // Grasp trials, learned and oracle, shortened: both rows, same bytes for one seed.
     let short = dir.path().join("short.toml");
