@@ -83,13 +83,7 @@ pub fn run(out: &Output, config: &Config, args: &CostmapArgs) -> Result<()> {
         bail!("--cells = {} must be in 2 ..= 1000", args.cells);
     }
     let field = ValueField::load(&args.model)?;
-    let (name, scale) = match &args.object {
-        Some(o) => (o.clone(), args.scale),
-        None => {
-            let d = &field.description.datasets[0];
-            (d.object.clone(), d.scale)
-        }
-    };
+    let (name, scale) = crate::model::object_of(&field, args.object.as_deref(), args.scale);
     let object = nmf_core::Object::resolve(&name, scale)?;
     let seed = args.seed.unwrap_or(config.seed);
     let poses = nmf_grasp::stable_poses(&object)?;

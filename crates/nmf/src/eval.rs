@@ -158,6 +158,19 @@ pub fn run(out: &Output, config: &Config, command: &EvalCommand) -> Result<()> {
     }
 }
 
+/// The path of a run's completion marker (the file it writes last) in `dir`; an error if
+/// it exists, so a finished run is never overwritten.
+fn unfinished(dir: &Path, marker: &str) -> Result<PathBuf> {
+    let path = dir.join(marker);
+    if path.exists() {
+        bail!(
+            "{}: a finished run is there; choose another --out",
+            dir.display()
+        );
+    }
+    Ok(path)
+}
+
 /// The bench of `object` and the MPPI controller of the config.
 fn make_bench(config: &Config, object: nmf_core::Object, seed: u64) -> Result<(Bench, Mppi)> {
     let robot = crate::robot::load(config, None, None)?;
@@ -187,13 +200,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let summary_path = args.out.join("summary.json");
-    if summary_path.exists() {
-        bail!(
-            "{}: a finished run is there; choose another --out",
-            args.out.display()
-        );
-    }
+    let summary_path = unfinished(&args.out, "summary.json")?;
     if args.record && !cfg!(feature = "rerun") {
         bail!("--record: {}", crate::NO_RERUN);
     }
@@ -209,12 +216,9 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         (None, false) => bail!("--model is needed (or --oracle)"),
     };
     let (name, scale) = match (&args.object, &field) {
-        (Some(o), _) => (o.clone(), args.scale),
-        (None, Some(f)) => {
-            let d = &f.description.datasets[0];
-            (d.object.clone(), d.scale)
-        }
         (None, None) => bail!("--object is needed with --oracle and no --model"),
+        (o, Some(f)) => crate::model::object_of(f, o.as_deref(), args.scale),
+        (Some(o), None) => (o.clone(), args.scale),
     };
     let object = nmf_core::Object::resolve(&name, scale)?;
     let embedded = match (&field, args.oracle) {
@@ -356,13 +360,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
     if args.trials == 0 {
         bail!("--trials must be at least 1");
     }
-    let table_path = args.out.join("table.json");
-    if table_path.exists() {
-        bail!(
-            "{}: a finished run is there; choose another --out",
-            args.out.display()
-        );
-    }
+    let table_path = unfinished(&args.out, "table.json")?;
     if !args.oracle && args.model.is_empty() {
         bail!("--model is needed (or --oracle)");
     }
@@ -386,8 +384,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
     }
     if objects.is_empty() {
         for (_, f) in &fields {
-            let d = &f.description.datasets[0];
-            objects.push((d.object.clone(), d.scale));
+            objects.push(crate::model::object_of(f, None, 1.0));
         }
     }
     if objects.is_empty() {

@@ -153,15 +153,21 @@ pub fn run_train(out: &Output, config: &Config, args: &TrainArgs) -> Result<()> 
     )
 }
 
-pub fn run_query(out: &Output, config: &Config, args: &QueryArgs) -> Result<()> {
-    let field = ValueField::load(&args.model)?;
-    let (name, scale) = match &args.object {
-        Some(o) => (o.clone(), args.scale),
+/// The object a command works on: the one given (with its scale), else the model's first
+/// dataset's.
+pub(crate) fn object_of(field: &ValueField, object: Option<&str>, scale: f64) -> (String, f64) {
+    match object {
+        Some(o) => (o.to_string(), scale),
         None => {
             let d = &field.description.datasets[0];
             (d.object.clone(), d.scale)
         }
-    };
+    }
+}
+
+pub fn run_query(out: &Output, config: &Config, args: &QueryArgs) -> Result<()> {
+    let field = ValueField::load(&args.model)?;
+    let (name, scale) = object_of(&field, args.object.as_deref(), args.scale);
     let object = nmf_core::Object::resolve(&name, scale)?;
     if !args.pose.len().is_multiple_of(7) || args.pose.is_empty() {
         bail!("--pose needs 7 numbers x,y,z,qw,qx,qy,qz");
