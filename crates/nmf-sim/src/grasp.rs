@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::physics::{PhysicsConfig, PhysicsObject, TrialResult};
+use crate::reach::uniform;
 use crate::{Bench, Error, Result};
 
 /// How grasp trials choose, reach and test a grasp.
@@ -152,13 +153,6 @@ fn tcp_errors(a: &Pose, b: &Pose) -> (f64, f64) {
 impl Bench {
     /// Draws trial `index`'s object pose: a random place (the reach area) and yaw.
     fn draw_placement(&self, area: &crate::ReachConfig, rng: &mut ChaCha8Rng) -> Pose {
-        let uniform = |rng: &mut ChaCha8Rng, r: [f64; 2]| {
-            if r[1] > r[0] {
-                rng.random_range(r[0]..=r[1])
-            } else {
-                r[0]
-            }
-        };
         let x = uniform(rng, area.place_x);
         let y = uniform(rng, area.place_y);
         let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);

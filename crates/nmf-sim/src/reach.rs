@@ -95,6 +95,15 @@ pub enum Mode {
     Dynamic,
 }
 
+/// A uniform draw from the range `[min, max]` (`min` when the range is a point).
+pub(crate) fn uniform(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
+    if r[1] > r[0] {
+        rng.random_range(r[0]..=r[1])
+    } else {
+        r[0]
+    }
+}
+
 impl Mode {
     /// "static" or "moving", for people.
     pub fn describe(self) -> &'static str {
@@ -203,13 +212,6 @@ impl Bench {
             seed ^ nmf_core::seed::mix(index as u64 + 1),
         ));
         let duration = config.steps as f64 * dt;
-        let uniform = |rng: &mut ChaCha8Rng, r: [f64; 2]| {
-            if r[1] > r[0] {
-                rng.random_range(r[0]..=r[1])
-            } else {
-                r[0]
-            }
-        };
         for _ in 0..1000 {
             let x = uniform(&mut rng, config.place_x);
             let y = uniform(&mut rng, config.place_y);
