@@ -89,6 +89,10 @@ pub struct TrainConfig {
     pub poses_per_cloud: usize,
     /// Fraction of trajectories (and of collision samples) held out for validation.
     pub validation_fraction: f64,
+    /// Share of the remaining (training) trajectories and collision samples trained on,
+    /// chosen by trajectory with the seed (the paper's training-set fraction ablation);
+    /// the validation set does not depend on it.
+    pub data_fraction: f64,
     /// At most this many validation poses per field are evaluated each epoch.
     pub validation_max: usize,
     /// Training poses per epoch and field (0: one pass over the path-length training
@@ -108,6 +112,7 @@ impl Default for TrainConfig {
             clouds_per_step: 1,
             poses_per_cloud: 1024,
             validation_fraction: 0.05,
+            data_fraction: 1.0,
             validation_max: 20_000,
             samples_per_epoch: 204_800,
         }
@@ -142,6 +147,9 @@ impl TrainConfig {
         }
         if !(self.validation_fraction > 0.0 && self.validation_fraction < 1.0) {
             return bad("validation_fraction", "must be in (0, 1)");
+        }
+        if !(self.data_fraction > 0.0 && self.data_fraction <= 1.0) {
+            return bad("data_fraction", "must be in (0, 1]");
         }
         if self.validation_max == 0 {
             return bad("validation_max", "must be positive");

@@ -151,9 +151,21 @@ fn finite(path: &Path, pose: &[f32; 9], label: f32) -> Result<()> {
     }
 }
 
+/// Salt of the training-subset draw, so it is independent of the validation split.
+const SUBSET_SALT: u64 = 0x7261_696e_5f73_6574;
+
 /// Reads a dataset directory: trajectories split by trajectory id, collision samples by
-/// row, both with `seed`.
-pub fn load(dir: &Path, seed: u64, validation_fraction: f64) -> Result<ObjectData> {
+/// row, both with `seed`; of what is not held out, `data_fraction` is kept for training
+/// (drawn by the same keys, so a smaller fraction is a subset of a larger one and the
+/// validation set is the same for every fraction).
+pub fn load(
+    dir: &Path,
+    seed: u64,
+    validation_fraction: f64,
+    data_fraction: f64,
+) -> Result<ObjectData> {
+    let subset =
+        |key: u64| data_fraction >= 1.0 || held_out(seed ^ SUBSET_SALT, key, data_fraction);
     let manifest_path = dir.join("manifest.json");
     let manifest = nmf_data::read_manifest(&manifest_path)?;
     let bytes = std::fs::read(&manifest_path)
@@ -195,7 +207,7 @@ pub fn load(dir: &Path, seed: u64, validation_fraction: f64) -> Result<ObjectDat
                 finite(&path, &p, l)?;
                 if held_out(seed, t as u64, validation_fraction) {
                     data.path_val.push(p, l);
-                } else {
+                } else if subset(t as u64) {
                     data.path_train.push(p, l);
                 }
             }
@@ -212,9 +224,10 @@ pub fn load(dir: &Path, seed: u64, validation_fraction: f64) -> Result<ObjectDat
             for (i, (p, c)) in poses.into_iter().zip(collides).enumerate() {
                 let l = if c { 1.0 } else { 0.0 };
                 finite(&path, &p, l)?;
-                if held_out(seed, file_key ^ i as u64, validation_fraction) {
+                let key = file_key ^ i as u64;
+                if held_out(seed, key, validation_fraction) {
                     data.collision_val.push(p, l);
-                } else {
+                } else if subset(key) {
                     data.collision_train.push(p, l);
                 }
             }

@@ -129,7 +129,14 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
     let objects: Vec<ObjectData> = opts
         .data
         .iter()
-        .map(|d| data::load(d, opts.seed, opts.train.validation_fraction))
+        .map(|d| {
+            data::load(
+                d,
+                opts.seed,
+                opts.train.validation_fraction,
+                opts.train.data_fraction,
+            )
+        })
         .collect::<Result<_>>()?;
     let cfg = &opts.model;
     let tc = &opts.train;

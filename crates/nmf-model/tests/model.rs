@@ -160,6 +160,25 @@ fn two_devices_train_like_one() {
     assert!(err.contains("devices"), "{err}");
 }
 
+#[test]
+fn a_data_fraction_trains_on_a_subset_and_keeps_the_validation_set() {
+    let load = |f| nmf_model::data::load(dataset(), 11, 0.2, f).unwrap();
+    let (full, part) = (load(1.0), load(0.3));
+    assert_eq!(full.path_val.poses, part.path_val.poses);
+    assert_eq!(full.collision_val.poses, part.collision_val.poses);
+    for (a, b) in [
+        (&full.path_train, &part.path_train),
+        (&full.collision_train, &part.collision_train),
+    ] {
+        let share = b.len() as f64 / a.len() as f64;
+        assert!(
+            (0.1..0.5).contains(&share),
+            "kept {share} of the training set"
+        );
+        assert!(b.poses.iter().all(|p| a.poses.contains(p)));
+    }
+}
+
 fn trained() -> &'static (tempfile::TempDir, ValueField) {
     static MODEL: OnceLock<(tempfile::TempDir, ValueField)> = OnceLock::new();
     MODEL.get_or_init(|| {

@@ -193,6 +193,10 @@ poses_per_cloud = 1024
 # Share of trajectories (path-length field) and of collision samples held out for
 # validation.
 validation_fraction = 0.05
+# Share of the other trajectories (and collision samples) trained on, drawn by
+# trajectory with the seed; the validation set does not depend on it (the paper's
+# training-set fraction ablation: `nmf experiment fraction`).
+data_fraction = 1.0
 # Validation poses evaluated per field after each epoch (evenly strided subset).
 validation_max = 20000
 # Training poses per epoch and field (0: one pass over the path-length training set).
@@ -324,6 +328,27 @@ lift = 0.15
 lift_seconds = 1.5
 # ... and holds for this time (s); success: the object is still between both fingers.
 hold_seconds = 2.0
+
+[experiment]
+# `nmf experiment`: the paper's ablations on one object. Each variant is this
+# configuration with one field changed; it gets a dataset of this many trajectories, ...
+trajectories = 20000
+# ... a training of this many epochs (train.samples_per_epoch poses each), ...
+epochs = 2
+# ... and this many learned reaching episodes per setting (static, moving), beside the
+# oracle's, ...
+episodes = 6
+# ... of this many steps (sized so the three experiments run in about two hours on a
+# 2-core machine; the paper's are 1,000 steps).
+steps = 400
+# train.data_fraction of each variant of `nmf experiment fraction` (paper: 5, 10, 100 %).
+fractions = [0.05, 0.1, 1.0]
+# grasps.anchors of each variant of `nmf experiment anchors` (paper: 2, 16, 32).
+anchors = [2, 16, 32]
+# Planners of `nmf experiment planner`, as `nmf generate --planner`: "rrt" is plain RRT
+# with goal bias and no shortcutting (the paper's), "rrt-connect" is RRT-Connect with
+# planner.shortcut_attempts shortcuts.
+planners = ["rrt", "rrt-connect"]
 "#;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -348,6 +373,36 @@ pub struct Config {
     pub reach: nmf_sim::ReachConfig,
     pub trial: nmf_sim::GraspTrialConfig,
     pub physics: nmf_sim::PhysicsConfig,
+    pub experiment: ExperimentConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExperimentConfig {
+    pub trajectories: u64,
+    pub epochs: usize,
+    pub episodes: usize,
+    pub steps: usize,
+    pub fractions: Vec<f64>,
+    pub anchors: Vec<usize>,
+    pub planners: Vec<nmf_plan::PlannerKind>,
+}
+
+impl Default for ExperimentConfig {
+    fn default() -> Self {
+        ExperimentConfig {
+            trajectories: 20_000,
+            epochs: 2,
+            episodes: 6,
+            steps: 400,
+            fractions: vec![0.05, 0.1, 1.0],
+            anchors: vec![2, 16, 32],
+            planners: vec![
+                nmf_plan::PlannerKind::Rrt,
+                nmf_plan::PlannerKind::RrtConnect,
+            ],
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -584,6 +639,27 @@ impl Config {
         self.reach.validate()?;
         self.trial.validate()?;
         self.physics.validate()?;
+        let e = &self.experiment;
+        if e.trajectories == 0 || e.epochs == 0 || e.episodes == 0 || e.steps == 0 {
+            bail!(
+                "experiment.trajectories, experiment.epochs, experiment.episodes and experiment.steps must be at least 1"
+            );
+        }
+        if let Some(f) = e.fractions.iter().find(|f| !(**f > 0.0 && **f <= 1.0)) {
+            bail!("experiment.fractions holds {f}; each must be in (0, 1]");
+        }
+        if let Some(a) = e.anchors.iter().find(|a| !(1..=100_000).contains(*a)) {
+            bail!("experiment.anchors holds {a}; each must be in 1 ..= 100000");
+        }
+        for (key, empty) in [
+            ("fractions", e.fractions.is_empty()),
+            ("anchors", e.anchors.is_empty()),
+            ("planners", e.planners.is_empty()),
+        ] {
+            if empty {
+                bail!("experiment.{key} is empty; give at least one variant");
+            }
+        }
         let d = &self.dataset;
         if d.retries == 0 || d.chunk == 0 || d.trajectories == 0 {
             bail!("dataset.trajectories, dataset.retries and dataset.chunk must be at least 1");
@@ -797,6 +873,9 @@ mod tests {
         assert!(err("[reach]\nspeed = [0.1, 0.01]\n").contains("reach.speed"));
         assert!(err("[trial]\nelites = 1000\n").contains("trial.elites"));
         assert!(err("[physics]\ngrip_force = 0\n").contains("physics.grip_force"));
+        assert!(err("[train]\ndata_fraction = 0\n").contains("train.data_fraction"));
+        assert!(err("[experiment]\nfractions = [1.5]\n").contains("experiment.fractions"));
+        assert!(err("[experiment]\nanchors = []\n").contains("experiment.anchors"));
         assert!(err("[dataset]\nbounds = [[1, 0, 0], [0, 1, 1]]\n").contains("dataset.bounds"));
     }
 }

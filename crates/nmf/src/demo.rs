@@ -11,13 +11,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use base64::Engine;
 use clap::Args;
 use nmf_sim::Summary;
 use serde_json::json;
 
 use crate::Output;
 use crate::config::Config;
+use crate::report::{self, Block};
 
 #[derive(Args)]
 pub struct DemoArgs {
@@ -47,115 +47,6 @@ pub struct DemoArgs {
     seed: Option<u64>,
 }
 
-/// One piece of the report, rendered both as Markdown and as HTML.
-enum Block {
-    Heading(String),
-    Text(String),
-    Table(Vec<String>, Vec<Vec<String>>),
-    /// A PNG next to the report, and its caption.
-    Image(String, String),
-    Code(String),
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-fn markdown(blocks: &[Block]) -> String {
-    let mut s = String::from("# nmf demo report\n\n");
-    for b in blocks {
-        match b {
-            Block::Heading(h) => s += &format!("## {h}\n\n"),
-            Block::Text(t) => s += &format!("{t}\n\n"),
-            Block::Table(head, rows) => {
-                s += &format!("| {} |\n", head.join(" | "));
-                s += &format!("|{}\n", "---|".repeat(head.len()));
-                for r in rows {
-                    s += &format!("| {} |\n", r.join(" | "));
-                }
-                s += "\n";
-            }
-            Block::Image(file, caption) => s += &format!("![{caption}]({file})\n\n*{caption}*\n\n"),
-            Block::Code(c) => s += &format!("```toml\n{c}```\n\n"),
-        }
-    }
-    s
-}
-
-fn html(blocks: &[Block], dir: &Path) -> Result<String> {
-    let mut s = String::from(
-        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>nmf demo report</title>\
-         <style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}\
-         table{border-collapse:collapse}td,th{border:1px solid #999;padding:4px 10px;text-align:right}\
-         td:first-child,th:first-child{text-align:left}img{max-width:100%}\
-         pre{background:#f4f4f4;padding:1em;overflow:auto;max-height:30em}</style></head><body>\n\
-         <h1>nmf demo report</h1>\n",
-    );
-    for b in blocks {
-        match b {
-            Block::Heading(h) => s += &format!("<h2>{}</h2>\n", escape(h)),
-            Block::Text(t) => s += &format!("<p>{}</p>\n", escape(t)),
-            Block::Table(head, rows) => {
-                s += "<table><tr>";
-                for h in head {
-                    s += &format!("<th>{}</th>", escape(h));
-                }
-                s += "</tr>\n";
-                for r in rows {
-                    s += "<tr>";
-                    for c in r {
-                        s += &format!("<td>{}</td>", escape(c));
-                    }
-                    s += "</tr>\n";
-                }
-                s += "</table>\n";
-            }
-            Block::Image(file, caption) => {
-                let path = dir.join(file);
-                let bytes =
-                    std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-                let data = base64::engine::general_purpose::STANDARD.encode(bytes);
-                s += &format!(
-                    "<figure><img src=\"data:image/png;base64,{data}\" alt=\"{0}\"><figcaption>{0}</figcaption></figure>\n",
-                    escape(caption)
-                );
-            }
-            Block::Code(c) => {
-                s += &format!(
-                    "<details><summary>configuration</summary><pre>{}</pre></details>\n",
-                    escape(c)
-                )
-            }
-        }
-    }
-    s += "</body></html>\n";
-    Ok(s)
-}
-
-/// Runs one CLI command in-process (`nmf --config C …`).
-fn stage(config: &Path, quiet: bool, args: &[&str]) -> Result<()> {
-    let mut argv = vec!["nmf", "--config", config.to_str().context("a UTF-8 path")?];
-    argv.extend_from_slice(args);
-    let cli = <crate::Cli as clap::Parser>::try_parse_from(&argv)
-        .with_context(|| format!("demo stage {args:?}"))?;
-    match crate::run(cli, quiet)? {
-        0 => Ok(()),
-        code => anyhow::bail!("demo stage `nmf {}` exited with {code}", args.join(" ")),
-    }
-}
-
-fn read_summary(dir: &Path) -> Result<Summary> {
-    let path = dir.join("summary.json");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let doc: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    serde_json::from_value(doc["summary"].clone())
-        .with_context(|| format!("{}: no run summary", path.display()))
-}
-
 pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
     let started = Instant::now();
     let dir = &args.out;
@@ -169,17 +60,9 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
     let config_text = toml::to_string(&config)?;
     nmf_core::io::write_atomically(&config_path, |w| w.write_all(config_text.as_bytes()))?;
     let quiet = out.json;
-    let p = |name: &str| {
-        dir.join(name)
-            .to_str()
-            .map(str::to_owned)
-            .context("a UTF-8 path")
-    };
-    let (data, model) = (p("data")?, p("model")?);
-    let trajectories = args.trajectories.to_string();
-    let epochs = args.epochs.to_string();
-    let episodes = args.episodes.to_string();
-    let steps = args.steps.to_string();
+    let path = |name: &str| dir.join(name);
+    let p = |name: &str| report::arg(&path(name)).map(str::to_owned);
+    let (data, model) = (path("data"), path("model"));
     let trials = args.trials.to_string();
     let object = args.object.as_str();
     let total = 8;
@@ -202,7 +85,7 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
         "grasps and anchor goals",
         exists("grasps.json"),
         &mut || {
-            stage(
+            report::stage(
                 &config_path,
                 quiet,
                 &["grasps", object, "--out", &p("grasps.json")?],
@@ -213,31 +96,12 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
         2,
         "trajectory dataset",
         exists("data/manifest.json"),
-        &mut || {
-            let mut a = vec![
-                "generate",
-                object,
-                "--trajectories",
-                &trajectories,
-                "--out",
-                &data,
-            ];
-            if Path::new(&data).exists() {
-                a.push("--resume");
-            }
-            stage(&config_path, quiet, &a)
-        },
+        &mut || report::generate(&config_path, quiet, object, args.trajectories, &[], &data),
     )?;
-    let trained = nmf_model::ValueField::load(Path::new(&model))
-        .is_ok_and(|f| f.description.epochs >= args.epochs);
+    let trained =
+        nmf_model::ValueField::load(&model).is_ok_and(|f| f.description.epochs >= args.epochs);
     step(3, "training both fields", trained, &mut || {
-        let mut a = vec![
-            "train", "--data", &data, "--out", &model, "--epochs", &epochs,
-        ];
-        if Path::new(&model).join("model.json").exists() {
-            a.push("--resume");
-        }
-        stage(&config_path, quiet, &a)
+        report::train(&config_path, quiet, &data, &model, args.epochs)
     })?;
     let runs = [
         ("reach-static", "static", false),
@@ -248,34 +112,27 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
     let done = runs
         .iter()
         .all(|r| exists(&format!("{}/summary.json", r.0)));
+    let model_arg = report::arg(&model)?;
     step(
         4,
         "reaching episodes (static, moving; learned, oracle)",
         done,
         &mut || {
             for (name, mode, oracle) in runs {
-                if exists(&format!("{name}/summary.json")) {
-                    continue;
-                }
-                let out_dir = p(name)?;
-                let mut a = vec![
-                    "eval",
-                    "reach",
-                    "--mode",
-                    mode,
-                    "--episodes",
-                    &episodes,
-                    "--steps",
-                    &steps,
-                    "--out",
-                    &out_dir,
-                ];
-                if oracle {
-                    a.extend(["--oracle", "--object", object]);
+                let controller: &[&str] = if oracle {
+                    &["--oracle", "--object", object]
                 } else {
-                    a.extend(["--model", &model]);
-                }
-                stage(&config_path, quiet, &a)?;
+                    &["--model", model_arg]
+                };
+                report::reach(
+                    &config_path,
+                    quiet,
+                    controller,
+                    mode,
+                    args.episodes,
+                    args.steps,
+                    &path(name),
+                )?;
             }
             Ok(())
         },
@@ -285,14 +142,14 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
         "grasp trials in physics (learned, oracle)",
         exists("grasp/table.json"),
         &mut || {
-            stage(
+            report::stage(
                 &config_path,
                 quiet,
                 &[
                     "eval",
                     "grasp",
                     "--model",
-                    &model,
+                    model_arg,
                     "--trials",
                     &trials,
                     "--out",
@@ -302,10 +159,10 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
         },
     )?;
     step(6, "cost map", exists("costmap.png"), &mut || {
-        stage(
+        report::stage(
             &config_path,
             quiet,
-            &["costmap", "--model", &model, "--out", &p("costmap.png")?],
+            &["costmap", "--model", model_arg, "--out", &p("costmap.png")?],
         )
     })?;
     let mut blocks = Vec::new();
@@ -328,10 +185,7 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
         "config.toml, which every stage ran with (`nmf --config config.toml …` repeats any of them):".into(),
     ));
     blocks.push(Block::Code(config_text));
-    let md = markdown(&blocks);
-    nmf_core::io::write_atomically(&dir.join("report.md"), |w| w.write_all(md.as_bytes()))?;
-    let page = html(&blocks, dir)?;
-    nmf_core::io::write_atomically(&dir.join("report.html"), |w| w.write_all(page.as_bytes()))?;
+    report::write(dir, "nmf demo report", &blocks)?;
     let seconds = started.elapsed().as_secs_f64();
     let report = dir.join("report.md");
     out.emit(
@@ -470,8 +324,8 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoArgs) -> Result<Vec<Blo
     b.push(Block::Heading("Reaching".into()));
     let mut rows = Vec::new();
     for (mode, title) in [("static", "static object"), ("dynamic", "moving object")] {
-        let learned = read_summary(&dir.join(format!("reach-{mode}")))?;
-        let oracle = read_summary(&dir.join(format!("reach-{mode}-oracle")))?;
+        let learned = report::read_summary(&dir.join(format!("reach-{mode}")))?;
+        let oracle = report::read_summary(&dir.join(format!("reach-{mode}-oracle")))?;
         let series = |pick: fn(&Summary) -> &nmf_sim::Curve| {
             [
                 nmf_viz::Series {

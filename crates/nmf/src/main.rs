@@ -7,8 +7,10 @@ mod costmap;
 mod dataset;
 mod demo;
 mod eval;
+mod experiment;
 mod grasps;
 mod model;
+mod report;
 mod robot;
 
 use std::path::{Path, PathBuf};
@@ -81,6 +83,9 @@ enum Command {
     Robot(robot::RobotCommand),
     /// The learned path length over the table plane for one grasp's orientation (PNG).
     Costmap(costmap::CostmapArgs),
+    /// The paper's ablations: training-set fraction, anchor count, planner; each variant
+    /// trained and evaluated in static and moving reaching, beside the oracle.
+    Experiment(experiment::ExperimentArgs),
     /// Evaluate a model (or the oracle) in simulation.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
@@ -197,6 +202,7 @@ fn run(cli: Cli, quiet: bool) -> Result<u8> {
         Command::Robot(command) => robot::run(&out, &config, command),
         Command::Costmap(args) => done(costmap::run(&out, &config, &args)),
         Command::Eval(command) => done(eval::run(&out, &config, &command)),
+        Command::Experiment(args) => done(experiment::run(&out, &config, &args)),
     }
 }
 

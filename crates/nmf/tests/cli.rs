@@ -46,6 +46,8 @@ fn every_command_has_help() {
         vec!["objects", "sample", "--help"],
         vec!["eval", "reach", "--help"],
         vec!["eval", "grasp", "--help"],
+        vec!["demo", "--help"],
+        vec!["experiment", "--help"],
     ] {
         let out = nmf().args(&args).output().unwrap();
         assert!(out.status.success(), "{args:?}");
@@ -664,4 +666,82 @@ fn demo_runs_the_pipeline_and_writes_the_report() {
         std::fs::read(out.join("grasp/trials.json")).unwrap(),
         before
     );
+}
+
+#[test]
+fn experiments_share_runs_and_write_their_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        "[grasps]\nsamples = 200\nanchors = 4\n[collision_labels]\nper_trajectory = 8\n\
+         [model]\npoints = 64\nk = 8\nedge_channels = [8, 8]\nfeature = 16\nlayers = 3\nhidden = 16\n\
+         [train]\nclouds_per_step = 1\nposes_per_cloud = 64\nsamples_per_epoch = 256\nvalidation_fraction = 0.25\n\
+         [experiment]\ntrajectories = 24\nepochs = 1\nepisodes = 1\nsteps = 10\nfractions = [0.5, 1.0]\nanchors = [4]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("exp");
+    let run = |name: &str| {
+        json(&[
+            "--config",
+            config.to_str().unwrap(),
+            "experiment",
+            name,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let doc = run("fraction");
+    assert!(
+        doc["report"]
+            .as_str()
+            .unwrap()
+            .ends_with("fraction/report.md")
+    );
+    let table: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("fraction/table.json")).unwrap()).unwrap();
+    let rows = table["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3, "two variants and the oracle");
+    let waypoints = |r: &serde_json::Value| r["dataset"]["training_waypoints"].as_u64().unwrap();
+    assert!(waypoints(&rows[0]) < waypoints(&rows[1]));
+    // Both fractions train on the one dataset; every run reports both settings.
+    let data = out.join("runs/box_a/anchors-4_rrt-connect");
+    assert!(data.join("data/manifest.json").exists());
+    assert!(data.join("fraction-0.5000/model/model.json").exists());
+    for r in rows {
+        assert_eq!(r["reach"].as_array().unwrap().len(), 2);
+    }
+    let md = std::fs::read_to_string(out.join("fraction/report.md")).unwrap();
+    for png in ["reach-static.png", "reach-dynamic.png"] {
+        assert!(md.contains(png));
+        assert!(
+            std::fs::read(out.join("fraction").join(png))
+                .unwrap()
+                .starts_with(b"\x89PNG")
+        );
+    }
+    // The anchors experiment's one variant is the fraction experiment's 100 %: its
+    // model is reused, not trained again.
+    let model = data.join("fraction-1.0000/model/model.json");
+    let before = std::fs::read(&model).unwrap();
+    let anchors = run("anchors");
+    assert!(
+        anchors["table"]
+            .as_str()
+            .unwrap()
+            .ends_with("anchors/table.json")
+    );
+    assert_eq!(std::fs::read(&model).unwrap(), before);
+    // Runs of one base configuration only: another seed is refused.
+    let err = fails(&[
+        "--config",
+        config.to_str().unwrap(),
+        "experiment",
+        "planner",
+        "--out",
+        out.to_str().unwrap(),
+        "--seed",
+        "9",
+    ]);
+    assert!(err.contains("another configuration"), "{err}");
 }
