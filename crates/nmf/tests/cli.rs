@@ -402,17 +402,21 @@ fn generate_and_inspect_a_small_dataset() {
     assert!(fails(&["dataset", "info", dir.path().to_str().unwrap()]).contains("no manifest.json"));
 }
 
+/// The smallest configuration the whole pipeline runs on: a few grasps, a tiny network,
+/// a few training samples. Tests add their own sections after it.
+const TINY_PIPELINE: &str = "[grasps]\nsamples = 200\nanchors = 4\n[collision_labels]\nper_trajectory = 8\n\
+     [model]\npoints = 64\nk = 8\nedge_channels = [8, 8]\nfeature = 16\nlayers = 3\nhidden = 16\n\
+     [train]\nclouds_per_step = 1\nposes_per_cloud = 64\nsamples_per_epoch = 256\nvalidation_fraction = 0.25\n";
+
+/// Grasp trials shortened to a fraction of a simulated second.
+const TINY_GRASP_TRIALS: &str = "[trial]\nsamples = 40\niterations = 2\nelites = 4\nreach_seconds = 0.6\n\
+     [physics]\nclose_seconds = 0.3\nlift_seconds = 0.3\nhold_seconds = 0.2\n";
+
 #[test]
 fn train_and_query_a_tiny_model() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("tiny.toml");
-    std::fs::write(
-        &config,
-        "[grasps]\nsamples = 200\nanchors = 4\n[collision_labels]\nper_trajectory = 8\n\
-         [model]\npoints = 64\nk = 8\nedge_channels = [8, 8]\nfeature = 16\nlayers = 3\nhidden = 16\n\
-         [train]\nclouds_per_step = 1\nposes_per_cloud = 64\nsamples_per_epoch = 256\nvalidation_fraction = 0.25\n",
-    )
-    .unwrap();
+    std::fs::write(&config, TINY_PIPELINE).unwrap();
     let (data, model) = (dir.path().join("data"), dir.path().join("model"));
     let (c, d, m) = (
         config.to_str().unwrap(),
@@ -532,9 +536,7 @@ fn train_and_query_a_tiny_model() {
     let short = dir.path().join("short.toml");
     std::fs::write(
         &short,
-        std::fs::read_to_string(&config).unwrap()
-            + "[trial]\nsamples = 40\niterations = 2\nelites = 4\nreach_seconds = 0.6\n\
-               [physics]\nclose_seconds = 0.3\nlift_seconds = 0.3\nhold_seconds = 0.2\n",
+        std::fs::read_to_string(&config).unwrap() + TINY_GRASP_TRIALS,
     )
     .unwrap();
     let grasp = |name: &str, extra: &[&str]| {
@@ -601,15 +603,7 @@ fn train_and_query_a_tiny_model() {
 fn demo_runs_the_pipeline_and_writes_the_report() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("tiny.toml");
-    std::fs::write(
-        &config,
-        "[grasps]\nsamples = 200\nanchors = 4\n[collision_labels]\nper_trajectory = 8\n\
-         [model]\npoints = 64\nk = 8\nedge_channels = [8, 8]\nfeature = 16\nlayers = 3\nhidden = 16\n\
-         [train]\nclouds_per_step = 1\nposes_per_cloud = 64\nsamples_per_epoch = 256\nvalidation_fraction = 0.25\n\
-         [trial]\nsamples = 40\niterations = 2\nelites = 4\nreach_seconds = 0.6\n\
-         [physics]\nclose_seconds = 0.3\nlift_seconds = 0.3\nhold_seconds = 0.2\n",
-    )
-    .unwrap();
+    std::fs::write(&config, format!("{TINY_PIPELINE}{TINY_GRASP_TRIALS}")).unwrap();
     let out = dir.path().join("demo");
     let args = [
         "--config",
@@ -674,10 +668,9 @@ fn experiments_share_runs_and_write_their_tables() {
     let config = dir.path().join("tiny.toml");
     std::fs::write(
         &config,
-        "[grasps]\nsamples = 200\nanchors = 4\n[collision_labels]\nper_trajectory = 8\n\
-         [model]\npoints = 64\nk = 8\nedge_channels = [8, 8]\nfeature = 16\nlayers = 3\nhidden = 16\n\
-         [train]\nclouds_per_step = 1\nposes_per_cloud = 64\nsamples_per_epoch = 256\nvalidation_fraction = 0.25\n\
-         [experiment]\ntrajectories = 24\nepochs = 1\nepisodes = 1\nsteps = 10\nfractions = [0.5, 1.0]\nanchors = [4]\n",
+        format!(
+            "{TINY_PIPELINE}[experiment]\ntrajectories = 24\nepochs = 1\nepisodes = 1\nsteps = 10\nfractions = [0.5, 1.0]\nanchors = [4]\n",
+        ),
     )
     .unwrap();
     let out = dir.path().join("exp");
