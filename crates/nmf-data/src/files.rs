@@ -7,10 +7,11 @@
 //! |---|---|---|
 //! | `trajectory` | INT64 | trajectory id (its slot in the dataset) |
 //! | `waypoint` | INT32 | index along the trajectory, 0 = start |
-//! | `goal` | INT32 | index of the goal pose (manifest `goals`) it ends at |
+//! | `goal` | INT32 | index of the goal pose (manifest `goals`) its label leads to (its trajectory's, unless the roadmap found a shorter way) |
 //! | `r11 r21 r31 r12 r22 r32` | FLOAT | first two columns of the gripper rotation, object frame |
 //! | `tx ty tz` | FLOAT | gripper position (flange), object frame, metres |
-//! | `path_length` | FLOAT | remaining path length to the grasp (paper eq. 1), metres |
+//! | `path_length` | FLOAT | the label: remaining path length to a grasp, metres — the roadmap's shortest (see `roadmap`), or `trajectory_length` without a roadmap |
+//! | `trajectory_length` | FLOAT | remaining path length along its own trajectory (paper eq. 1), metres |
 //!
 //! `collisions-NNNNN.parquet`, one row per labelled pose: the nine pose columns, then
 //! `collides` (BOOLEAN, exact gripper–object check) and `source` (INT32: 0 perturbed
@@ -44,6 +45,7 @@ pub(crate) struct TrajectoryColumns {
     pub goal: Vec<i32>,
     pub pose: [Vec<f32>; 9],
     pub path_length: Vec<f32>,
+    pub trajectory_length: Vec<f32>,
 }
 
 /// Collision-label rows of one file.
@@ -76,7 +78,7 @@ fn pq(path: &Path) -> impl Fn(parquet::errors::ParquetError) -> Error + '_ {
 
 pub(crate) fn write_trajectories(path: &Path, c: &TrajectoryColumns) -> Result<()> {
     let schema = format!(
-        "message trajectories {{ REQUIRED INT64 trajectory; REQUIRED INT32 waypoint; REQUIRED INT32 goal; {} REQUIRED FLOAT path_length; }}",
+        "message trajectories {{ REQUIRED INT64 trajectory; REQUIRED INT32 waypoint; REQUIRED INT32 goal; {} REQUIRED FLOAT path_length; REQUIRED FLOAT trajectory_length; }}",
         pose_schema()
     );
     write_atomic(path, &schema, |rg| {
@@ -93,9 +95,12 @@ pub(crate) fn write_trajectories(path: &Path, c: &TrajectoryColumns) -> Result<(
                 3..=11 => w
                     .typed::<FloatType>()
                     .write_batch(&c.pose[col - 3], None, None)?,
-                _ => w
+                12 => w
                     .typed::<FloatType>()
                     .write_batch(&c.path_length, None, None)?,
+                _ => w
+                    .typed::<FloatType>()
+                    .write_batch(&c.trajectory_length, None, None)?,
             };
             w.close()?;
             col += 1;
@@ -153,6 +158,22 @@ fn write_atomic(
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// All columns of a trajectory file.
+pub(crate) fn read_trajectories(path: &Path) -> Result<TrajectoryColumns> {
+    let mut pose: [Vec<f32>; 9] = Default::default();
+    for (c, name) in pose.iter_mut().zip(POSE_COLUMNS) {
+        *c = read_f32_column(path, name)?;
+    }
+    Ok(TrajectoryColumns {
+        trajectory: read_i64_column(path, "trajectory")?,
+        waypoint: read_i32_column(path, "waypoint")?,
+        goal: read_i32_column(path, "goal")?,
+        pose,
+        path_length: read_f32_column(path, "path_length")?,
+        trajectory_length: read_f32_column(path, "trajectory_length")?,
+    })
 }
 
 /// Number of rows of a Parquet file.

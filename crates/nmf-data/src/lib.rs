@@ -6,13 +6,15 @@
 //! trajectory slots (columns in [`files`]). Slot `k` draws from its own seeded stream:
 //! up to `retries` attempts (a random goal, a start near it, plans to the goals nearest
 //! the start, densification of the shortest plan that densifies)
-//! until one is accepted, then its collision samples. So the output is the same for a
-//! seed whatever the number of threads; a shard (`chunk % N == I`) writes exactly the
+//! until one is accepted, then its collision samples. Once every chunk is written, the
+//! roadmap labels (module `roadmap`) join all trajectories and rewrite the labels. So
+//! the output is the same for a seed whatever the number of threads; a shard (`chunk % N == I`) writes exactly the
 //! chunks of the whole run, and [`merge`] joins shard manifests into the manifest the
 //! whole run writes; and a killed run resumes from its last complete chunk.
 
 pub mod files;
 mod labels;
+mod roadmap;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -29,6 +31,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 pub use labels::{CollisionLabelConfig, Source};
+pub use roadmap::{RoadmapConfig, RoadmapStats};
 
 use files::{CollisionColumns, TrajectoryColumns};
 
@@ -64,6 +67,9 @@ pub struct DatasetSpec {
     pub start: StartConfig,
     pub densify: DensifyConfig,
     pub collision: CollisionLabelConfig,
+    /// Roadmap labels; datasets made before them read as off.
+    #[serde(default = "RoadmapConfig::off")]
+    pub roadmap: RoadmapConfig,
     /// The full configuration the dataset was made with (for the record).
     pub config: serde_json::Value,
 }
@@ -123,21 +129,12 @@ impl Setup {
         ik: IkOptions,
     ) -> Result<(Setup, Vec<String>)> {
         let invalid = |e: &dyn std::fmt::Display| Error::Invalid(e.to_string());
-        let poses = nmf_grasp::stable_poses(&object).map_err(|e| invalid(&e))?;
-        let rest = poses.get(scene.stable_pose).ok_or_else(|| {
-            Error::Invalid(format!(
-                "{}: stable pose {} does not exist (it has {})",
-                object.name(),
-                scene.stable_pose,
-                poses.len()
-            ))
-        })?;
-        let place =
-            nalgebra::Isometry3::translation(scene.place[0], scene.place[1], 0.0) * rest.pose;
-        let set = nmf_grasp::sample_grasps(&object, &rest.pose, &gripper, grasps)
-            .map_err(|e| invalid(&e))?;
+        let rest = rest_pose(&object, scene)?;
+        let place = placement(&rest, scene);
+        let set =
+            nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps).map_err(|e| invalid(&e))?;
         let checker = CollisionChecker::new(gripper.clone());
-        let goals = nmf_grasp::anchor_grasps(&set, scene.anchors, &object, &rest.pose, &checker);
+        let goals = nmf_grasp::anchor_grasps(&set, scene.anchors, &object, &rest, &checker);
         let mut notes = Vec::new();
         let (mut goals_world, mut goal_qs, mut goals_object) = (Vec::new(), Vec::new(), Vec::new());
         for g in &goals {
@@ -175,6 +172,37 @@ impl Setup {
             notes,
         ))
     }
+}
+
+/// Where the object stands: its stable pose `rest` moved to its place on the table.
+fn placement(rest: &Pose, scene: &SceneConfig) -> Pose {
+    nalgebra::Isometry3::translation(scene.place[0], scene.place[1], 0.0) * rest
+}
+
+/// The planning scene of [`Setup::new`] without its grasps and goals (what [`merge`]
+/// needs for the roadmap labels).
+pub fn place_scene(
+    object: nmf_core::Object,
+    scene: &SceneConfig,
+    gripper: Gripper,
+    sdf: &nmf_core::distance::GridSpec,
+) -> Result<Scene> {
+    let place = placement(&rest_pose(&object, scene)?, scene);
+    Scene::new(object, place, gripper, sdf, scene.bounds).map_err(|e| Error::Invalid(e.to_string()))
+}
+
+/// The object's stable pose `scene.stable_pose` (most likely first).
+fn rest_pose(object: &nmf_core::Object, scene: &SceneConfig) -> Result<Pose> {
+    let poses = nmf_grasp::stable_poses(object).map_err(|e| Error::Invalid(e.to_string()))?;
+    let rest = poses.get(scene.stable_pose).ok_or_else(|| {
+        Error::Invalid(format!(
+            "{}: stable pose {} does not exist (it has {})",
+            object.name(),
+            scene.stable_pose,
+            poses.len()
+        ))
+    })?;
+    Ok(rest.pose)
 }
 
 /// Shard `index` of `count` (`0 ≤ index < count`).
@@ -292,6 +320,9 @@ pub struct Manifest {
     /// Counts per chunk, so shards and resumed runs add up exactly.
     pub chunks: BTreeMap<u64, Counts>,
     pub files: BTreeMap<String, FileEntry>,
+    /// What the roadmap did to the labels (a whole dataset with the roadmap on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roadmap: Option<RoadmapStats>,
 }
 
 const FORMAT: &str = "nmf-dataset/1";
@@ -431,6 +462,7 @@ fn write_chunk(
                 t.goal.push(*g as i32);
                 push_pose(&mut t.pose, p);
                 t.path_length.push(*v as f32);
+                t.trajectory_length.push(*v as f32);
             }
         }
         for (p, label, source) in &s.samples {
@@ -508,6 +540,7 @@ pub fn generate(
         counts: Counts::default(),
         chunks: BTreeMap::new(),
         files: BTreeMap::new(),
+        roadmap: None,
     };
     if resume {
         let previous = [&manifest_path, &progress_path]
@@ -572,6 +605,10 @@ pub fn generate(
     for c in manifest.chunks.values() {
         manifest.counts.add(c);
     }
+    // The roadmap joins all trajectories, so a shard leaves it to `merge`.
+    if shard.count == 1 {
+        relabel(dir, &mut manifest, &setup.scene)?;
+    }
     write_json(&manifest_path, &manifest)?;
     let _ = std::fs::remove_file(&progress_path);
     Ok(manifest)
@@ -593,9 +630,62 @@ pub fn read_manifest(path: &Path) -> Result<Manifest> {
     Ok(m)
 }
 
+/// Rewrites the trajectory files of a complete dataset with roadmap labels (see
+/// [`RoadmapConfig`]; nothing to do when it is off), updating their checksums and
+/// recording what it did in `manifest`. The labels are computed from the files'
+/// `trajectory_length`, so running it again gives the same bytes.
+fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
+    let config = &manifest.spec.roadmap;
+    if config.neighbours == 0 {
+        return Ok(());
+    }
+    let names: Vec<String> = manifest
+        .files
+        .keys()
+        .filter(|n| n.starts_with("trajectories-"))
+        .cloned()
+        .collect();
+    let mut columns = Vec::with_capacity(names.len());
+    for name in &names {
+        columns.push(files::read_trajectories(&dir.join(name))?);
+    }
+    let mut poses = Vec::new();
+    let (mut trajectory, mut own, mut goals) = (Vec::new(), Vec::new(), Vec::new());
+    for (name, c) in names.iter().zip(&columns) {
+        for r in 0..c.trajectory.len() {
+            let v: [f64; 9] = std::array::from_fn(|k| c.pose[k][r] as f64);
+            poses.push(
+                nmf_core::se3::pose_from_vec9(&v).map_err(|e| {
+                    Error::File(format!("{}: row {r}: {e}", dir.join(name).display()))
+                })?,
+            );
+        }
+        trajectory.extend_from_slice(&c.trajectory);
+        own.extend_from_slice(&c.trajectory_length);
+        goals.extend_from_slice(&c.goal);
+    }
+    let (labels, goals, stats) =
+        roadmap::shortest_labels(&poses, &trajectory, &own, &goals, scene, config);
+    let mut at = 0;
+    for (name, mut c) in names.iter().zip(columns) {
+        let rows = c.trajectory.len();
+        c.path_length.copy_from_slice(&labels[at..at + rows]);
+        c.goal.copy_from_slice(&goals[at..at + rows]);
+        at += rows;
+        let path = dir.join(name);
+        files::write_trajectories(&path, &c)?;
+        let entry = manifest.files.get_mut(name).expect("listed");
+        entry.sha256 = files::sha256(&path)?;
+    }
+    manifest.roadmap = Some(stats);
+    Ok(())
+}
+
 /// Joins the manifests of all shards of one run in `dir` into `manifest.json`, which
-/// equals the manifest of the same run unsharded.
-pub fn merge(dir: &Path) -> Result<Manifest> {
+/// equals the manifest of the same run unsharded; `scene` gives the run's planning scene
+/// (see [`place_scene`]) for the roadmap labels, which join the trajectories of all
+/// shards.
+pub fn merge(dir: &Path, scene: impl FnOnce(&DatasetSpec) -> Result<Scene>) -> Result<Manifest> {
     let mut shards: Vec<Manifest> = Vec::new();
     let entries =
         std::fs::read_dir(dir).map_err(|e| Error::File(format!("{}: {e}", dir.display())))?;
@@ -645,6 +735,10 @@ pub fn merge(dir: &Path) -> Result<Manifest> {
     }
     for c in merged.chunks.values() {
         merged.counts.add(c);
+    }
+    if merged.spec.roadmap.neighbours > 0 {
+        let scene = scene(&merged.spec)?;
+        relabel(dir, &mut merged, &scene)?;
     }
     write_json(&dir.join("manifest.json"), &merged)?;
     Ok(merged)

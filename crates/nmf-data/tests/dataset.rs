@@ -49,6 +49,7 @@ fn spec() -> DatasetSpec {
             per_trajectory: 6,
             ..Default::default()
         },
+        roadmap: Default::default(),
         config: serde_json::json!({ "test": true }),
     }
 }
@@ -103,7 +104,7 @@ fn same_seed_same_bytes_whatever_the_threads_and_shards() {
     for i in 0..3 {
         run(c.path(), &setup, 2, Shard { index: i, count: 3 }, false);
     }
-    merge(c.path()).unwrap();
+    merge(c.path(), |_| Ok(setup.scene.clone())).unwrap();
     let whole: Vec<_> = files(a.path());
     let merged: Vec<_> = files(c.path())
         .into_iter()
@@ -186,6 +187,7 @@ fn labels_are_the_path_length_of_the_stored_poses() {
             .iter()
             .map(|c| read_f32_column(&p, c).unwrap())
             .collect();
+        let own = read_f32_column(&p, "trajectory_length").unwrap();
         let labels = read_f32_column(&p, "path_length").unwrap();
         let waypoint = read_i32_column(&p, "waypoint").unwrap();
         let mut start = 0;
@@ -195,17 +197,31 @@ fn labels_are_the_path_length_of_the_stored_poses() {
                     .map(|r| pose_from_vec9(&std::array::from_fn(|k| cols[k][r] as f64)).unwrap())
                     .collect();
                 let recomputed = remaining_path_lengths(&poses);
-                for (a, b) in recomputed.iter().zip(&labels[start..end]) {
+                for (a, b) in recomputed.iter().zip(&own[start..end]) {
                     assert!((a - *b as f64).abs() < 2e-5, "{a} vs {b}");
                 }
+                assert_eq!(own[end - 1], 0.0);
+                assert!(own[start] <= 1.0);
+                // The roadmap label: never longer than the trajectory's own, and a
+                // shortest path, so no longer than the next waypoint's plus the step.
+                for r in start..end {
+                    assert!(labels[r] <= own[r], "{} > {}", labels[r], own[r]);
+                    assert!(labels[r] >= 0.0);
+                }
+                for r in start..end - 1 {
+                    let step = nmf_core::step_length(&poses[r - start], &poses[r + 1 - start]);
+                    assert!(labels[r] as f64 <= labels[r + 1] as f64 + step + 1e-5);
+                }
                 assert_eq!(labels[end - 1], 0.0);
-                assert!(labels[start] <= 1.0);
                 checked += 1;
                 start = end;
             }
         }
     }
     assert_eq!(checked as u64, m.counts.accepted);
+    let roadmap = m.roadmap.expect("the roadmap ran");
+    assert_eq!(roadmap.waypoints, m.counts.waypoints);
+    assert!(roadmap.edges > 0 && roadmap.mean_after <= roadmap.mean_before);
     let info = inspect(dir.path(), 10).unwrap();
     assert!(info.corrupted.is_empty());
     assert_eq!(info.histogram.iter().sum::<u64>(), info.trajectory_rows);

@@ -49,6 +49,7 @@ fn dataset() -> &'static Path {
                 per_trajectory: 16,
                 ..Default::default()
             },
+            roadmap: Default::default(),
             config: serde_json::json!({ "test": true }),
         };
         generate(&dir, &setup, &spec, Shard::WHOLE, false, &|_| {}).unwrap();

@@ -8,6 +8,7 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 /// The object placed in the world and the free-flying open gripper around it.
+#[derive(Clone)]
 pub struct Scene {
     object: Object,
     grid: SdfGrid,

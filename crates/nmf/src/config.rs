@@ -122,6 +122,19 @@ margin = 0.1
 # Draws per wanted pose before a slot settles for an imbalanced set.
 draws_per_sample = 20
 
+[roadmap]
+# Roadmap labels: once all trajectories are made, every waypoint is joined to its
+# nearest waypoints (keypoint metric) by edges the open gripper can follow straight
+# (checked against object, table and bounds), and its label becomes its shortest path
+# length to a grasp through all trajectories; each trajectory's own length stays in
+# the files as trajectory_length. A planner's detours otherwise give nearby poses very
+# different labels (see BENCHMARKS.md). 0 neighbours keeps the paper's labels.
+neighbours = 8
+# Longest edge (keypoint metric, m): about densify.waypoint_spacing.
+radius = 0.05
+# Spacing (m) of the collision checks along an edge.
+check_spacing = 0.01
+
 [robot]
 # URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
 # empty for the built-in Franka Panda with the Franka hand.
@@ -364,6 +377,7 @@ pub struct Config {
     pub start: nmf_plan::StartConfig,
     pub densify: nmf_plan::DensifyConfig,
     pub collision_labels: nmf_data::CollisionLabelConfig,
+    pub roadmap: nmf_data::RoadmapConfig,
     pub robot: RobotConfig,
     pub ik: IkConfig,
     pub model: nmf_model::ModelConfig,
@@ -762,6 +776,25 @@ impl Config {
                 "collision_labels.per_trajectory must be at most 100000 and draws_per_sample at least 1"
             );
         }
+        let rm = &self.roadmap;
+        if rm.neighbours > 1000 {
+            bail!(
+                "roadmap.neighbours = {} is out of range 0 ..= 1000",
+                rm.neighbours
+            );
+        }
+        check(
+            "roadmap.radius",
+            rm.radius,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check(
+            "roadmap.check_spacing",
+            rm.check_spacing,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
         let b = &self.robot.base;
         if !b.iter().all(|v| v.is_finite()) || b[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12 {
             bail!(
@@ -868,6 +901,8 @@ mod tests {
         assert!(err("[planner]\nplanner = \"prm\"\n").contains("prm"));
         assert!(err("[planner]\nrange = 2.0\n").contains("planner.range"));
         assert!(err("[densify]\nphi = -1\n").contains("densify.phi"));
+        assert!(err("[roadmap]\nradius = 0\n").contains("roadmap.radius"));
+        assert!(err("[roadmap]\ncheck_spacing = -1\n").contains("roadmap.check_spacing"));
         assert!(err("[mpc]\nparticles = 1\n").contains("mpc.particles"));
         assert!(err("[cost]\ntask_every = 0\n").contains("cost.task_every"));
         assert!(err("[reach]\nspeed = [0.1, 0.01]\n").contains("reach.speed"));

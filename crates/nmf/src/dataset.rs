@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
-use nmf_core::Gripper;
+use nmf_core::{Gripper, Object};
 use nmf_data::{DatasetSpec, SceneConfig, Setup, Shard, generate, inspect, merge};
 use serde_json::json;
 
@@ -57,7 +57,8 @@ pub enum DatasetCommand {
         #[arg(long, default_value_t = 10)]
         bins: usize,
     },
-    /// Join the manifests of all shards in DIR into manifest.json.
+    /// Join the manifests of all shards in DIR into manifest.json, with the roadmap
+    /// labels over all their trajectories.
     Merge { dir: PathBuf },
     /// Write a Rerun recording (.rrd) of the object and the first trajectories, each TCP
     /// path coloured by its path-length labels (needs a build with `--features rerun`).
@@ -107,6 +108,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
         start: config.start.clone(),
         densify: config.densify.clone(),
         collision: config.collision_labels.clone(),
+        roadmap: config.roadmap.clone(),
         config: serde_json::to_value(config)?,
     };
     if spec.trajectories == 0 {
@@ -156,7 +158,11 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
     bar.set_message(format!("generating {}", spec.object));
     let manifest = pool.install(|| {
         generate(&args.out, &setup, &spec, shard, args.resume, &|done| {
-            bar.set_position(done)
+            bar.set_position(done);
+            // What is left once every slot is done: the roadmap labels (whole runs).
+            if done == mine && shard.count == 1 && spec.roadmap.neighbours > 0 {
+                bar.set_message(format!("roadmap labels of {}", spec.object));
+            }
         })
     });
     bar.finish_and_clear();
@@ -245,7 +251,16 @@ pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
             Ok(0)
         }
         DatasetCommand::Merge { dir } => {
-            let m = merge(dir)?;
+            let m = merge(dir, |spec| {
+                let invalid = |e: &dyn std::fmt::Display| {
+                    nmf_data::Error::Invalid(format!("{}: {e}", dir.display()))
+                };
+                let config: Config =
+                    serde_json::from_value(spec.config.clone()).map_err(|e| invalid(&e))?;
+                let object = Object::resolve(&spec.object, spec.scale).map_err(|e| invalid(&e))?;
+                let gripper = Gripper::franka(config.gripper.opening).map_err(|e| invalid(&e))?;
+                nmf_data::place_scene(object, &spec.scene, gripper, &config.sdf)
+            })?;
             out.emit(&json!({ "manifest": dir.join("manifest.json").display().to_string(), "counts": m.counts, "files": m.files.len() }), || {
                 format!("merged {} files into {}", m.files.len(), dir.join("manifest.json").display())
             })?;
@@ -260,7 +275,7 @@ pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
 fn record(dir: &Path, n: usize, path: &Path) -> Result<usize> {
     use nmf_data::files::{read_f32_column, read_i64_column};
     let manifest = nmf_data::read_manifest(&dir.join("manifest.json"))?;
-    let object = nmf_core::Object::resolve(&manifest.spec.object, manifest.spec.scale)?;
+    let object = Object::resolve(&manifest.spec.object, manifest.spec.scale)?;
     let Some(file) = manifest
         .files
         .keys()

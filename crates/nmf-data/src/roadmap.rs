@@ -1,0 +1,420 @@
+//! Roadmap labels: the dataset's waypoints joined into one graph, so that a waypoint's
+//! label is its shortest path length to a grasp through any of the trajectories, not
+//! only along its own.
+//!
+//! A trajectory's label (paper eq. 1) is the length of the one path its planner found,
+//! detours included, so two nearby poses on different trajectories can carry labels that
+//! differ by far more than their distance: on box_a, 20 nearest neighbours predict a
+//! held-out label no better than 0.41 of the mean predictor's error, and no network fed
+//! those labels does much better. Joined by short edges (each waypoint to its nearest
+//! waypoints, keypoint metric, at most `radius` long, the straight SE(3) interpolation
+//! keeping the open gripper clear of object and table and inside the bounds), the
+//! shortest path from each waypoint through the graph to any trajectory's remaining
+//! length is a path the free gripper can follow: never longer than the waypoint's own
+//! label, and nearly the same for poses near one another.
+
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashSet};
+use std::num::NonZeroUsize;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nmf_core::gripper::KEYPOINTS;
+use nmf_core::se3::interpolate;
+use nmf_core::{Pose, step_length};
+use nmf_plan::Scene;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// How the roadmap is built.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RoadmapConfig {
+    /// Nearest waypoints each waypoint is joined to; 0 keeps every label its own
+    /// trajectory's (the paper's labels).
+    pub neighbours: usize,
+    /// Longest edge (keypoint metric, m): about the waypoint spacing, so an edge is as
+    /// short as a step of a trajectory.
+    pub radius: f64,
+    /// An edge's interpolation is checked for collision at poses this far apart (m).
+    pub check_spacing: f64,
+}
+
+impl Default for RoadmapConfig {
+    fn default() -> Self {
+        RoadmapConfig {
+            neighbours: 8,
+            radius: 0.05,
+            check_spacing: 0.01,
+        }
+    }
+}
+
+impl RoadmapConfig {
+    /// No roadmap: what datasets made before roadmap labels read as.
+    pub fn off() -> RoadmapConfig {
+        RoadmapConfig {
+            neighbours: 0,
+            ..RoadmapConfig::default()
+        }
+    }
+}
+
+/// What relabelling did, recorded in the manifest.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RoadmapStats {
+    pub waypoints: u64,
+    /// Edges between waypoints of different places along trajectories (both directions
+    /// counted once).
+    pub edges: u64,
+    /// Edges whose interpolation was checked (only those that would shorten a label).
+    pub checked: u64,
+    /// Checked edges that collide or leave the bounds.
+    pub rejected: u64,
+    /// Waypoints whose label became shorter by more than 1 mm.
+    pub shortened: u64,
+    /// Mean label before and after (m).
+    pub mean_before: f64,
+    pub mean_after: f64,
+}
+
+/// The nearest-neighbour coordinates of a pose: three keypoints that fix it (the flange
+/// origin and one point on each finger), 9 numbers instead of 18, which keeps the k-d tree
+/// fast; the edge weight is then the exact keypoint metric.
+fn key(p: &Pose) -> [f32; 9] {
+    let mut out = [0.0; 9];
+    for (i, k) in [0, 2, 5].into_iter().enumerate() {
+        let q = p * nalgebra::Point3::from(KEYPOINTS[k]);
+        out[3 * i..3 * i + 3].copy_from_slice(&[q.x as f32, q.y as f32, q.z as f32]);
+    }
+    out
+}
+
+/// Shortest-path labels over the roadmap of `poses` (object frame; rows of one dataset,
+/// trajectories contiguous with `trajectory` their ids, start first), starting from
+/// `labels`. Returns the new labels, the goal each now leads to (propagated along the
+/// shortest path), and the statistics.
+pub(crate) fn shortest_labels(
+    poses: &[Pose],
+    trajectory: &[i64],
+    labels: &[f32],
+    goals: &[i32],
+    scene: &Scene,
+    config: &RoadmapConfig,
+) -> (Vec<f32>, Vec<i32>, RoadmapStats) {
+    let started = std::time::Instant::now();
+    let n = poses.len();
+    let mut stats = RoadmapStats {
+        waypoints: n as u64,
+        mean_before: mean(labels),
+        ..RoadmapStats::default()
+    };
+    if n == 0 || config.neighbours == 0 {
+        stats.mean_after = stats.mean_before;
+        return (labels.to_vec(), goals.to_vec(), stats);
+    }
+    let keys: Vec<[f32; 9]> = poses.par_iter().map(key).collect();
+    let tree: ImmutableKdTree<f32, 9> =
+        ImmutableKdTree::new_from_slice(&keys).expect("finite keys of a non-empty dataset");
+    let k = NonZeroUsize::new((config.neighbours + 1).min(n)).expect("positive");
+    // Neighbour lists within the radius, made symmetric; a trajectory's next and previous
+    // waypoints are always neighbours (its own steps, already checked when it was made).
+    let near: Vec<Vec<u32>> = keys
+        .par_iter()
+        .enumerate()
+        .map(|(i, q)| {
+            tree.query(q)
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .execute()
+                .into_iter()
+                .map(|r| r.item)
+                .filter(|&j| {
+                    j as usize != i && step_length(&poses[i], &poses[j as usize]) <= config.radius
+                })
+                .collect()
+        })
+        .collect();
+    log::debug!(
+        "roadmap: k-d tree and neighbours in {:.1?}",
+        started.elapsed()
+    );
+    let mut adjacency: Vec<Vec<u32>> = near.clone();
+    for (i, list) in near.iter().enumerate() {
+        for &j in list {
+            adjacency[j as usize].push(i as u32);
+        }
+    }
+    for i in 0..n {
+        if i + 1 < n && trajectory[i] == trajectory[i + 1] {
+            adjacency[i].push(i as u32 + 1);
+            adjacency[i + 1].push(i as u32);
+        }
+    }
+    adjacency.par_iter_mut().for_each(|a| {
+        a.sort_unstable();
+        a.dedup();
+    });
+    // Each edge with its length (f32: the labels' precision).
+    let weighted: Vec<Vec<(u32, f32)>> = adjacency
+        .par_iter()
+        .enumerate()
+        .map(|(i, a)| {
+            a.iter()
+                .map(|&j| (j, step_length(&poses[i], &poses[j as usize]) as f32))
+                .collect()
+        })
+        .collect();
+    let own_step = |a: usize, b: usize| a.abs_diff(b) == 1 && trajectory[a] == trajectory[b];
+    stats.edges = weighted
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            a.iter()
+                .filter(|&&(j, _)| j as usize > i && !own_step(i, j as usize))
+                .count()
+        })
+        .sum::<usize>() as u64;
+    drop(adjacency);
+    log::debug!(
+        "roadmap: {n} waypoints, {} edges in {:.1?}",
+        stats.edges,
+        started.elapsed()
+    );
+    let clear = |u: usize, v: usize| {
+        let (a, b) = (&poses[u], &poses[v]);
+        let m = (step_length(a, b) / config.check_spacing).ceil().max(1.0) as usize;
+        (1..m).all(|s| {
+            let p = interpolate(a, b, s as f64 / m as f64);
+            scene.is_valid(&(scene.object_pose() * p))
+        })
+    };
+    // Shortest paths optimistically, taking every edge to be clear; the edges of those
+    // shortest-path trees are then checked in parallel — nearly all of the edges that
+    // matter, and a tenth of all. A second search uses the cleared edges freely, skips
+    // the blocked ones and checks any other edge when it would shorten a label (few):
+    // the shortest paths over the clear edges.
+    let edge = |u: u32, v: u32| (u.min(v), u.max(v));
+    let (_, _, parent) = dijkstra(&weighted, labels, |_, _| true);
+    let mut tree_edges: Vec<(u32, u32)> = (0..n)
+        .filter(|&v| parent[v] != NONE && !own_step(parent[v] as usize, v))
+        .map(|v| edge(parent[v], v as u32))
+        .collect();
+    tree_edges.sort_unstable();
+    tree_edges.dedup();
+    let ok: Vec<bool> = tree_edges
+        .par_iter()
+        .map(|&(u, v)| clear(u as usize, v as usize))
+        .collect();
+    stats.checked = tree_edges.len() as u64;
+    let (mut cleared, mut blocked) = (HashSet::new(), HashSet::new());
+    for (e, ok) in tree_edges.into_iter().zip(ok) {
+        if ok {
+            cleared.insert(e);
+        } else {
+            blocked.insert(e);
+        }
+    }
+    log::debug!(
+        "roadmap: {} tree edges checked, {} blocked, at {:.1?}",
+        stats.checked,
+        blocked.len(),
+        started.elapsed()
+    );
+    let (dist, order, parent) = dijkstra(&weighted, labels, |u, v| {
+        let e = edge(u, v);
+        if own_step(u as usize, v as usize) || cleared.contains(&e) {
+            return true;
+        }
+        if blocked.contains(&e) {
+            return false;
+        }
+        stats.checked += 1;
+        let ok = clear(u as usize, v as usize);
+        if ok {
+            cleared.insert(e);
+        } else {
+            blocked.insert(e);
+        }
+        ok
+    });
+    log::debug!(
+        "roadmap: {} edges checked in all, {} blocked, at {:.1?}",
+        stats.checked,
+        blocked.len(),
+        started.elapsed()
+    );
+    stats.rejected = blocked.len() as u64;
+    // Each waypoint leads to the goal of the root of its tree (parents settle first).
+    let mut goal = goals.to_vec();
+    for &v in &order {
+        if parent[v as usize] != NONE {
+            goal[v as usize] = goal[parent[v as usize] as usize];
+        }
+    }
+    let out: Vec<f32> = dist
+        .iter()
+        .zip(labels)
+        .map(|(&d, &l)| (d as f32).min(l))
+        .collect();
+    stats.shortened = out
+        .iter()
+        .zip(labels)
+        .filter(|(a, b)| **b - **a > 1e-3)
+        .count() as u64;
+    stats.mean_after = mean(&out);
+    (out, goal, stats)
+}
+
+const NONE: u32 = u32::MAX;
+
+/// Dijkstra from every waypoint at once, each starting at its own label, over the edges
+/// `usable` allows; ties broken by index, so the result does not depend on the thread
+/// count. Returns the distances, the order in which waypoints settled, and each one's
+/// parent on its shortest path (`NONE` for those that kept their own label).
+fn dijkstra(
+    adjacency: &[Vec<(u32, f32)>],
+    labels: &[f32],
+    mut usable: impl FnMut(u32, u32) -> bool,
+) -> (Vec<f64>, Vec<u32>, Vec<u32>) {
+    let n = adjacency.len();
+    let mut dist: Vec<f64> = labels.iter().map(|&l| l as f64).collect();
+    let mut parent = vec![NONE; n];
+    let mut done = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = (0..n)
+        .map(|i| Reverse((dist[i].to_bits(), i as u32)))
+        .collect();
+    while let Some(Reverse((bits, u))) = heap.pop() {
+        let u = u as usize;
+        if done[u] || bits != dist[u].to_bits() {
+            continue;
+        }
+        done[u] = true;
+        order.push(u as u32);
+        for &(v, w) in &adjacency[u] {
+            let v = v as usize;
+            if done[v] {
+                continue;
+            }
+            let candidate = dist[u] + w as f64;
+            // Gains below a micrometre are rounding (a trajectory's own steps recomputed
+            // from the stored f32 poses), not a shorter way.
+            if candidate >= dist[v] - 1e-6 || !usable(u as u32, v as u32) {
+                continue;
+            }
+            dist[v] = candidate;
+            parent[v] = u as u32;
+            heap.push(Reverse((candidate.to_bits(), v as u32)));
+        }
+    }
+    (dist, order, parent)
+}
+
+fn mean(v: &[f32]) -> f64 {
+    v.iter().map(|&x| x as f64).sum::<f64>() / v.len().max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+    use nmf_core::{Gripper, Object, remaining_path_lengths};
+
+    /// A thin wall (the object: 0.3 × 0.01 × 0.3 m, normal along y) floating above the
+    /// table, and trajectories of a downward-pointing gripper on either side of it.
+    fn scene() -> Scene {
+        let wall = Object::cuboid("wall", [0.3, 0.01, 0.3]).unwrap();
+        Scene::new(
+            wall,
+            Isometry3::translation(0.5, 0.0, 0.2),
+            Gripper::default(),
+            &nmf_core::distance::GridSpec::default(),
+            [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]],
+        )
+        .unwrap()
+    }
+
+    /// The gripper pointing down with its TCP at `tcp` (object frame).
+    fn down(tcp: [f64; 3]) -> Pose {
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        Isometry3::from_parts(Vector3::from(tcp).into(), rot) * Gripper::tcp().inverse()
+    }
+
+    /// Straight segments through `corners`, cut every 0.02 m.
+    fn path(corners: &[[f64; 3]]) -> Vec<Pose> {
+        let mut out = vec![down(corners[0])];
+        for pair in corners.windows(2) {
+            let (a, b) = (Vector3::from(pair[0]), Vector3::from(pair[1]));
+            let n = ((b - a).norm() / 0.02).ceil() as usize;
+            out.extend((1..=n).map(|i| {
+                let p = a + (b - a) * (i as f64 / n as f64);
+                down([p.x, p.y, p.z])
+            }));
+        }
+        out
+    }
+
+    #[test]
+    fn labels_shorten_through_free_space_and_not_through_the_object() {
+        let scene = scene();
+        let (side, over) = (0.045, 0.25);
+        let trajectories = [
+            // 0: straight to the goal at x = -0.1 on the + side.
+            path(&[[0.1, side, 0.0], [-0.1, side, 0.0]]),
+            // 1: from just across the wall from that goal, the long way: along the
+            // - side, over the wall, back along the + side.
+            path(&[
+                [-0.1, -side, 0.0],
+                [0.1, -side, 0.0],
+                [0.1, -side, over],
+                [0.1, side, over],
+                [0.1, side, 0.0],
+                [-0.1, side, 0.0],
+            ]),
+            // 2: from 4 cm beside trajectory 0's start, up and over to the goal.
+            path(&[
+                [0.1, side + 0.04, 0.0],
+                [0.1, side + 0.04, over],
+                [-0.1, side, over],
+                [-0.1, side, 0.0],
+            ]),
+        ];
+        let (mut poses, mut ids, mut labels, mut goals) = (vec![], vec![], vec![], vec![]);
+        for (t, p) in trajectories.iter().enumerate() {
+            assert!(p.iter().all(|q| scene.is_valid(&(scene.object_pose() * q))));
+            labels.extend(remaining_path_lengths(p).iter().map(|&l| l as f32));
+            poses.extend_from_slice(p);
+            ids.extend(std::iter::repeat_n(t as i64, p.len()));
+            goals.extend(std::iter::repeat_n(t as i32, p.len()));
+        }
+        let config = RoadmapConfig {
+            neighbours: 8,
+            radius: 0.1,
+            check_spacing: 0.01,
+        };
+        let (out, goal, stats) = shortest_labels(&poses, &ids, &labels, &goals, &scene, &config);
+        let start = |t: usize| trajectories[..t].iter().map(Vec::len).sum::<usize>();
+        // Never longer; trajectory 0 is already straight.
+        assert!(out.iter().zip(&labels).all(|(a, b)| a <= b));
+        assert_eq!(
+            out[..trajectories[0].len()],
+            labels[..trajectories[0].len()]
+        );
+        // Trajectory 2's start: 4 cm to trajectory 0's start, then 0.2 m, not its own
+        // 0.74 m detour; and it now leads to trajectory 0's goal.
+        let s2 = start(2);
+        assert!(labels[s2] > 0.7, "{}", labels[s2]);
+        assert!((0.2..=0.241).contains(&out[s2]), "{}", out[s2]);
+        assert_eq!(goal[s2], 0);
+        // Trajectory 1's start is 9 cm from the goal, across the wall: the edge through it
+        // is refused, so its label stays about its own length.
+        let s1 = start(1);
+        assert!(out[s1] > 0.8, "{} (own {})", out[s1], labels[s1]);
+        assert!(stats.rejected > 0 && stats.checked >= stats.rejected);
+        assert!(stats.shortened > 0 && stats.mean_after < stats.mean_before);
+        assert_eq!(stats.waypoints, poses.len() as u64);
+        // Off: the labels as they were.
+        let (same, _, _) =
+            shortest_labels(&poses, &ids, &labels, &goals, &scene, &RoadmapConfig::off());
+        assert_eq!(same, labels);
+    }
+}
