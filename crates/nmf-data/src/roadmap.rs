@@ -37,6 +37,16 @@ pub struct RoadmapConfig {
     pub radius: f64,
     /// An edge's interpolation is checked for collision at poses this far apart (m).
     pub check_spacing: f64,
+    /// Every `stride`-th waypoint of each trajectory (and its last) is joined to its
+    /// neighbours; 1 joins all. Dense waypoints are ~1 cm apart, so with stride 1 most of
+    /// a waypoint's nearest are its own trajectory's; a larger stride makes the k-NN,
+    /// the roadmap's main cost, that many times cheaper.
+    #[serde(default = "one")]
+    pub stride: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Default for RoadmapConfig {
@@ -45,6 +55,7 @@ impl Default for RoadmapConfig {
             neighbours: 8,
             radius: 0.05,
             check_spacing: 0.01,
+            stride: 1,
         }
     }
 }
@@ -112,27 +123,45 @@ pub(crate) fn shortest_labels(
         stats.mean_after = stats.mean_before;
         return (labels.to_vec(), goals.to_vec(), stats);
     }
-    let keys: Vec<[f32; 9]> = poses.par_iter().map(key).collect();
+    // The waypoints joined across trajectories: every `stride`-th of each trajectory and
+    // its last (the grasp); the others keep only their own steps, along which the labels
+    // pass on.
+    let stride = config.stride.max(1);
+    let mut position = vec![0usize; n];
+    for i in 1..n {
+        if trajectory[i] == trajectory[i - 1] {
+            position[i] = position[i - 1] + 1;
+        }
+    }
+    let nodes: Vec<usize> = (0..n)
+        .filter(|&i| {
+            position[i].is_multiple_of(stride) || i + 1 == n || trajectory[i + 1] != trajectory[i]
+        })
+        .collect();
+    let keys: Vec<[f32; 9]> = nodes.par_iter().map(|&i| key(&poses[i])).collect();
     let tree: ImmutableKdTree<f32, 9> =
         ImmutableKdTree::new_from_slice(&keys).expect("finite keys of a non-empty dataset");
-    let k = NonZeroUsize::new((config.neighbours + 1).min(n)).expect("positive");
+    let k = NonZeroUsize::new((config.neighbours + 1).min(nodes.len())).expect("positive");
     // Neighbour lists within the radius, made symmetric; a trajectory's next and previous
     // waypoints are always neighbours (its own steps, already checked when it was made).
-    let near: Vec<Vec<u32>> = keys
+    let found: Vec<Vec<u32>> = nodes
         .par_iter()
-        .enumerate()
-        .map(|(i, q)| {
+        .zip(&keys)
+        .map(|(&i, q)| {
             tree.query(q)
                 .nearest_n::<SquaredEuclidean<f32>>(k)
                 .execute()
                 .into_iter()
-                .map(|r| r.item)
-                .filter(|&j| {
-                    j as usize != i && step_length(&poses[i], &poses[j as usize]) <= config.radius
-                })
+                .map(|r| nodes[r.item as usize])
+                .filter(|&j| j != i && step_length(&poses[i], &poses[j]) <= config.radius)
+                .map(|j| j as u32)
                 .collect()
         })
         .collect();
+    let mut near: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (&i, list) in nodes.iter().zip(found) {
+        near[i] = list;
+    }
     log::debug!(
         "roadmap: k-d tree and neighbours in {:.1?}",
         started.elapsed()
@@ -390,6 +419,7 @@ mod tests {
             neighbours: 8,
             radius: 0.1,
             check_spacing: 0.01,
+            stride: 1,
         };
         let (out, goal, stats) = shortest_labels(&poses, &ids, &labels, &goals, &scene, &config);
         let start = |t: usize| trajectories[..t].iter().map(Vec::len).sum::<usize>();
@@ -412,6 +442,16 @@ mod tests {
         assert!(stats.rejected > 0 && stats.checked >= stats.rejected);
         assert!(stats.shortened > 0 && stats.mean_after < stats.mean_before);
         assert_eq!(stats.waypoints, poses.len() as u64);
+        // Joining every 3rd waypoint only: the same shortcut (both starts are joined; the
+        // goal index may then be either of the two at the goal's pose).
+        let sparse = RoadmapConfig {
+            stride: 3,
+            ..config
+        };
+        let (out3, _, stats3) = shortest_labels(&poses, &ids, &labels, &goals, &scene, &sparse);
+        assert!((0.2..=0.241).contains(&out3[s2]), "{}", out3[s2]);
+        assert!(out3[s1] > 0.8);
+        assert!(stats3.edges < stats.edges);
         // Off: the labels as they were.
         let (same, _, _) =
             shortest_labels(&poses, &ids, &labels, &goals, &scene, &RoadmapConfig::off());

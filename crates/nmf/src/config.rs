@@ -134,6 +134,10 @@ neighbours = 8
 radius = 0.05
 # Spacing (m) of the collision checks along an edge.
 check_spacing = 0.01
+# Every stride-th waypoint of each trajectory (and its last) is joined to its
+# neighbours; 1 joins all. Larger is faster (the k-NN is the roadmap's main cost; see
+# BENCHMARKS.md for what 4 gives).
+stride = 1
 
 [robot]
 # URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
