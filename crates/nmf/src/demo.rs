@@ -28,7 +28,7 @@ pub struct DemoArgs {
     #[arg(long, default_value = "box_a")]
     object: String,
     /// Trajectories in the dataset.
-    #[arg(long, default_value_t = 30_000)]
+    #[arg(long, default_value_t = 15_000)]
     trajectories: u64,
     /// Training epochs (of the config's train.samples_per_epoch each).
     #[arg(long, default_value_t = 2)]
