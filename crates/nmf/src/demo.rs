@@ -37,7 +37,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 2)]
     episodes: usize,
     /// Steps per reaching episode (at the config's mpc.dt).
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 300)]
     steps: usize,
     /// Grasp trials per grasp source (learned, oracle).
     #[arg(long, default_value_t = 3)]
