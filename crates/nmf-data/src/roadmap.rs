@@ -158,19 +158,17 @@ pub(crate) fn shortest_labels(
                 .collect()
         })
         .collect();
-    let mut near: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for (&i, list) in nodes.iter().zip(found) {
-        near[i] = list;
-    }
     log::debug!(
         "roadmap: k-d tree and neighbours in {:.1?}",
         started.elapsed()
     );
-    let mut adjacency: Vec<Vec<u32>> = near.clone();
-    for (i, list) in near.iter().enumerate() {
-        for &j in list {
+    // Both directions of every edge found (sorted and deduplicated below).
+    let mut adjacency: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (&i, list) in nodes.iter().zip(found) {
+        for &j in &list {
             adjacency[j as usize].push(i as u32);
         }
+        adjacency[i].extend(list);
     }
     for i in 0..n {
         if i + 1 < n && trajectory[i] == trajectory[i + 1] {
