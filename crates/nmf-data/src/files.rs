@@ -15,7 +15,8 @@
 //!
 //! `collisions-NNNNN.parquet`, one row per labelled pose: the nine pose columns, then
 //! `collides` (BOOLEAN, exact gripper–object check) and `source` (INT32: 0 perturbed
-//! waypoint, 1 perturbed grasp, 2 uniform around the object).
+//! waypoint, 1 perturbed grasp, 2 uniform around the object, 3 one of the trajectory's last
+//! waypoints as it is).
 
 use std::fs::File;
 use std::io::Read;

@@ -24,6 +24,13 @@ pub struct CollisionLabelConfig {
     pub margin: f64,
     /// Draws per wanted sample before the slot settles for an imbalanced set.
     pub draws_per_sample: usize,
+    /// Of the `per_trajectory` poses, this many are the trajectory's own last waypoints
+    /// (one of the last `approach_waypoints`, unperturbed): the poses right at the grasp,
+    /// free by construction and rare among the perturbed draws, so the collision field
+    /// does not mark the goals themselves (without them it gave p ≥ 0.5 at 9 of box_a's
+    /// 32 goals, which pushed the controller off them).
+    pub approach: usize,
+    pub approach_waypoints: usize,
 }
 
 impl Default for CollisionLabelConfig {
@@ -35,6 +42,8 @@ impl Default for CollisionLabelConfig {
             rotation_sigma: 0.25,
             margin: 0.1,
             draws_per_sample: 20,
+            approach: 1,
+            approach_waypoints: 3,
         }
     }
 }
@@ -45,6 +54,8 @@ pub enum Source {
     Waypoint = 0,
     Grasp = 1,
     Uniform = 2,
+    /// One of the trajectory's last waypoints, as it is.
+    Approach = 3,
 }
 
 /// Draws labelled poses (object frame) around `waypoints` (a trajectory, may be empty)
@@ -64,33 +75,7 @@ pub(crate) fn collision_samples(
     let m = config.margin;
     let mut out = Vec::with_capacity(want);
     let (mut pos, mut neg) = (0, 0);
-    for draw in 0..want * config.draws_per_sample {
-        if out.len() == want {
-            break;
-        }
-        let source = match draw % 3 {
-            0 if !waypoints.is_empty() => Source::Waypoint,
-            0 | 1 => Source::Grasp,
-            _ => Source::Uniform,
-        };
-        let pose = match source {
-            Source::Waypoint => perturb(
-                &waypoints[rng.random_range(0..waypoints.len())],
-                config,
-                rng,
-            ),
-            Source::Grasp => perturb(grasp, config, rng),
-            Source::Uniform => {
-                let tcp = Vector3::new(
-                    rng.random_range(lo.x - m..=hi.x + m),
-                    rng.random_range(lo.y - m..=hi.y + m),
-                    rng.random_range(lo.z - m..=hi.z + m),
-                );
-                Pose::from_parts(Translation3::from(tcp), random_rotation(rng))
-                    * Gripper::tcp().inverse()
-            }
-        };
-        let collides = checker.collides(object, grid, &pose);
+    let mut keep = |pose: Pose, collides: bool, source: Source, out: &mut Vec<_>| {
         if collides && pos < want_pos {
             pos += 1;
             out.push((pose, true, source));
@@ -98,6 +83,50 @@ pub(crate) fn collision_samples(
             neg += 1;
             out.push((pose, false, source));
         }
+    };
+    if !waypoints.is_empty() {
+        let last = config.approach_waypoints.clamp(1, waypoints.len());
+        for _ in 0..config.approach.min(want) {
+            let pose = waypoints[waypoints.len() - 1 - rng.random_range(0..last)];
+            keep(
+                pose,
+                checker.collides(object, grid, &pose),
+                Source::Approach,
+                &mut out,
+            );
+        }
+    }
+    for draw in 0..want * config.draws_per_sample {
+        if out.len() == want {
+            break;
+        }
+        let (pose, source) = match draw % 3 {
+            0 if !waypoints.is_empty() => (
+                perturb(
+                    &waypoints[rng.random_range(0..waypoints.len())],
+                    config,
+                    rng,
+                ),
+                Source::Waypoint,
+            ),
+            0 | 1 => (perturb(grasp, config, rng), Source::Grasp),
+            _ => {
+                let tcp = Vector3::new(
+                    rng.random_range(lo.x - m..=hi.x + m),
+                    rng.random_range(lo.y - m..=hi.y + m),
+                    rng.random_range(lo.z - m..=hi.z + m),
+                );
+                let pose = Pose::from_parts(Translation3::from(tcp), random_rotation(rng))
+                    * Gripper::tcp().inverse();
+                (pose, Source::Uniform)
+            }
+        };
+        keep(
+            pose,
+            checker.collides(object, grid, &pose),
+            source,
+            &mut out,
+        );
     }
     out
 }

@@ -232,6 +232,20 @@ fn labels_are_the_path_length_of_the_stored_poses() {
         "collision labels are unbalanced: {:?}",
         m.counts
     );
+    // Each accepted trajectory gives one of its last waypoints, free, as a label.
+    let mut approach = 0;
+    for name in m.files.keys().filter(|n| n.starts_with("collisions-")) {
+        let p = dir.path().join(name);
+        let source = read_i32_column(&p, "source").unwrap();
+        let collides = nmf_data::files::read_bool_column(&p, "collides").unwrap();
+        for (s, c) in source.iter().zip(&collides) {
+            if *s == nmf_data::Source::Approach as i32 {
+                assert!(!c, "a trajectory's own waypoint labelled colliding");
+                approach += 1;
+            }
+        }
+    }
+    assert_eq!(approach as u64, m.counts.accepted);
 }
 
 #[test]

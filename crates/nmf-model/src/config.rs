@@ -20,7 +20,10 @@ pub struct ModelConfig {
     pub feature: usize,
     /// Fully connected layers of the head, output layer included (the paper's 20).
     pub layers: usize,
-    /// Width of the head's hidden layers.
+    /// Width of the head's hidden layers (the paper's 256). The default head, 8 × 128,
+    /// is the controller's trade: a pose through both of the paper's 20 × 256 heads costs
+    /// ~60 µs on two cores, 12× what 8 × 128 costs (1,280 poses: 80.6 against 6.4 ms),
+    /// and a 50 Hz control step has room for ~12 ms of model time.
     pub hidden: usize,
     /// Negative slope of the encoder's LeakyReLU (DGCNN's 0.2).
     pub leaky_slope: f64,
@@ -33,8 +36,8 @@ impl Default for ModelConfig {
             k: 20,
             edge_channels: vec![64, 64, 128, 256],
             feature: 512,
-            layers: 20,
-            hidden: 256,
+            layers: 8,
+            hidden: 128,
             leaky_slope: 0.2,
         }
     }

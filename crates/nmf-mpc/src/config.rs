@@ -91,6 +91,10 @@ pub struct CostConfig {
     /// Weight of the rotation part of the oracle's pose-reaching cost relative to its
     /// translation (both as keypoint distance, metres).
     pub reach_rotation: f64,
+    /// Carry the target along the horizon at the velocity observed between the last two
+    /// control steps (a moving object is reached where it will be, not where it was);
+    /// off, every horizon step sees the object where it is now, as in the paper.
+    pub predict_motion: bool,
 }
 
 impl Default for CostConfig {
@@ -111,6 +115,7 @@ impl Default for CostConfig {
             manipulability: 10.0,
             manipulability_threshold: 0.05,
             reach_rotation: 3.0,
+            predict_motion: true,
         }
     }
 }

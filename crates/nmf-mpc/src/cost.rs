@@ -2,7 +2,7 @@
 //! [`TaskCost`], evaluated for a whole batch of gripper poses at once so the model runs
 //! batched; the others are per state.
 
-use nalgebra::Matrix6;
+use nalgebra::{Matrix6, Translation3, Vector3};
 use nmf_core::{Gripper, Pose, SdfGrid};
 use nmf_model::Embedded;
 use nmf_model::infer::pose9;
@@ -12,27 +12,36 @@ use crate::CostConfig;
 
 /// A cost of gripper poses (the hand frame, world coordinates): lower is better.
 pub trait TaskCost: Sync {
-    /// Writes the cost of every pose into `out` (same length). May write NaN or ∞; the
-    /// controller discards such samples.
-    fn evaluate(&self, gripper_poses: &[Pose], out: &mut [f64]);
+    /// Writes the cost of every pose into `out` (same length); `times[i]` is how far
+    /// ahead (s) pose `i` lies in the horizon, so a moving target can be taken where it
+    /// will be then. May write NaN or ∞; the controller discards such samples.
+    fn evaluate(&self, gripper_poses: &[Pose], times: &[f64], out: &mut [f64]);
+}
+
+/// `pose` carried `t` seconds along at the world velocity `velocity`.
+fn moved(pose: &Pose, velocity: &Vector3<f64>, t: f64) -> Pose {
+    Translation3::from(velocity * t) * pose
 }
 
 /// The grasp cost of the learned fields, C = V̂ + w_c·[p̂ ≥ τ], of the gripper pose in the
-/// object frame — the object's pose as observed at this control step.
+/// object frame — the object's pose as observed at this control step, carried along the
+/// horizon at its observed velocity.
 pub struct GraspCost<'a> {
     pub field: &'a Embedded,
     /// The object's pose in the world.
     pub object_pose: Pose,
+    /// Its velocity in the world (m/s; zero: static, or motion not predicted).
+    pub velocity: Vector3<f64>,
     pub collision_weight: f64,
     pub threshold: f64,
 }
 
 impl TaskCost for GraspCost<'_> {
-    fn evaluate(&self, gripper_poses: &[Pose], out: &mut [f64]) {
-        let to_object = self.object_pose.inverse();
+    fn evaluate(&self, gripper_poses: &[Pose], times: &[f64], out: &mut [f64]) {
         let poses: Vec<[f32; 9]> = gripper_poses
             .iter()
-            .map(|g| pose9(&(to_object * g)))
+            .zip(times)
+            .map(|(g, &t)| pose9(&(moved(&self.object_pose, &self.velocity, t).inverse() * g)))
             .collect();
         for (o, p) in out.iter_mut().zip(self.field.query(&poses)) {
             let hit = if f64::from(p.collision) >= self.threshold {
@@ -50,6 +59,8 @@ impl TaskCost for GraspCost<'_> {
 /// the TCP plus `rotation_weight` × (keypoint distance with the TCPs made to coincide).
 pub struct PoseReaching {
     pub goals: Vec<Pose>,
+    /// The goals' velocity in the world (m/s), as [`GraspCost::velocity`].
+    pub velocity: Vector3<f64>,
     pub rotation_weight: f64,
 }
 
@@ -66,12 +77,12 @@ impl PoseReaching {
 }
 
 impl TaskCost for PoseReaching {
-    fn evaluate(&self, gripper_poses: &[Pose], out: &mut [f64]) {
-        for (o, p) in out.iter_mut().zip(gripper_poses) {
+    fn evaluate(&self, gripper_poses: &[Pose], times: &[f64], out: &mut [f64]) {
+        for ((o, p), &t) in out.iter_mut().zip(gripper_poses).zip(times) {
             *o = self
                 .goals
                 .iter()
-                .map(|g| self.distance(p, g))
+                .map(|g| self.distance(p, &moved(g, &self.velocity, t)))
                 .fold(f64::INFINITY, f64::min);
         }
     }

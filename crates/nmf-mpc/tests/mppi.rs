@@ -1,5 +1,6 @@
 //! MPPI on small real problems: the Panda reaching a fixed pose goal; NaN samples.
 
+use nalgebra::Vector3;
 use nmf_core::{Gripper, Pose};
 use nmf_mpc::{CostConfig, Mppi, MppiConfig, PoseReaching, State, TaskCost, World};
 use nmf_robot::Robot;
@@ -58,6 +59,7 @@ fn mppi_drives_the_tcp_to_a_pose_goal() {
     let goal = gripper_at(&robot, &target_q);
     let task = PoseReaching {
         goals: vec![goal],
+        velocity: Vector3::zeros(),
         rotation_weight: 1.0,
     };
     let start_error = task.distance(&gripper_at(&robot, &home), &goal);
@@ -80,8 +82,8 @@ fn mppi_drives_the_tcp_to_a_pose_goal() {
 struct Poisoned(PoseReaching);
 
 impl TaskCost for Poisoned {
-    fn evaluate(&self, poses: &[Pose], out: &mut [f64]) {
-        self.0.evaluate(poses, out);
+    fn evaluate(&self, poses: &[Pose], times: &[f64], out: &mut [f64]) {
+        self.0.evaluate(poses, times, out);
         for (i, o) in out.iter_mut().enumerate() {
             if i % 2 == 1 {
                 *o = f64::NAN;
@@ -99,6 +101,7 @@ fn nan_samples_are_discarded_and_counted() {
     let goal = gripper_at(&robot, &target_q);
     let task = Poisoned(PoseReaching {
         goals: vec![goal],
+        velocity: Vector3::zeros(),
         rotation_weight: 1.0,
     });
     let config = MppiConfig {
@@ -134,4 +137,22 @@ fn bad_parameters_are_errors() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("acceleration limits"), "{e}");
+}
+
+#[test]
+fn a_moving_goal_is_costed_where_it_will_be() {
+    let robot = Robot::panda();
+    let goal = gripper_at(&robot, robot.home());
+    let velocity = Vector3::new(0.01, -0.02, 0.0);
+    let task = PoseReaching {
+        goals: vec![goal],
+        velocity,
+        rotation_weight: 1.0,
+    };
+    let later = nalgebra::Translation3::from(velocity * 2.0) * goal;
+    let mut out = [0.0; 3];
+    task.evaluate(&[goal, later, later], &[0.0, 2.0, 0.0], &mut out);
+    assert!(out[0] < 1e-9 && out[1] < 1e-9, "{out:?}");
+    // Where it is now is not where it will be.
+    assert!((out[2] - velocity.norm() * 2.0).abs() < 1e-9, "{out:?}");
 }

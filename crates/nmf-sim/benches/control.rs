@@ -58,6 +58,7 @@ fn bench(c: &mut Criterion) {
     let task = GraspCost {
         field: &embedded,
         object_pose: spec.object_pose,
+        velocity: nalgebra::Vector3::zeros(),
         collision_weight: costs.grasp_collision,
         threshold: costs.grasp_threshold,
     };

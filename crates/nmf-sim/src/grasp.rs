@@ -195,6 +195,7 @@ impl Bench {
         let task = GraspCost {
             field,
             object_pose: *object_pose,
+            velocity: Vector3::zeros(),
             collision_weight: mpc.costs().grasp_collision,
             threshold: mpc.costs().grasp_threshold,
         };
@@ -237,7 +238,7 @@ impl Bench {
                 })
                 .collect();
             let grippers: Vec<Pose> = tcps.iter().map(|t| t * Gripper::tcp().inverse()).collect();
-            task.evaluate(&grippers, &mut costs);
+            task.evaluate(&grippers, &vec![0.0; grippers.len()], &mut costs);
             for (c, g) in costs.iter_mut().zip(&grippers) {
                 if !c.is_finite() || checker.hits_table_fast(g) {
                     *c = f64::INFINITY;
@@ -300,7 +301,7 @@ impl Bench {
         let mean = Pose::from_parts(Translation3::from(centre + mean_t), mean_r)
             * Gripper::tcp().inverse();
         let mut c = [0.0];
-        task.evaluate(std::slice::from_ref(&mean), &mut c);
+        task.evaluate(std::slice::from_ref(&mean), &[0.0], &mut c);
         if c[0].is_finite()
             && !checker.hits_table_fast(&mean)
             && c[0] <= best.1 + 0.005
@@ -370,6 +371,7 @@ impl Bench {
         for step in 0..steps {
             let task = PoseReaching {
                 goals: vec![goal],
+                velocity: Vector3::zeros(),
                 rotation_weight: mpc.costs().reach_rotation,
             };
             let report = mpc.step(&world, &task as &dyn TaskCost, &state);

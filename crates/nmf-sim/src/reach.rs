@@ -332,10 +332,18 @@ impl Bench {
         };
         let mut spheres = WorldSpheres::default();
         let mut steps = Vec::with_capacity(config.steps);
+        let mut observed: Option<Pose> = None;
         for step in 0..config.steps {
             let t = step as f64 * dt;
-            // The object's pose as observed now.
+            // The object's pose as observed now, and its velocity since the last look.
             let object_pose = self.object_at(spec, t);
+            let velocity = match observed {
+                Some(before) if mpc.costs().predict_motion => {
+                    (object_pose.translation.vector - before.translation.vector) / dt
+                }
+                _ => Vector3::zeros(),
+            };
+            observed = Some(object_pose);
             let world = World {
                 robot: &self.robot,
                 object: Some((&self.grid, object_pose)),
@@ -347,6 +355,7 @@ impl Bench {
                     let task = GraspCost {
                         field,
                         object_pose,
+                        velocity,
                         collision_weight: mpc.costs().grasp_collision,
                         threshold: mpc.costs().grasp_threshold,
                     };
@@ -356,6 +365,7 @@ impl Bench {
                     let (_, goal) = self.closest_grasp(&gripper_now, &object_pose);
                     let task = PoseReaching {
                         goals: vec![goal],
+                        velocity,
                         rotation_weight: mpc.costs().reach_rotation,
                     };
                     mpc.step(&world, &task as &dyn TaskCost, &state)

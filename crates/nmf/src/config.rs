@@ -121,6 +121,12 @@ rotation_sigma = 0.25
 margin = 0.1
 # Draws per wanted pose before a slot settles for an imbalanced set.
 draws_per_sample = 20
+# Of the poses, this many are the trajectory's own waypoints right at the grasp:
+# unperturbed, free by construction and rare among the perturbed draws, they keep the
+# collision field from marking the goals themselves.
+approach = 1
+# ... each one of the trajectory's last this many waypoints.
+approach_waypoints = 3
 
 [roadmap]
 # Roadmap labels: once all trajectories are made, every waypoint is joined to its
@@ -180,10 +186,11 @@ k = 20
 edge_channels = [64, 64, 128, 256]
 # Size of the global point-cloud feature (paper: d = 512).
 feature = 512
-# Fully connected layers of each field's head, output layer included (paper: 20).
-layers = 20
-# Width of the heads' hidden layers.
-hidden = 256
+# Fully connected layers of each field's head, output layer included (paper: 20 of
+# width 256; 8 of 128 run 12x faster on a CPU, which the 50 Hz controller needs).
+layers = 8
+# Width of the heads' hidden layers (paper: 256).
+hidden = 128
 # Negative slope of the encoders' LeakyReLU (DGCNN: 0.2).
 leaky_slope = 0.2
 
@@ -287,6 +294,10 @@ manipulability_threshold = 0.05
 # Oracle pose reaching: weight of the rotation part (keypoint distance about the TCP)
 # beside the TCP translation.
 reach_rotation = 3.0
+# Carry the object along the horizon at the velocity observed between the last two
+# control steps, so a moving object is reached where it will be (false: where it is
+# now, as in the paper).
+predict_motion = true
 
 [reach]
 # Simulation (= control) steps per episode of `nmf eval reach` (paper: 1,000).
@@ -778,6 +789,14 @@ impl Config {
         if cl.per_trajectory > 100_000 || cl.draws_per_sample == 0 {
             bail!(
                 "collision_labels.per_trajectory must be at most 100000 and draws_per_sample at least 1"
+            );
+        }
+        if cl.approach > cl.per_trajectory || cl.approach_waypoints == 0 {
+            bail!(
+                "collision_labels.approach = {} must be at most per_trajectory ({}), and approach_waypoints = {} at least 1",
+                cl.approach,
+                cl.per_trajectory,
+                cl.approach_waypoints
             );
         }
         let rm = &self.roadmap;
