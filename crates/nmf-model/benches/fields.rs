@@ -1,11 +1,13 @@
-//! The fields' speed at the default architecture (DGCNN k = 20 on 1,024 points, 512-d
-//! feature; 20-layer heads of width 256), beside `benches/pytorch/bench.py`, which runs
-//! the same networks in PyTorch:
+//! The fields' speed at the paper's architecture (DGCNN k = 20 on 1,024 points, 512-d
+//! feature; 20-layer heads of width 256 — the default heads are 8 × 128), beside
+//! `benches/pytorch/bench.py`, which runs the same networks in PyTorch:
 //! - MLP training: one Adam step of a head on 1,024 poses (2 clouds' features), L1 loss;
 //! - DGCNN forward + backward on a batch of 8 clouds;
 //! - inference of both fields for 15,000 poses with a fixed cloud: the fused kernel
 //!   (folded embedding), burn's forward of the same heads, and the grasp cost with its
-//!   gradient.
+//!   gradient;
+//! - and, for the controller's choice of head, the fused inference of 1,280 poses (one
+//!   control step's) through both heads of several shapes.
 
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -22,7 +24,11 @@ fn random(n: usize, seed: u64) -> Vec<f32> {
 }
 
 fn bench(c: &mut Criterion) {
-    let cfg = ModelConfig::default();
+    let cfg = ModelConfig {
+        layers: 20,
+        hidden: 256,
+        ..ModelConfig::default()
+    };
     let w = weights::init(&cfg, 0);
     let mut g = c.benchmark_group("fields");
     g.sample_size(10);
@@ -125,6 +131,29 @@ fn bench(c: &mut Criterion) {
             }
         })
     });
+    // One control step's poses (128 particles × 10 task steps) through heads of several
+    // shapes: what picked the default 8 × 128.
+    let step: Vec<[f32; 9]> = poses[..1280].to_vec();
+    for (layers, hidden) in [
+        (20, 256),
+        (10, 256),
+        (6, 256),
+        (20, 128),
+        (10, 128),
+        (8, 128),
+    ] {
+        let shape = ModelConfig {
+            layers,
+            hidden,
+            ..ModelConfig::default()
+        };
+        let emb = ValueField::untrained(&shape, 0)
+            .embed_object(&object, 0)
+            .unwrap();
+        g.bench_function(format!("inference_1280_heads_{layers}x{hidden}"), |b| {
+            b.iter(|| emb.query(&step))
+        });
+    }
     g.finish();
 }
 
