@@ -27,6 +27,44 @@ pub struct ModelConfig {
     pub hidden: usize,
     /// Negative slope of the encoder's LeakyReLU (DGCNN's 0.2).
     pub leaky_slope: f64,
+    /// What turns the path-length head's output into V̂ (checkpoints without the key
+    /// predate it and used softplus).
+    #[serde(default = "PathOutput::softplus")]
+    pub path_output: PathOutput,
+}
+
+/// The path-length head's output function. Softplus keeps V̂ positive but, trained by L1
+/// on the many label-0 poses at the goals, drives the output deep into its flat tail
+/// there: V̂ came out ≈ 0 over 1–2 cm around several goals, a basin in which the
+/// controller drifts. Linear (V̂ = s·z) keeps a slope down to the goal; near it V̂ may dip
+/// a few millimetres below zero.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PathOutput {
+    Softplus,
+    Linear,
+}
+
+impl PathOutput {
+    fn softplus() -> PathOutput {
+        PathOutput::Softplus
+    }
+
+    /// V̂ / s of the head's output `z`.
+    pub fn apply(self, z: f32) -> f32 {
+        match self {
+            PathOutput::Softplus => z.max(0.0) + (-z.abs()).exp().ln_1p(),
+            PathOutput::Linear => z,
+        }
+    }
+
+    /// d(V̂ / s)/dz.
+    pub fn derivative(self, z: f32) -> f32 {
+        match self {
+            PathOutput::Softplus => 1.0 / (1.0 + (-z).exp()),
+            PathOutput::Linear => 1.0,
+        }
+    }
 }
 
 impl Default for ModelConfig {
@@ -39,6 +77,7 @@ impl Default for ModelConfig {
             layers: 8,
             hidden: 128,
             leaky_slope: 0.2,
+            path_output: PathOutput::Linear,
         }
     }
 }
@@ -158,5 +197,25 @@ impl TrainConfig {
             return bad("validation_max", "must be positive");
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoints_without_path_output_read_as_softplus() {
+        // A model description as written before the key existed.
+        let old: ModelConfig = serde_json::from_str(r#"{"layers": 20, "hidden": 256}"#).unwrap();
+        assert_eq!(old.path_output, PathOutput::Softplus);
+        assert_eq!(ModelConfig::default().path_output, PathOutput::Linear);
+        let round: ModelConfig =
+            serde_json::from_str(&serde_json::to_string(&ModelConfig::default()).unwrap()).unwrap();
+        assert_eq!(round, ModelConfig::default());
+        // Softplus and its derivative; linear is the identity.
+        assert!((PathOutput::Softplus.apply(0.0) - 2f32.ln()).abs() < 1e-6);
+        assert!((PathOutput::Softplus.derivative(0.0) - 0.5).abs() < 1e-6);
+        assert_eq!(PathOutput::Linear.apply(-0.25), -0.25);
     }
 }

@@ -60,6 +60,7 @@ pub struct Embedded {
     path_length: FoldedHead,
     collision: FoldedHead,
     scale: f32,
+    output: crate::config::PathOutput,
 }
 
 /// Poses per chunk of the fused kernel: at least two chunks per thread for small
@@ -143,6 +144,7 @@ impl ValueField {
             path_length: self.fold(FIELDS[0], &features[0]),
             collision: self.fold(FIELDS[1], &features[1]),
             scale: self.description.normalisation.path_length_scale,
+            output: self.description.model.path_output,
         })
     }
 
@@ -229,7 +231,7 @@ impl ValueField {
         v.iter()
             .zip(&c)
             .map(|(&v, &c)| Prediction {
-                path_length: softplus(v) * norm.path_length_scale,
+                path_length: cfg.path_output.apply(v) * norm.path_length_scale,
                 collision: sigmoid(c),
             })
             .collect()
@@ -244,10 +246,6 @@ pub(crate) fn cloud_tensor(clouds: &[&[[f32; 3]]], device: &Device) -> Tensor<3>
         .flat_map(|c| c.iter().flatten().copied())
         .collect();
     Tensor::<3>::from_data(TensorData::new(data, [clouds.len(), n, 3]), device)
-}
-
-fn softplus(z: f32) -> f32 {
-    z.max(0.0) + (-z.abs()).exp().ln_1p()
 }
 
 fn sigmoid(z: f32) -> f32 {
@@ -397,7 +395,7 @@ impl Embedded {
         v.iter()
             .zip(&c)
             .map(|(&v, &c)| Prediction {
-                path_length: softplus(v) * self.scale,
+                path_length: self.output.apply(v) * self.scale,
                 collision: sigmoid(c),
             })
             .collect()
@@ -410,12 +408,11 @@ impl Embedded {
         collision_weight: f32,
         threshold: f32,
     ) -> Vec<GraspCost> {
-        let scale = self.scale;
+        let (scale, output) = (self.scale, self.output);
         let (v, c) = rayon::join(
-            // d(softplus(z)·s)/dz = sigmoid(z)·s.
             || {
                 self.path_length
-                    .forward_backward(poses, |z| sigmoid(z) * scale)
+                    .forward_backward(poses, |z| output.derivative(z) * scale)
             },
             || self.collision.forward(poses),
         );
@@ -423,7 +420,7 @@ impl Embedded {
             .zip(c)
             .map(|((z, gradient), c)| {
                 let prediction = Prediction {
-                    path_length: softplus(z) * scale,
+                    path_length: output.apply(z) * scale,
                     collision: sigmoid(c),
                 };
                 let hit = if prediction.collision >= threshold {

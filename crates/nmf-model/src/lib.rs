@@ -19,7 +19,7 @@ pub mod train;
 pub mod weights;
 
 pub use checkpoint::Description;
-pub use config::{ModelConfig, TrainConfig};
+pub use config::{ModelConfig, PathOutput, TrainConfig};
 pub use device::DeviceKind;
 pub use infer::{Embedded, Prediction, ValueField};
 pub use train::{EpochMetrics, TrainOptions, train};

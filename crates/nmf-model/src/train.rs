@@ -409,7 +409,11 @@ fn train_step(
         let zv = replica
             .path_length
             .forward(clouds.clone(), cloud_of.clone(), t2(&b.path_x), cfg);
-        let l1 = (softplus(zv) - t1(&b.path_y)).abs().mean();
+        let pred = match cfg.path_output {
+            crate::config::PathOutput::Softplus => softplus(zv),
+            crate::config::PathOutput::Linear => zv,
+        };
+        let l1 = (pred - t1(&b.path_y)).abs().mean();
         let zc = replica
             .collision
             .forward(clouds, cloud_of, t2(&b.collision_x), cfg);

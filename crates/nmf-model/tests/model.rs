@@ -67,6 +67,7 @@ fn tiny_model() -> ModelConfig {
         layers: 5,
         hidden: 32,
         leaky_slope: 0.2,
+        ..ModelConfig::default()
     }
 }
 

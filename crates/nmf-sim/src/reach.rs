@@ -171,6 +171,10 @@ pub struct StepRecord {
     /// The commanded motion would have left the joint position or velocity limits (the
     /// simulation holds the arm at them).
     pub limit_violation: bool,
+    /// What the learned fields say at the gripper pose after the step (path length, m;
+    /// collision probability); none for the oracle.
+    pub predicted_path_length: Option<f32>,
+    pub predicted_collision: Option<f32>,
     /// MPPI samples discarded for a NaN or infinite cost.
     pub discarded: usize,
     /// Wall time of the control step and its task-cost (model) part, seconds.
@@ -378,6 +382,13 @@ impl Bench {
             let (grasp, goal) = self.closest_grasp(&gripper, &object_next);
             let (a, b) = (gripper * Gripper::tcp(), goal * Gripper::tcp());
             let (gc, ac) = self.collisions(&state.q, &object_next, &mut spheres);
+            let predicted = match controller {
+                Controller::Learned(field) => field
+                    .query(&[nmf_model::infer::pose9(&(object_next.inverse() * gripper))])
+                    .first()
+                    .copied(),
+                Controller::Oracle => None,
+            };
             steps.push(StepRecord {
                 episode: spec.index,
                 step,
@@ -389,6 +400,8 @@ impl Bench {
                 gripper_collision: gc,
                 arm_collision: ac,
                 limit_violation: violation,
+                predicted_path_length: predicted.map(|p| p.path_length),
+                predicted_collision: predicted.map(|p| p.collision),
                 discarded: report.discarded,
                 control_seconds: report.seconds,
                 task_seconds: report.task_seconds,

@@ -193,6 +193,9 @@ layers = 8
 hidden = 128
 # Negative slope of the encoders' LeakyReLU (DGCNN: 0.2).
 leaky_slope = 0.2
+# V-hat from the path-length head's output z: "linear" (V = s z) keeps a slope right down
+# to each goal; "softplus" (positive) flattens into a basin of 1-2 cm around them.
+path_output = "linear"
 
 [train]
 # Epochs of `nmf train` (--epochs overrides); a checkpoint is written after each.

@@ -114,13 +114,14 @@ fn write_file(
 fn steps_csv(w: &mut dyn Write, results: &[EpisodeResult]) -> std::io::Result<()> {
     writeln!(
         w,
-        "episode,step,time,translation_error,rotation_error_deg,grasp,gripper_collision,arm_collision,limit_violation,discarded"
+        "episode,step,time,translation_error,rotation_error_deg,grasp,gripper_collision,arm_collision,limit_violation,predicted_path_length,predicted_collision,discarded"
     )?;
+    let opt = |v: Option<f32>| v.map(|v| format!("{v:.5}")).unwrap_or_default();
     for r in results {
         for s in &r.steps {
             writeln!(
                 w,
-                "{},{},{:.3},{:.6},{:.4},{},{},{},{},{}",
+                "{},{},{:.3},{:.6},{:.4},{},{},{},{},{},{},{}",
                 s.episode,
                 s.step,
                 s.time,
@@ -130,6 +131,8 @@ fn steps_csv(w: &mut dyn Write, results: &[EpisodeResult]) -> std::io::Result<()
                 s.gripper_collision as u8,
                 s.arm_collision as u8,
                 s.limit_violation as u8,
+                opt(s.predicted_path_length),
+                opt(s.predicted_collision),
                 s.discarded
             )?;
         }
