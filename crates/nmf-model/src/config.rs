@@ -33,11 +33,11 @@ pub struct ModelConfig {
     pub path_output: PathOutput,
 }
 
-/// The path-length head's output function. Softplus keeps V̂ positive but, trained by L1
-/// on the many label-0 poses at the goals, drives the output deep into its flat tail
-/// there: V̂ came out ≈ 0 over 1–2 cm around several goals, a basin in which the
-/// controller drifts. Linear (V̂ = s·z) keeps a slope down to the goal; near it V̂ may dip
-/// a few millimetres below zero.
+/// The path-length head's output function. Softplus (the default) keeps V̂ positive;
+/// trained by L1 on the many label-0 poses at the goals it can settle into its flat tail
+/// there, so V̂ ≈ 0 over a small basin. Linear (V̂ = s·z) keeps a slope down to the goal
+/// (near it V̂ may dip a few millimetres below zero); on box_a it held goals no better
+/// (BENCHMARKS.md), so it is the option, not the default.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PathOutput {
@@ -77,7 +77,7 @@ impl Default for ModelConfig {
             layers: 8,
             hidden: 128,
             leaky_slope: 0.2,
-            path_output: PathOutput::Linear,
+            path_output: PathOutput::Softplus,
         }
     }
 }
@@ -209,7 +209,8 @@ mod tests {
         // A model description as written before the key existed.
         let old: ModelConfig = serde_json::from_str(r#"{"layers": 20, "hidden": 256}"#).unwrap();
         assert_eq!(old.path_output, PathOutput::Softplus);
-        assert_eq!(ModelConfig::default().path_output, PathOutput::Linear);
+        let old: ModelConfig = serde_json::from_str(r#"{"path_output": "linear"}"#).unwrap();
+        assert_eq!(old.path_output, PathOutput::Linear);
         let round: ModelConfig =
             serde_json::from_str(&serde_json::to_string(&ModelConfig::default()).unwrap()).unwrap();
         assert_eq!(round, ModelConfig::default());

@@ -8,8 +8,9 @@ use crate::{Error, Result};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MppiConfig {
-    /// Sampled acceleration sequences per control step (STORM: 500; 128 here, as each
-    /// costs `horizon / task_every` poses through the learned fields on the CPU).
+    /// Sampled acceleration sequences per control step (STORM: 500; 256 here, as each
+    /// costs `horizon / task_every` poses through the learned fields on the CPU, and a
+    /// 50 Hz step has 20 ms; 128 held a goal worse: BENCHMARKS.md).
     pub particles: usize,
     /// Steps of the horizon (STORM: 30).
     pub horizon: usize,
@@ -39,7 +40,7 @@ pub struct MppiConfig {
 impl Default for MppiConfig {
     fn default() -> Self {
         MppiConfig {
-            particles: 128,
+            particles: 256,
             horizon: 30,
             dt: 0.02,
             dt_last: 0.2,
@@ -62,8 +63,8 @@ pub struct CostConfig {
     /// Weight of the task cost: the learned grasp cost, or the oracle's pose reaching.
     pub task: f64,
     /// The task cost is evaluated at every `task_every`-th horizon step (and the last):
-    /// a pose through both fields costs ~57 µs on two cores, so the model's share of a
-    /// step is `particles × horizon / task_every` poses. Sparse evaluation reaches
+    /// a pose through both default 8 × 128 heads costs ~5 µs on two cores (the paper's
+    /// 20 × 256, ~60 µs), and a step evaluates `particles × horizon / task_every` poses. Sparse evaluation reaches
     /// poorly: the plan defers the approach to the steps it does not see.
     pub task_every: usize,
     /// Weight w_c of the collision indicator inside the grasp cost, and its threshold τ.

@@ -193,9 +193,9 @@ layers = 8
 hidden = 128
 # Negative slope of the encoders' LeakyReLU (DGCNN: 0.2).
 leaky_slope = 0.2
-# V-hat from the path-length head's output z: "linear" (V = s z) keeps a slope right down
-# to each goal; "softplus" (positive) flattens into a basin of 1-2 cm around them.
-path_output = "linear"
+# V-hat from the path-length head's output z: "softplus" (positive), or "linear"
+# (V = s z: keeps a slope right down to each goal, where softplus can flatten).
+path_output = "softplus"
 
 [train]
 # Epochs of `nmf train` (--epochs overrides); a checkpoint is written after each.
@@ -233,8 +233,8 @@ samples_per_epoch = 204800
 [mpc]
 # MPPI in joint space over joint accelerations (STORM's Franka reacher where it has a
 # number). Sampled acceleration sequences per control step (STORM: 500; fewer here,
-# since each costs 10 poses through both fields: see BENCHMARKS.md).
-particles = 128
+# since each costs 10 poses through both fields, and a step has 20 ms: BENCHMARKS.md).
+particles = 256
 # Steps of the horizon (STORM: 30).
 horizon = 30
 # Step length (s) of the first half of the horizon; also the control and simulation
