@@ -71,7 +71,8 @@ pub struct CostConfig {
     pub grasp_collision: f64,
     pub grasp_threshold: f64,
     /// Weight of the stop cost: a joint faster than `stop_deceleration` × its
-    /// acceleration limit could stop before the horizon ends.
+    /// acceleration limit could stop before the horizon ends. 1: at 10 (and more so
+    /// at 100) the learned controller drifted off goals it had reached.
     pub stop: f64,
     pub stop_deceleration: f64,
     /// Weight of the joint-limit cost: positions within `limit_margin` (rad) of a limit,
@@ -105,7 +106,7 @@ impl Default for CostConfig {
             task_every: 3,
             grasp_collision: 1.0,
             grasp_threshold: 0.25,
-            stop: 10.0,
+            stop: 1.0,
             stop_deceleration: 0.5,
             joint_limits: 1000.0,
             limit_margin: 0.1,

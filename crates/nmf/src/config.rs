@@ -271,8 +271,9 @@ grasp_collision = 1.0
 # Threshold tau on the predicted collision probability.
 grasp_threshold = 0.25
 # Weight of the stop cost: joint speed a stop_deceleration share of the acceleration
-# limit could not bring to rest before the horizon ends (squared excess).
-stop = 10.0
+# limit could not bring to rest before the horizon ends (squared excess). Heavier
+# stop costs let the arm drift off a goal it reached (BENCHMARKS.md: 1 holds best).
+stop = 1.0
 # Share of the acceleration limit the stop cost assumes for braking.
 stop_deceleration = 0.5
 # Weight of the joint-limit cost (linear excess past the margins).
