@@ -17,7 +17,7 @@ use crate::weights::{FIELDS, Weights};
 use crate::{Error, Result};
 
 /// What both fields say about one pose.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Prediction {
     /// Predicted remaining path length (metres of keypoint travel, as the labels).
     pub path_length: f32,

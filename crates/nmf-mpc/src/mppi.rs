@@ -221,10 +221,13 @@ impl Mppi {
             .filter(|&t| self.task_steps[t])
             .map(|t| self.config.gamma.powi(t as i32))
             .collect();
-        // How far ahead each task pose lies: the end of its step.
-        let task_times: Vec<f64> = (0..h)
-            .filter(|&t| self.task_steps[t])
-            .map(|t| self.dts[..=t].iter().sum())
+        // How far ahead each particle's task poses lie: the end of their steps.
+        let times: Vec<f64> = (0..n)
+            .flat_map(|_| {
+                (0..h)
+                    .filter(|&t| self.task_steps[t])
+                    .map(|t| self.dts[..=t].iter().sum::<f64>())
+            })
             .collect();
         let mut discarded = 0;
         let mut task_seconds = 0.0;
@@ -257,7 +260,6 @@ impl Mppi {
             let mut task_costs = vec![0.0; poses.len()];
             let t0 = Instant::now();
             if self.costs.task > 0.0 {
-                let times: Vec<f64> = (0..n).flat_map(|_| task_times.iter().copied()).collect();
                 task.evaluate(&poses, &times, &mut task_costs);
             }
             task_seconds += t0.elapsed().as_secs_f64();

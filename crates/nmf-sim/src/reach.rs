@@ -173,8 +173,7 @@ pub struct StepRecord {
     pub limit_violation: bool,
     /// What the learned fields say at the gripper pose after the step (path length, m;
     /// collision probability); none for the oracle.
-    pub predicted_path_length: Option<f32>,
-    pub predicted_collision: Option<f32>,
+    pub predicted: Option<nmf_model::Prediction>,
     /// MPPI samples discarded for a NaN or infinite cost.
     pub discarded: usize,
     /// Wall time of the control step and its task-cost (model) part, seconds.
@@ -400,8 +399,7 @@ impl Bench {
                 gripper_collision: gc,
                 arm_collision: ac,
                 limit_violation: violation,
-                predicted_path_length: predicted.map(|p| p.path_length),
-                predicted_collision: predicted.map(|p| p.collision),
+                predicted,
                 discarded: report.discarded,
                 control_seconds: report.seconds,
                 task_seconds: report.task_seconds,

@@ -131,8 +131,8 @@ fn steps_csv(w: &mut dyn Write, results: &[EpisodeResult]) -> std::io::Result<()
                 s.gripper_collision as u8,
                 s.arm_collision as u8,
                 s.limit_violation as u8,
-                opt(s.predicted_path_length),
-                opt(s.predicted_collision),
+                opt(s.predicted.map(|p| p.path_length)),
+                opt(s.predicted.map(|p| p.collision)),
                 s.discarded
             )?;
         }
