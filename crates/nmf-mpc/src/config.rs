@@ -64,8 +64,9 @@ pub struct CostConfig {
     pub task: f64,
     /// The task cost is evaluated at every `task_every`-th horizon step (and the last):
     /// a pose through both default 8 × 128 heads costs ~5 µs on two cores (the paper's
-    /// 20 × 256, ~60 µs), and a step evaluates `particles × horizon / task_every` poses. Sparse evaluation reaches
-    /// poorly: the plan defers the approach to the steps it does not see.
+    /// 20 × 256, ~60 µs), and a step evaluates `particles × horizon / task_every` poses.
+    /// Sparse evaluation reaches poorly: the plan defers the approach to the steps it
+    /// does not see.
     pub task_every: usize,
     /// Weight w_c of the collision indicator inside the grasp cost, and its threshold τ.
     pub grasp_collision: f64,

@@ -222,13 +222,11 @@ impl Mppi {
             .map(|t| self.config.gamma.powi(t as i32))
             .collect();
         // How far ahead each particle's task poses lie: the end of their steps.
-        let times: Vec<f64> = (0..n)
-            .flat_map(|_| {
-                (0..h)
-                    .filter(|&t| self.task_steps[t])
-                    .map(|t| self.dts[..=t].iter().sum::<f64>())
-            })
-            .collect();
+        let times: Vec<f64> = (0..h)
+            .filter(|&t| self.task_steps[t])
+            .map(|t| self.dts[..=t].iter().sum::<f64>())
+            .collect::<Vec<_>>()
+            .repeat(n);
         let mut discarded = 0;
         let mut task_seconds = 0.0;
         let (mut best_cost, mut mean_cost) = (f64::NAN, f64::NAN);
