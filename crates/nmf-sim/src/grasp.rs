@@ -4,16 +4,18 @@
 //! robot's home through a pre-grasp to it; then the physics trial at the pose the arm
 //! actually reached.
 
-use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 use nmf_core::se3::{random_rotation, rotation_angle};
 use nmf_core::{Gripper, Pose};
 use nmf_model::Embedded;
 use nmf_mpc::{GraspCost, Mppi, PoseReaching, State, TaskCost, World};
+use nmf_robot::WorldSpheres;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::physics::{PhysicsConfig, PhysicsObject, TrialResult};
+use crate::physics::{Approach, ArmSphere, Outcome, PhysicsConfig, PhysicsObject, TrialResult};
 use crate::reach::uniform;
 use crate::{Bench, Error, Result};
 
@@ -38,6 +40,13 @@ pub struct GraspTrialConfig {
     pub reach_seconds: f64,
     pub settle_translation: f64,
     pub settle_rotation_deg: f64,
+    /// Robustness: the physics trial also runs this many times with the whole approach
+    /// moved rigidly so the grasp pose shifts by `perturb_translation` (m, a random
+    /// direction) and turns by `perturb_rotation_deg` (a random axis through the TCP); the
+    /// record says how many of them hold.
+    pub perturbations: usize,
+    pub perturb_translation: f64,
+    pub perturb_rotation_deg: f64,
 }
 
 impl Default for GraspTrialConfig {
@@ -51,6 +60,9 @@ impl Default for GraspTrialConfig {
             reach_seconds: 30.0,
             settle_translation: 0.003,
             settle_rotation_deg: 3.0,
+            perturbations: 6,
+            perturb_translation: 0.003,
+            perturb_rotation_deg: 3.0,
         }
     }
 }
@@ -82,10 +94,18 @@ impl GraspTrialConfig {
             ("reach_seconds", self.reach_seconds, 600.0),
             ("settle_translation", self.settle_translation, 1.0),
             ("settle_rotation_deg", self.settle_rotation_deg, 180.0),
+            ("perturb_translation", self.perturb_translation, 0.1),
+            ("perturb_rotation_deg", self.perturb_rotation_deg, 90.0),
         ] {
             if !(v.is_finite() && v >= 0.0 && v <= hi) {
                 return bad(format!("trial.{name} = {v} must be in [0, {hi}]"));
             }
+        }
+        if self.perturbations > 100 {
+            return bad(format!(
+                "trial.perturbations = {} is out of 0 ..= 100",
+                self.perturbations
+            ));
         }
         if self.search_radius == 0.0 || self.reach_seconds == 0.0 {
             return bad("trial.search_radius and trial.reach_seconds must be positive".into());
@@ -118,15 +138,48 @@ pub struct GraspTrial {
     /// rotation, degrees): how good the learned optimum is.
     pub target_translation_error: f64,
     pub target_rotation_error_deg: f64,
-    /// Reaching: simulated seconds used, whether the settle thresholds were met, and the
-    /// final errors to the target.
+    /// Reaching: simulated seconds used, when the arm turned from the pre-grasp to the
+    /// grasp, whether the settle thresholds were met, the pose reached (gripper frame,
+    /// world) and its errors to the target.
     pub reach_seconds: f64,
+    pub pregrasp_seconds: Option<f64>,
     pub settled: bool,
+    #[serde(serialize_with = "nmf_core::se3::serialize_pose")]
+    pub reached: Pose,
     pub reach_translation_error: f64,
     pub reach_rotation_error_deg: f64,
-    /// The physics trial at the reached pose.
+    /// The physics trial: the object resting where it was placed, the hand and the arm
+    /// following the reach from home in physics, then closing at the reached pose.
     pub physics: TrialResult,
+    /// The same trial with the reach moved so the reached pose is perturbed, and how many
+    /// of those held.
+    pub perturbations: Vec<Perturbation>,
+    pub perturbations_held: usize,
 }
+
+/// One perturbed re-run of a trial's physics.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Perturbation {
+    /// The shift of the reached TCP (m) and the turn about it (a unit axis, degrees), both
+    /// in the hand's frame at the reached pose.
+    pub translation: [f64; 3],
+    pub rotation_axis: [f64; 3],
+    pub rotation_deg: f64,
+    pub outcome: Outcome,
+}
+
+/// A reach from home: its joint positions at every control step (home first), the time
+/// step, when it turned to the grasp, and whether it settled there.
+struct Reach {
+    path: Vec<Vec<f64>>,
+    dt: f64,
+    pregrasp_seconds: Option<f64>,
+    settled: bool,
+}
+
+/// Arm spheres that pass this close (m) to the object's surface during a reach join the
+/// physics as kinematic balls; the rest cannot touch it.
+const ARM_MARGIN: f64 = 0.03;
 
 /// The parallel-jaw hand is symmetric under a half turn about its approach axis: of a
 /// grasp and its half-turned twin, the one closer in orientation to `hand`.
@@ -345,14 +398,14 @@ impl Bench {
     }
 
     /// Drives the arm from home to the pre-grasp, then to `target`, with pose-reaching
-    /// MPPI; returns (seconds used, settled, final gripper pose).
+    /// MPPI, until it settles at `target` or the time is up.
     fn reach_grasp(
         &self,
         mpc: &mut Mppi,
         target: &Pose,
         object_pose: &Pose,
         config: &GraspTrialConfig,
-    ) -> (f64, bool, Pose) {
+    ) -> Reach {
         let dt = mpc.config().dt;
         mpc.reset();
         let mut state = State {
@@ -366,7 +419,9 @@ impl Bench {
         };
         let pre = target * Translation3::new(0.0, 0.0, -config.pregrasp);
         let mut goal = if config.pregrasp > 0.0 { pre } else { *target };
+        let mut pregrasp_seconds = (config.pregrasp == 0.0).then_some(0.0);
         let steps = (config.reach_seconds / dt).ceil() as usize;
+        let mut path = vec![state.q.clone()];
         let gripper = |q: &[f64]| self.robot.tcp(q) * Gripper::tcp().inverse();
         for step in 0..steps {
             let task = PoseReaching {
@@ -376,6 +431,7 @@ impl Bench {
             };
             let report = mpc.step(&world, &task as &dyn TaskCost, &state);
             self.integrate(&mut state, &report.action, dt);
+            path.push(state.q.clone());
             let now = gripper(&state.q);
             let (t, r) = tcp_errors(&now, &goal);
             if step % 100 == 0 {
@@ -394,12 +450,62 @@ impl Bench {
                 // (a plan stalled short of the pre-grasp's orientation may still make it).
                 if (t <= 0.01 && r <= 10.0) || 2 * step >= steps {
                     goal = *target;
+                    pregrasp_seconds = Some((step + 1) as f64 * dt);
                 }
             } else if t <= config.settle_translation && r <= config.settle_rotation_deg {
-                return ((step + 1) as f64 * dt, true, now);
+                return Reach {
+                    path,
+                    dt,
+                    pregrasp_seconds,
+                    settled: true,
+                };
             }
         }
-        (steps as f64 * dt, false, gripper(&state.q))
+        Reach {
+            path,
+            dt,
+            pregrasp_seconds,
+            settled: false,
+        }
+    }
+
+    /// A reach as the approach of a physics trial: the hand at every control step, and
+    /// the arm's spheres that come within [`ARM_MARGIN`] of the object on the way (the
+    /// gripper's own spheres left out: the hand's boxes stand for them).
+    fn approach(&self, reach: &Reach, object_pose: &Pose) -> Result<Approach> {
+        let mut spheres = WorldSpheres::default();
+        let centres: Vec<Vec<Point3<f64>>> = reach
+            .path
+            .iter()
+            .map(|q| {
+                self.robot.world_spheres(q, &mut spheres);
+                spheres.centers.clone()
+            })
+            .collect();
+        let model = self.robot.spheres();
+        let skip = self.gripper_link.map_or(0..0, |l| model.range(l));
+        let to_object = object_pose.inverse();
+        let arm = (0..model.len())
+            .filter(|i| !skip.contains(i))
+            .filter(|&i| {
+                centres.iter().any(|c| {
+                    !self
+                        .grid
+                        .is_clear(&(to_object * c[i]), model.radius(i) + ARM_MARGIN)
+                })
+            })
+            .map(|i| ArmSphere {
+                radius: model.radius(i),
+                centres: centres.iter().map(|c| c[i]).collect(),
+            })
+            .collect();
+        let times = (0..reach.path.len()).map(|k| k as f64 * reach.dt).collect();
+        let hand = reach
+            .path
+            .iter()
+            .map(|q| self.robot.tcp(q) * Gripper::tcp().inverse())
+            .collect();
+        Approach::new(times, hand, arm)
     }
 
     /// Runs grasp trial `index` (its own seeded stream): the object placed in `area`'s
@@ -444,9 +550,48 @@ impl Bench {
             })
             .expect("a bench has grasps");
         let (tt, tr) = tcp_errors(&target, &truth);
-        let (seconds, settled, reached) = self.reach_grasp(mpc, &target, &object_pose, config);
+        let reach = self.reach_grasp(mpc, &target, &object_pose, config);
+        let approach = self.approach(&reach, &object_pose)?;
+        let reached = *approach.grasp();
         let (rt, rr) = tcp_errors(&reached, &target);
-        let physics = physics_object.trial(&reached, &object_pose, physics);
+        // The perturbations draw from their own stream: their count leaves the trial's
+        // placement, search and reach as they are.
+        let mut prng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
+            seed ^ nmf_core::seed::mix(0x7065_7274_0000 + index as u64),
+        ));
+        let tcp = reached * Gripper::tcp();
+        let deltas: Vec<(Vector3<f64>, Vector3<f64>)> = (0..config.perturbations)
+            .map(|_| {
+                (
+                    random_rotation(&mut prng) * Vector3::x() * config.perturb_translation,
+                    random_rotation(&mut prng) * Vector3::x(),
+                )
+            })
+            .collect();
+        let mut runs = vec![approach.clone()];
+        for (t, axis) in &deltas {
+            let turn = UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(*axis),
+                config.perturb_rotation_deg.to_radians(),
+            );
+            let delta = tcp * Pose::from_parts(Translation3::from(*t), turn) * tcp.inverse();
+            runs.push(approach.moved(&delta));
+        }
+        let mut results: Vec<TrialResult> = runs
+            .par_iter()
+            .map(|a| physics_object.trial(a, &object_pose, physics))
+            .collect();
+        let physics = results.remove(0);
+        let perturbations: Vec<Perturbation> = deltas
+            .iter()
+            .zip(&results)
+            .map(|((t, axis), r)| Perturbation {
+                translation: [t.x, t.y, t.z],
+                rotation_axis: [axis.x, axis.y, axis.z],
+                rotation_deg: config.perturb_rotation_deg,
+                outcome: r.outcome,
+            })
+            .collect();
         Ok(GraspTrial {
             index,
             object_pose,
@@ -454,38 +599,65 @@ impl Bench {
             target_cost,
             target_translation_error: tt,
             target_rotation_error_deg: tr,
-            reach_seconds: seconds,
-            settled,
+            reach_seconds: (reach.path.len() - 1) as f64 * reach.dt,
+            pregrasp_seconds: reach.pregrasp_seconds,
+            settled: reach.settled,
+            reached,
             reach_translation_error: rt,
             reach_rotation_error_deg: rr,
+            perturbations_held: results.iter().filter(|r| r.success).count(),
             physics,
+            perturbations,
         })
     }
 }
 
-/// A run's success counts.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// A run's success counts, with the 95 % interval of the rate, and how its trials ended.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GraspSummary {
     pub trials: usize,
     pub successes: usize,
     pub success_rate: f64,
-    pub settled: usize,
+    /// Wilson score interval of the success rate at 95 %.
+    pub success_interval: [f64; 2],
+    /// Trials by outcome (held, knocked, missed, dropped, slipped).
+    pub held: usize,
+    pub knocked: usize,
     pub missed: usize,
     pub dropped: usize,
-    pub start_collisions: usize,
+    pub slipped: usize,
+    /// Knocked trials whose object was carried up and held all the same.
+    pub held_after_knock: usize,
+    /// Held at the reached pose and at every perturbation of it.
+    pub robust: usize,
+    /// Perturbed runs that held, over all perturbed runs.
+    pub perturbations_held: usize,
+    pub perturbations: usize,
+    /// Reaches that settled within the thresholds; reached poses where the open hand
+    /// intersects the object as placed.
+    pub settled: usize,
+    pub grasp_collisions: usize,
 }
 
 pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
-    use crate::physics::Outcome;
     let count = |f: &dyn Fn(&GraspTrial) -> bool| trials.iter().filter(|t| f(t)).count();
+    let outcome = |o: Outcome| count(&|t| t.physics.outcome == o);
     let successes = count(&|t| t.physics.success);
     GraspSummary {
         trials: trials.len(),
         successes,
         success_rate: successes as f64 / trials.len().max(1) as f64,
+        success_interval: crate::summary::wilson_interval(successes, trials.len()),
+        held: outcome(Outcome::Held),
+        knocked: outcome(Outcome::Knocked),
+        missed: outcome(Outcome::Missed),
+        dropped: outcome(Outcome::Dropped),
+        slipped: outcome(Outcome::Slipped),
+        held_after_knock: count(&|t| t.physics.carried && t.physics.knocked),
+        robust: count(&|t| t.physics.success && t.perturbations_held == t.perturbations.len()),
+        perturbations_held: trials.iter().map(|t| t.perturbations_held).sum(),
+        perturbations: trials.iter().map(|t| t.perturbations.len()).sum(),
         settled: count(&|t| t.settled),
-        missed: count(&|t| t.physics.outcome == Outcome::Missed),
-        dropped: count(&|t| t.physics.outcome == Outcome::Dropped),
-        start_collisions: count(&|t| t.physics.start_collision),
+        grasp_collisions: count(&|t| t.physics.grasp_collision),
     }
 }

@@ -2,17 +2,22 @@
 //! object ([`Bench::run_episode`]), the pose errors to the closest grasp at every step,
 //! collisions and joint-limit violations, and their summary over a run ([`Summary`]);
 //! grasp trials ([`Bench::grasp_trial`]): a grasp pose from the learned cost or the
-//! ground truth, reached by MPC and tested in physics ([`PhysicsObject::trial`]).
+//! ground truth, reached by MPC from home, and the reach, the closing, the lift and the
+//! hold played in physics ([`PhysicsObject::trial`]), also at perturbations of the pose.
 
 mod grasp;
 mod physics;
 mod reach;
 mod summary;
 
-pub use grasp::{GraspSource, GraspSummary, GraspTrial, GraspTrialConfig, summarise_grasps};
-pub use physics::{Outcome, PhysicsConfig, PhysicsObject, TrialResult};
+pub use grasp::{
+    GraspSource, GraspSummary, GraspTrial, GraspTrialConfig, Perturbation, summarise_grasps,
+};
+pub use physics::{
+    Approach, ArmSphere, Contact, Outcome, Part, PhysicsConfig, PhysicsObject, TrialResult,
+};
 pub use reach::{Bench, Controller, EpisodeResult, EpisodeSpec, Mode, ReachConfig, StepRecord};
-pub use summary::{Curve, Stats, Summary, Timing, summarise, timing};
+pub use summary::{Curve, Stats, Summary, Timing, summarise, timing, wilson_interval};
 
 use nmf_core::{CollisionChecker, Gripper, Object, SdfGrid};
 use nmf_robot::{IkOptions, Robot};

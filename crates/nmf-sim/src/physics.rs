@@ -1,33 +1,43 @@
-//! The physics grasp trial (rapier3d): the open Franka hand at a grasp pose around the
-//! object resting on the table; the fingers close with a force limit, the hand lifts and
-//! holds; the grasp succeeds if the object is still held between the fingers.
+//! The physics grasp trial (rapier3d): the object resting on the table; the open Franka
+//! hand follows its approach into the grasp — pushing, sliding or tipping whatever it meets
+//! on the way —, the fingers close with a force limit, the hand lifts and holds. The trial
+//! ends in one [`Outcome`]: held, or the first thing that went wrong.
 //!
 //! The hand is the exact box model of [`Gripper`]: the palm a kinematic body moved along
-//! a prescribed path, each finger a dynamic body on a prismatic joint whose motor closes
-//! it at a set speed and pushes with at most `grip_force` — the hand's own force limit,
-//! not a position servo, so a finger stops where the object stops it.
+//! the approach and the lift, each finger a dynamic body on a prismatic joint whose motor
+//! closes it at a set speed and pushes with at most `grip_force` — the hand's own force
+//! limit, not a position servo, so a finger stops where the object stops it. The arm's
+//! collision spheres that pass near the object ride along as kinematic balls, so an elbow
+//! that sweeps the object moves it too.
 
+use nalgebra::{Point3, Translation3, Vector3};
 use nmf_core::bridge;
 use nmf_core::gripper::MAX_OPENING;
+use nmf_core::se3::rotation_angle;
 use nmf_core::{CollisionChecker, Gripper, Object, Pose, TABLE_HEIGHT};
 use rapier3d_f64::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
 
-/// How a physics trial runs.
+/// How a physics trial runs and is judged.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
-    /// Simulation time step (s).
+    /// Simulation time step (s): 1/240, the step of PyBullet and of Isaac Gym's examples.
     pub dt: f64,
-    /// Coulomb friction coefficient of every contact (finger pads, object, table).
+    /// Coulomb friction coefficient of every contact (finger pads, object, table): 0.5,
+    /// the coefficient the grasp sampler's friction cones assume (`grasps.friction`).
     pub friction: f64,
-    /// Object density (kg/m³); the mass follows from the mesh's volume.
+    /// Object density (kg/m³); the mass follows from the mesh's volume. 1000 (water: a
+    /// filled carton or bottle) is the load case: box_b then weighs 0.47 kg, and a grasp
+    /// off its centre of mass must resist a torque its pads' friction may not hold.
     pub density: f64,
-    /// Most force each finger pushes with (N); the Franka hand holds 70 N continuously.
+    /// Most force each finger pushes with (N): 20, a grasp for a box that must not be
+    /// crushed; the Franka hand holds up to 70 N continuously (Franka's datasheet, and the
+    /// bound of franka_gripper's Grasp action).
     pub grip_force: f64,
-    /// Closing speed of each finger (m/s).
+    /// Closing speed of each finger (m/s): 0.05, half the Franka hand's 0.1 m/s maximum.
     pub finger_speed: f64,
     /// Time the fingers get to close before the lift (s).
     pub close_seconds: f64,
@@ -35,20 +45,32 @@ pub struct PhysicsConfig {
     pub lift: f64,
     pub lift_seconds: f64,
     pub hold_seconds: f64,
+    /// Speed (m/s) of the straight approach along the hand's approach axis from the
+    /// pre-grasp (`trial.pregrasp` back) that `nmf grasps --physics` gives every grasp.
+    pub approach_speed: f64,
+    /// How far (m, its centre of mass) and how much (degrees) the object may move: before
+    /// the fingers close (more: it was knocked), and in the hand's frame between closing
+    /// and the end of the hold (more: it slipped). 10 mm and 10°, the stable-hold bound of
+    /// grasp benchmarks that judge the object in the hand, not only that it rose.
+    pub tolerance_translation: f64,
+    pub tolerance_rotation_deg: f64,
 }
 
 impl Default for PhysicsConfig {
     fn default() -> Self {
         PhysicsConfig {
             dt: 1.0 / 240.0,
-            friction: 1.0,
-            density: 400.0,
+            friction: 0.5,
+            density: 1000.0,
             grip_force: 20.0,
             finger_speed: 0.05,
             close_seconds: 1.0,
             lift: 0.15,
             lift_seconds: 1.5,
             hold_seconds: 2.0,
+            approach_speed: 0.05,
+            tolerance_translation: 0.01,
+            tolerance_rotation_deg: 10.0,
         }
     }
 }
@@ -72,20 +94,214 @@ impl PhysicsConfig {
         check("close_seconds", self.close_seconds, 0.0, 60.0)?;
         check("lift", self.lift, 0.0, 2.0)?;
         check("lift_seconds", self.lift_seconds, 0.0, 60.0)?;
-        check("hold_seconds", self.hold_seconds, -1e-12, 60.0)
+        check("hold_seconds", self.hold_seconds, -1e-12, 60.0)?;
+        check("approach_speed", self.approach_speed, 0.0, 10.0)?;
+        check(
+            "tolerance_translation",
+            self.tolerance_translation,
+            0.0,
+            1.0,
+        )?;
+        check(
+            "tolerance_rotation_deg",
+            self.tolerance_rotation_deg,
+            0.0,
+            180.0,
+        )
     }
 }
 
-/// How a trial ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// How a trial ended: held, or the first thing that went wrong.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
-    /// Lifted and still between both fingers at the end of the hold.
+    /// Rose with the hand (its lowest point too) and moved less than the tolerance in the
+    /// hand from closing to the end of the hold, untouched before the fingers closed.
     Held,
+    /// The hand or the arm moved it more than the tolerance before the fingers closed
+    /// (however the trial went on).
+    Knocked,
     /// The fingers closed without both touching the object.
     Missed,
-    /// Touched by both fingers when closed, but slipped out or was not lifted.
+    /// Touched by both fingers when closed, but not carried up: it fell out, or its lowest
+    /// point stayed down (a slab pivoting about its far end).
     Dropped,
+    /// Carried up, but it moved in the hand beyond the tolerance (turned or slid).
+    Slipped,
+}
+
+impl Outcome {
+    /// Every outcome, in the order tables list them.
+    pub const ALL: [Outcome; 5] = [
+        Outcome::Held,
+        Outcome::Knocked,
+        Outcome::Missed,
+        Outcome::Dropped,
+        Outcome::Slipped,
+    ];
+
+    /// The outcome's name as in the JSON files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Held => "held",
+            Outcome::Knocked => "knocked",
+            Outcome::Missed => "missed",
+            Outcome::Dropped => "dropped",
+            Outcome::Slipped => "slipped",
+        }
+    }
+}
+
+/// One of the arm's collision spheres along an approach.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmSphere {
+    pub radius: f64,
+    /// Its centre (world) at each waypoint of the approach.
+    pub centres: Vec<Point3<f64>>,
+}
+
+/// The hand's way into a grasp: its poses over time and the arm spheres moving with it.
+/// The trial interpolates both at the physics step (linearly, the rotation by slerp).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Approach {
+    times: Vec<f64>,
+    hand: Vec<Pose>,
+    arm: Vec<ArmSphere>,
+}
+
+impl Approach {
+    /// Waypoints at `times` (s, from 0, increasing), the hand (gripper frame, world) at
+    /// each — the last is where the fingers close — and the arm spheres, each with one
+    /// centre per waypoint.
+    pub fn new(times: Vec<f64>, hand: Vec<Pose>, arm: Vec<ArmSphere>) -> Result<Approach> {
+        let bad = |m: String| Err(Error::Setup(format!("approach: {m}")));
+        if hand.is_empty() || times.len() != hand.len() {
+            return bad(format!(
+                "{} times for {} hand poses (at least one of each, as many times as poses)",
+                times.len(),
+                hand.len()
+            ));
+        }
+        if times[0] != 0.0 || times.windows(2).any(|w| !(w[1] > w[0] && w[1].is_finite())) {
+            return bad("the times must start at 0 and increase".into());
+        }
+        if let Some(s) = arm
+            .iter()
+            .find(|s| s.centres.len() != hand.len() || !(s.radius > 0.0 && s.radius.is_finite()))
+        {
+            return bad(format!(
+                "an arm sphere of radius {} with {} centres for {} waypoints",
+                s.radius,
+                s.centres.len(),
+                hand.len()
+            ));
+        }
+        Ok(Approach { times, hand, arm })
+    }
+
+    /// The hand placed at the grasp with no motion before the fingers close.
+    pub fn at(grasp: &Pose) -> Approach {
+        Approach {
+            times: vec![0.0],
+            hand: vec![*grasp],
+            arm: Vec::new(),
+        }
+    }
+
+    /// The hand from `distance` back along its approach axis (+z of the gripper frame)
+    /// straight into the grasp at `speed` (m/s), with no arm.
+    pub fn straight(grasp: &Pose, distance: f64, speed: f64) -> Approach {
+        if !(distance > 0.0 && speed > 0.0) {
+            return Approach::at(grasp);
+        }
+        Approach {
+            times: vec![0.0, distance / speed],
+            hand: vec![grasp * Translation3::new(0.0, 0.0, -distance), *grasp],
+            arm: Vec::new(),
+        }
+    }
+
+    /// The same approach moved rigidly by `delta` (world frame): hand and arm alike.
+    pub fn moved(&self, delta: &Pose) -> Approach {
+        Approach {
+            times: self.times.clone(),
+            hand: self.hand.iter().map(|h| delta * h).collect(),
+            arm: self
+                .arm
+                .iter()
+                .map(|s| ArmSphere {
+                    radius: s.radius,
+                    centres: s.centres.iter().map(|c| delta * c).collect(),
+                })
+                .collect(),
+        }
+    }
+
+    /// Seconds from the first waypoint to the last.
+    pub fn duration(&self) -> f64 {
+        *self.times.last().expect("an approach has a waypoint")
+    }
+
+    /// Where the fingers close (the last hand pose).
+    pub fn grasp(&self) -> &Pose {
+        self.hand.last().expect("an approach has a waypoint")
+    }
+
+    pub fn arm(&self) -> &[ArmSphere] {
+        &self.arm
+    }
+
+    /// The segment holding time `t` and the fraction of the way through it; `cursor`
+    /// only moves forward, as the trial's time does.
+    fn segment(&self, t: f64, cursor: &mut usize) -> (usize, f64) {
+        let last = self.times.len() - 1;
+        while *cursor < last && self.times[*cursor + 1] <= t {
+            *cursor += 1;
+        }
+        if *cursor == last {
+            return (last, 0.0);
+        }
+        let (a, b) = (self.times[*cursor], self.times[*cursor + 1]);
+        (*cursor, ((t - a) / (b - a)).clamp(0.0, 1.0))
+    }
+
+    fn hand_at(&self, k: usize, s: f64) -> Pose {
+        let a = &self.hand[k];
+        let Some(b) = self.hand.get(k + 1).filter(|_| s > 0.0) else {
+            return *a;
+        };
+        let t = a.translation.vector.lerp(&b.translation.vector, s);
+        let r = a
+            .rotation
+            .try_slerp(&b.rotation, s, 1e-12)
+            .unwrap_or_else(|| a.rotation.nlerp(&b.rotation, s));
+        Pose::from_parts(Translation3::from(t), r)
+    }
+
+    fn arm_at(&self, sphere: usize, k: usize, s: f64) -> Point3<f64> {
+        let c = &self.arm[sphere].centres;
+        match c.get(k + 1) {
+            Some(b) if s > 0.0 => c[k] + (b - c[k]) * s,
+            _ => c[k],
+        }
+    }
+}
+
+/// What touches the object.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Part {
+    /// The palm or a finger.
+    Hand,
+    /// One of the arm's spheres.
+    Arm,
+}
+
+/// A first touch on the approach: seconds into it, and by what.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Contact {
+    pub seconds: f64,
+    pub part: Part,
 }
 
 /// A physics trial's result.
@@ -93,15 +309,29 @@ pub enum Outcome {
 pub struct TrialResult {
     pub success: bool,
     pub outcome: Outcome,
-    /// The open hand intersected the object or the table at the start (the trial still
-    /// runs: the contact solver pushes them apart, as a real hand would push).
-    pub start_collision: bool,
+    /// The object moved more than the tolerance before the fingers closed.
+    pub knocked: bool,
+    /// The object ended risen with the hand and steady in it, knocked before or not (a
+    /// knocked trial fails however it ends; this says whether it would have held).
+    pub carried: bool,
+    /// How far the object's centre of mass moved (m) and how much it turned (degrees)
+    /// between the start and the moment the fingers began to close.
+    pub moved_before_close: f64,
+    pub turned_before_close_deg: f64,
+    /// When the hand or the arm first touched the object on the approach; none if nothing
+    /// did before the fingers closed.
+    pub first_contact: Option<Contact>,
+    /// The open hand at the grasp pose intersects the object as placed, or the table
+    /// (exact check): the path ended where the object is.
+    pub grasp_collision: bool,
     /// Opening between the finger pads once closed (m).
     pub closed_opening: f64,
-    /// How far the object's centre of mass rose (m).
+    /// How far the object's lowest point rose (m).
     pub lifted: f64,
-    /// How far the object moved in the hand's frame between closing and the end (m).
+    /// How far the object's centre of mass moved (m) and how much it turned (degrees) in
+    /// the hand's frame between closing and the end of the hold.
     pub slip: f64,
+    pub slip_deg: f64,
 }
 
 /// An object ready for physics trials: its collision shape (the convex hull when the
@@ -110,6 +340,93 @@ pub struct PhysicsObject {
     object: Object,
     shape: SharedShape,
     checker: CollisionChecker,
+}
+
+/// The bodies of one trial's world.
+struct Scene {
+    world: PhysicsWorld,
+    object: RigidBodyHandle,
+    object_collider: ColliderHandle,
+    palm: RigidBodyHandle,
+    palm_collider: ColliderHandle,
+    /// Finger bodies, their colliders, their joints, and each one's closing sign.
+    fingers: Vec<(RigidBodyHandle, ColliderHandle, ImpulseJointHandle, f64)>,
+    arm: Vec<RigidBodyHandle>,
+    arm_colliders: Vec<ColliderHandle>,
+}
+
+impl Scene {
+    /// Both fingers touch the object.
+    fn grasping(&self) -> bool {
+        self.fingers.iter().all(|&(_, c, _, _)| {
+            self.world
+                .contact_pair(c, self.object_collider)
+                .is_some_and(|p| p.has_any_active_contact())
+        })
+    }
+
+    /// What touches the object, if anything but the table does: the hand before the arm.
+    fn touching(&self) -> Option<Part> {
+        let touches = |c: ColliderHandle| {
+            self.world
+                .contact_pair(c, self.object_collider)
+                .is_some_and(|p| p.has_any_active_contact())
+        };
+        if std::iter::once(self.palm_collider)
+            .chain(self.fingers.iter().map(|f| f.1))
+            .any(touches)
+        {
+            Some(Part::Hand)
+        } else if self.arm_colliders.iter().copied().any(touches) {
+            Some(Part::Arm)
+        } else {
+            None
+        }
+    }
+
+    /// Drives every finger's motor: toward closed with `force` at most, or held open.
+    fn drive_fingers(&mut self, close: bool, speed: f64, force: f64) {
+        for &(_, _, joint, sign) in &self.fingers {
+            let j = self
+                .world
+                .impulse_joints
+                .get_mut(joint, true)
+                .expect("the finger's joint exists");
+            let v = if close { -sign * speed } else { sign * speed };
+            j.data
+                .set_motor_velocity(JointAxis::LinX, v, 10.0 * force / speed)
+                .set_motor_max_force(JointAxis::LinX, force);
+        }
+    }
+
+    fn object_pose(&self) -> Pose {
+        bridge::isometry(self.world.bodies[self.object].position())
+    }
+
+    /// Couples the fingers as the Franka hand's one motor and symmetric linkage do: a
+    /// stiff spring-damper on their common-mode offset from the hand's centre line, so
+    /// they stay symmetric while the motors' force limit bounds the squeeze. (Two
+    /// independent force-limited fingers are in neutral balance once both press on the
+    /// object, and the pair with the object between them drifts across the hand.)
+    fn couple_fingers(&mut self, hand: &Pose) {
+        const STIFFNESS: f64 = 2000.0; // N/m: 0.01 mm of offset per 20 mN of imbalance
+        const DAMPING: f64 = 5.0; // N·s/m: stable at the 1/240 s step for a 30 g finger
+        let axis = hand.rotation * Vector3::x();
+        let palm_v = bridge::point(self.world.bodies[self.palm].linvel()).coords;
+        let (mut offset, mut speed) = (0.0, 0.0);
+        for &(f, _, _, _) in &self.fingers {
+            let b = &self.world.bodies[f];
+            let p = bridge::point(b.translation()) - hand.translation.vector;
+            offset += axis.dot(&p.coords) / 2.0;
+            speed += axis.dot(&(bridge::point(b.linvel()).coords - palm_v)) / 2.0;
+        }
+        let force = bridge::vector(&(axis * -(STIFFNESS * offset + DAMPING * speed)));
+        for &(f, _, _, _) in &self.fingers {
+            let b = &mut self.world.bodies[f];
+            b.reset_forces(true);
+            b.add_force(force, true);
+        }
+    }
 }
 
 impl PhysicsObject {
@@ -136,17 +453,16 @@ impl PhysicsObject {
         &self.object
     }
 
-    /// Runs one trial: the object (resting) at `object_pose` on the table, the open hand
-    /// at `gripper_pose` (gripper frame, both in the world).
-    pub fn trial(
-        &self,
-        gripper_pose: &Pose,
-        object_pose: &Pose,
-        config: &PhysicsConfig,
-    ) -> TrialResult {
-        let in_object = object_pose.inverse() * gripper_pose;
-        let start_collision = self.checker.collides_exact(&self.object, &in_object)
-            || self.checker.hits_table_exact(gripper_pose);
+    /// The object's lowest point (world z) at `pose`.
+    fn lowest(&self, pose: &Pose) -> f64 {
+        self.object
+            .vertices()
+            .iter()
+            .map(|v| (pose * v).z)
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn scene(&self, approach: &Approach, object_pose: &Pose, config: &PhysicsConfig) -> Scene {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = config.dt;
@@ -169,27 +485,27 @@ impl PhysicsObject {
         let collider = ColliderBuilder::new(self.shape.clone())
             .density(config.density)
             .friction(config.friction);
-        let (object_body, object_collider) = world.insert(body, collider);
+        let (object, object_collider) = world.insert(body, collider);
 
+        let start = approach.hand[0];
         let gripper = self.checker.gripper();
         let boxes = gripper.boxes();
         let cuboid = |b: &nmf_core::gripper::GripperBox| {
             let h = b.half_extents;
             ColliderBuilder::cuboid(h[0], h[1], h[2]).friction(config.friction)
         };
-        let palm_pose = bridge::pose(gripper_pose);
-        let palm = world.insert_body(RigidBodyBuilder::kinematic_position_based().pose(palm_pose));
-        world.insert_collider(
+        let palm = world
+            .insert_body(RigidBodyBuilder::kinematic_position_based().pose(bridge::pose(&start)));
+        let palm_collider = world.insert_collider(
             cuboid(&boxes[0]).position(bridge::pose(&boxes[0].pose)),
             Some(palm),
         );
         // Each finger travels from the open position to the centre line.
         let travel = MAX_OPENING / 2.0;
-        let factor = 10.0 * config.grip_force / config.finger_speed;
         let mut fingers = Vec::new();
         for (b, sign) in [(&boxes[1], 1.0), (&boxes[2], -1.0)] {
             let body = RigidBodyBuilder::dynamic()
-                .pose(bridge::pose(&(gripper_pose * b.pose)))
+                .pose(bridge::pose(&(start * b.pose)))
                 .can_sleep(false);
             let (finger, finger_collider) = world.insert(body, cuboid(b).density(1000.0));
             let limits = if sign > 0.0 {
@@ -202,74 +518,169 @@ impl PhysicsObject {
                 .local_anchor2(Vector::ZERO)
                 .limits(limits)
                 .motor_model(MotorModel::ForceBased)
-                .motor_velocity(-sign * config.finger_speed, factor)
-                .motor_max_force(config.grip_force)
                 .contacts_enabled(false);
-            world.insert_impulse_joint(palm, finger, joint);
-            fingers.push((finger, finger_collider));
+            let joint = world.insert_impulse_joint(palm, finger, joint);
+            fingers.push((finger, finger_collider, joint, sign));
         }
-
-        let steps = |seconds: f64| (seconds / config.dt).round().max(1.0) as usize;
-        for _ in 0..steps(config.close_seconds) {
-            world.step();
-        }
-        let touching = |world: &PhysicsWorld| {
-            fingers.iter().all(|&(_, c)| {
-                world
-                    .contact_pair(c, object_collider)
-                    .is_some_and(|p| p.has_any_active_contact())
+        let (arm, arm_colliders) = approach
+            .arm
+            .iter()
+            .map(|s| {
+                let body = RigidBodyBuilder::kinematic_position_based()
+                    .translation(bridge::vec(&s.centres[0]));
+                world.insert(
+                    body,
+                    ColliderBuilder::ball(s.radius).friction(config.friction),
+                )
             })
-        };
-        let finger_x = |world: &PhysicsWorld, palm_pose: &Pose3| {
-            fingers
-                .iter()
-                .map(|&(f, _)| {
-                    palm_pose
-                        .inverse_transform_point(world.bodies[f].translation())
-                        .x
-                })
-                .collect::<Vec<_>>()
-        };
-        let xs = finger_x(&world, &palm_pose);
-        let closed_opening = (xs[0] - xs[1] - gripper.boxes()[1].half_extents[0] * 2.0).max(0.0);
-        let start_com = world.bodies[object_body].center_of_mass();
-        let in_hand = |world: &PhysicsWorld, palm_pose: &Pose3| {
-            palm_pose.inverse_transform_point(world.bodies[object_body].center_of_mass())
-        };
-        let held_at = in_hand(&world, &palm_pose);
-        let grasped = touching(&world);
+            .unzip();
+        Scene {
+            world,
+            object,
+            object_collider,
+            palm,
+            palm_collider,
+            fingers,
+            arm,
+            arm_colliders,
+        }
+    }
 
-        let mut palm_now = palm_pose;
+    /// Runs one trial: the object (resting) at `object_pose` on the table, the open hand
+    /// following `approach` into the grasp, then closing, lifting and holding.
+    pub fn trial(
+        &self,
+        approach: &Approach,
+        object_pose: &Pose,
+        config: &PhysicsConfig,
+    ) -> TrialResult {
+        let grasp = *approach.grasp();
+        let grasp_collision = self
+            .checker
+            .collides_exact(&self.object, &(object_pose.inverse() * grasp))
+            || self.checker.hits_table_exact(&grasp);
+        let mut scene = self.scene(approach, object_pose, config);
+        let steps = |seconds: f64| (seconds / config.dt).round().max(1.0) as usize;
+        // The fingers are held open through the approach: the Franka hand's spindle drive
+        // is not backdriven by a push on a finger.
+        scene.drive_fingers(false, config.finger_speed, 10.0 * config.grip_force);
+        let start = scene.object_pose();
+        let start_lowest = self.lowest(&start);
+        let mut first_contact = None;
+        if approach.duration() > 0.0 {
+            let mut cursor = 0;
+            let n = (approach.duration() / config.dt).ceil() as usize;
+            for i in 1..=n {
+                let t = (i as f64 * config.dt).min(approach.duration());
+                let (k, s) = approach.segment(t, &mut cursor);
+                let hand = approach.hand_at(k, s);
+                scene.world.bodies[scene.palm].set_next_kinematic_position(bridge::pose(&hand));
+                for (j, &b) in scene.arm.iter().enumerate() {
+                    let c = approach.arm_at(j, k, s);
+                    scene.world.bodies[b]
+                        .set_next_kinematic_position(Pose3::from_translation(bridge::vec(&c)));
+                }
+                scene.couple_fingers(&hand);
+                scene.world.step();
+                if first_contact.is_none() {
+                    first_contact = scene.touching().map(|part| Contact { seconds: t, part });
+                }
+            }
+        }
+        let before_close = scene.object_pose();
+        let moved_before_close =
+            (before_close.translation.vector - start.translation.vector).norm();
+        let turned_before_close_deg =
+            rotation_angle(&before_close.rotation, &start.rotation).to_degrees();
+        let knocked = moved_before_close > config.tolerance_translation
+            || turned_before_close_deg > config.tolerance_rotation_deg;
+
+        scene.drive_fingers(true, config.finger_speed, config.grip_force);
+        for _ in 0..steps(config.close_seconds) {
+            scene.couple_fingers(&grasp);
+            scene.world.step();
+        }
+        let palm_pose = bridge::pose(&grasp);
+        let xs: Vec<f64> = scene
+            .fingers
+            .iter()
+            .map(|&(f, _, _, _)| {
+                palm_pose
+                    .inverse_transform_point(scene.world.bodies[f].translation())
+                    .x
+            })
+            .collect();
+        let finger_width = self.checker.gripper().boxes()[1].half_extents[0] * 2.0;
+        let closed_opening = (xs[0] - xs[1] - finger_width).max(0.0);
+        let grasped = scene.grasping();
+        let in_hand = |scene: &Scene, hand: &Pose| hand.inverse() * scene.object_pose();
+        let held_at = in_hand(&scene, &grasp);
+
+        let mut hand = grasp;
         if grasped {
+            let arm_rest: Vec<Point3<f64>> = (0..scene.arm.len())
+                .map(|j| {
+                    *approach.arm[j]
+                        .centres
+                        .last()
+                        .expect("one centre a waypoint")
+                })
+                .collect();
             let lift_steps = steps(config.lift_seconds);
             for i in 1..=lift_steps {
                 // A smooth (cosine) profile: no jerk at the start and the end of the lift.
                 let s = 0.5 - 0.5 * (std::f64::consts::PI * i as f64 / lift_steps as f64).cos();
-                palm_now = palm_pose;
-                palm_now.translation.z += config.lift * s;
-                world.bodies[palm].set_next_kinematic_position(palm_now);
-                world.step();
+                let up = Vector3::new(0.0, 0.0, config.lift * s);
+                hand = Translation3::from(up) * grasp;
+                scene.world.bodies[scene.palm].set_next_kinematic_position(bridge::pose(&hand));
+                for (j, &b) in scene.arm.iter().enumerate() {
+                    scene.world.bodies[b].set_next_kinematic_position(Pose3::from_translation(
+                        bridge::vec(&(arm_rest[j] + up)),
+                    ));
+                }
+                scene.couple_fingers(&hand);
+                scene.world.step();
             }
             for _ in 0..steps(config.hold_seconds) {
-                world.step();
+                scene.couple_fingers(&hand);
+                scene.world.step();
             }
         }
-        let lifted = world.bodies[object_body].center_of_mass().z - start_com.z;
-        let slip = (in_hand(&world, &palm_now) - held_at).length();
-        let outcome = if !grasped {
-            Outcome::Missed
-        } else if touching(&world) && lifted >= 0.5 * config.lift {
+        let end = scene.object_pose();
+        let lifted = self.lowest(&end) - start_lowest;
+        let moved = in_hand(&scene, &hand);
+        let slip = (moved.translation.vector - held_at.translation.vector).norm();
+        let slip_deg = rotation_angle(&moved.rotation, &held_at.rotation).to_degrees();
+        let risen = grasped && scene.grasping() && lifted >= 0.5 * config.lift;
+        let steady =
+            slip <= config.tolerance_translation && slip_deg <= config.tolerance_rotation_deg;
+        let carried = risen && steady;
+        // A knock fails the trial even when the object is carried all the same: the grasp
+        // then closed on an object no longer where it was aimed at, and holding it was luck.
+        let outcome = if knocked {
+            Outcome::Knocked
+        } else if carried {
             Outcome::Held
-        } else {
+        } else if !grasped {
+            Outcome::Missed
+        } else if !risen {
             Outcome::Dropped
+        } else {
+            Outcome::Slipped
         };
         TrialResult {
             success: outcome == Outcome::Held,
             outcome,
-            start_collision,
+            knocked,
+            carried,
+            moved_before_close,
+            turned_before_close_deg,
+            first_contact,
+            grasp_collision,
             closed_opening,
             lifted,
             slip,
+            slip_deg,
         }
     }
 }
@@ -277,7 +688,7 @@ impl PhysicsObject {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    use nalgebra::{UnitQuaternion, Vector3};
 
     /// The hand pointing down (approach −z), fingers closing along world x, with its TCP
     /// at `tcp` (world).
@@ -310,17 +721,44 @@ mod tests {
     }
 
     #[test]
+    fn approaches_interpolate_and_move_rigidly() {
+        let g = top_down(Vector3::new(0.5, 0.0, 0.1));
+        let a = Approach::straight(&g, 0.08, 0.04);
+        assert!((a.duration() - 2.0).abs() < 1e-12);
+        let mut cursor = 0;
+        let (k, s) = a.segment(1.0, &mut cursor);
+        let mid = a.hand_at(k, s);
+        // Halfway: 4 cm short of the grasp along the approach axis (world −z here).
+        let d = mid.translation.vector - g.translation.vector;
+        assert!((d - Vector3::new(0.0, 0.0, 0.04)).norm() < 1e-9, "{d}");
+        let (k, s) = a.segment(5.0, &mut cursor);
+        assert_eq!(a.hand_at(k, s), g);
+        let shift = Pose::from_parts(
+            Translation3::new(0.0, 0.003, 0.0),
+            UnitQuaternion::identity(),
+        );
+        assert!((a.moved(&shift).grasp().translation.y - 0.003).abs() < 1e-12);
+        assert!(Approach::new(vec![0.0, 0.0], vec![g, g], Vec::new()).is_err());
+        let sphere = ArmSphere {
+            radius: 0.05,
+            centres: vec![Point3::origin()],
+        };
+        assert!(Approach::new(vec![0.0, 1.0], vec![g, g], vec![sphere]).is_err());
+    }
+
+    #[test]
     fn a_box_resting_on_the_table_stays_put_untouched() {
         let object = Object::builtin("box_d").unwrap();
         let p = PhysicsObject::new(&object).unwrap();
         let rest = Translation3::new(0.0, 0.0, 0.0325) * UnitQuaternion::identity();
         // The hand far above: the fingers close on air.
         let r = p.trial(
-            &top_down(Vector3::new(0.0, 0.0, 0.5)),
+            &Approach::straight(&top_down(Vector3::new(0.0, 0.0, 0.5)), 0.08, 0.05),
             &rest,
             &PhysicsConfig::default(),
         );
         assert_eq!(r.outcome, Outcome::Missed);
+        assert!(!r.knocked && r.first_contact.is_none(), "{r:?}");
         assert!(r.lifted.abs() < 1e-3, "{r:?}");
         assert!(r.closed_opening < 1e-3, "{r:?}");
     }

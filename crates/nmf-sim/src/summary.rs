@@ -27,6 +27,8 @@ pub struct Summary {
     pub reach_rotation_deg: f64,
     pub reached: usize,
     pub reached_rate: f64,
+    /// Wilson score interval of the reach rate at 95 %.
+    pub reached_interval: [f64; 2],
     /// Within the thresholds at the last step, collision or not.
     pub within_thresholds: usize,
     pub final_translation_error: Stats,
@@ -66,6 +68,22 @@ pub fn timing(results: &[EpisodeResult]) -> Timing {
         control_p99_seconds: quantile(&mut control, 0.99),
         task_share: if total > 0.0 { task / total } else { 0.0 },
     }
+}
+
+/// The 95 % Wilson score interval of a rate of `successes` in `trials` (the interval a
+/// binomial proportion gets when trials are few: never outside [0, 1], not empty at 0 or
+/// at `trials`); [0, 1] for no trials.
+pub fn wilson_interval(successes: usize, trials: usize) -> [f64; 2] {
+    if trials == 0 {
+        return [0.0, 1.0];
+    }
+    const Z: f64 = 1.959_963_984_540_054;
+    let n = trials as f64;
+    let p = successes as f64 / n;
+    let z2 = Z * Z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = Z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -120,6 +138,7 @@ pub fn summarise(results: &[EpisodeResult], config: &ReachConfig, dt: f64) -> Su
         reach_rotation_deg: config.reach_rotation_deg,
         reached,
         reached_rate: reached as f64 / results.len().max(1) as f64,
+        reached_interval: wilson_interval(reached, results.len()),
         within_thresholds: results.iter().filter(|r| r.within_thresholds).count(),
         final_translation_error: finals(|s| s.translation_error),
         final_rotation_error_deg: finals(|s| s.rotation_error_deg),
@@ -130,5 +149,28 @@ pub fn summarise(results: &[EpisodeResult], config: &ReachConfig, dt: f64) -> Su
         arm_collision_steps: all().filter(|s| s.arm_collision).count(),
         limit_violation_steps: all().filter(|s| s.limit_violation).count(),
         discarded_samples: all().map(|s| s.discarded).sum(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wilson_interval;
+
+    #[test]
+    fn wilson_intervals_match_the_textbook_values() {
+        // 7 of 10: 0.397 .. 0.892 (Wilson 1927; Newcombe 1998, method 3).
+        let [lo, hi] = wilson_interval(7, 10);
+        assert!(
+            (lo - 0.3968).abs() < 1e-3 && (hi - 0.8922).abs() < 1e-3,
+            "{lo} {hi}"
+        );
+        let [lo, hi] = wilson_interval(0, 20);
+        assert!(lo == 0.0 && (hi - 0.1611).abs() < 1e-3, "{hi}");
+        let [lo, hi] = wilson_interval(20, 20);
+        assert!(
+            (lo - 0.8389).abs() < 1e-3 && (hi - 1.0).abs() < 1e-12,
+            "{lo}"
+        );
+        assert_eq!(wilson_interval(0, 0), [0.0, 1.0]);
     }
 }

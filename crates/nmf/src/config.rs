@@ -338,19 +338,33 @@ pregrasp = 0.08
 reach_seconds = 30.0
 # The hand is there when its TCP is within this distance (m) ...
 settle_translation = 0.003
-# ... and rotation (degrees) of the grasp; the physics trial starts then.
+# ... and rotation (degrees) of the grasp; the physics trial closes the fingers there.
 settle_rotation_deg = 3.0
+# Robustness: the physics trial also runs this many times with the whole reach moved
+# rigidly, so the grasp pose shifts by ...
+perturbations = 6
+# ... this distance (m, a random direction) ...
+perturb_translation = 0.003
+# ... and turns this much (degrees, a random axis through the TCP); trials.json says how
+# many of them hold.
+perturb_rotation_deg = 3.0
 
 [physics]
-# The physics grasp trial (rapier3d; also `nmf grasps --physics`): time step (s).
+# The physics grasp trial (rapier3d; also `nmf grasps --physics`): the object resting on
+# the table, the open hand (and the arm's spheres near the object) following the reach in
+# physics, then closing, lifting and holding. Time step (s): 1/240, PyBullet's and Isaac
+# Gym's examples'.
 dt = 0.004166666666666667
-# Coulomb friction coefficient of every contact (finger pads, object, table).
-friction = 1.0
-# Object density (kg/m³): box_a weighs 0.12 kg.
-density = 400.0
-# Most force (N) each finger pushes with when closing (Franka hand: 70 N continuous).
+# Coulomb friction coefficient of every contact (finger pads, object, table): the
+# coefficient the grasp sampler's friction cones assume (grasps.friction).
+friction = 0.5
+# Object density (kg/m³): water, a filled carton or bottle; the load case, in which a grasp
+# far from the centre of mass must resist a torque (box_a weighs 0.3 kg, box_b 0.47 kg).
+density = 1000.0
+# Most force (N) each finger pushes with when closing: a grasp that does not crush a box
+# (the Franka hand holds up to 70 N continuously; franka_gripper's Grasp action: 0-70 N).
 grip_force = 20.0
-# Closing speed of each finger (m/s).
+# Closing speed of each finger (m/s; the Franka hand's maximum is 0.1).
 finger_speed = 0.05
 # Time (s) the fingers get to close.
 close_seconds = 1.0
@@ -358,8 +372,18 @@ close_seconds = 1.0
 lift = 0.15
 # ... over this time (s) ...
 lift_seconds = 1.5
-# ... and holds for this time (s); success: the object is still between both fingers.
+# ... and holds for this time (s).
 hold_seconds = 2.0
+# `nmf grasps --physics`: the hand comes straight in from the pre-grasp (trial.pregrasp
+# back along its approach axis) at this speed (m/s).
+approach_speed = 0.05
+# Held: the object's lowest point rose at least half the lift, both fingers still touch it,
+# and between closing and the end of the hold it moved less than this (m, its centre of
+# mass) ...
+tolerance_translation = 0.01
+# ... and turned less than this (degrees) in the hand's frame. The same bounds before the
+# fingers close: beyond them the object was knocked.
+tolerance_rotation_deg = 10.0
 
 [experiment]
 # `nmf experiment`: the paper's ablations on one object. Each variant is this

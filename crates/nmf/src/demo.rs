@@ -383,25 +383,78 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoArgs) -> Result<Vec<Blo
     )));
 
     b.push(Block::Heading("Grasp success".into()));
-    let table = std::fs::read_to_string(dir.join("grasp/table.md"))
-        .with_context(|| format!("reading {}", dir.join("grasp/table.md").display()))?;
-    let rows: Vec<Vec<String>> = table
-        .lines()
-        .skip(2)
-        .map(|l| {
-            l.trim_matches('|')
-                .split('|')
-                .map(|c| c.trim().to_string())
-                .collect()
+    let path = dir.join("grasp/table.json");
+    let doc: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", path.display()))?;
+    let cell = |row: &serde_json::Value, source: &str| -> Result<String> {
+        Ok(match row.get(source) {
+            Some(v) if !v.is_null() => crate::eval::rate_cell(
+                &serde_json::from_value(v.clone())
+                    .with_context(|| format!("{}: the {source} summary", path.display()))?,
+            ),
+            _ => "—".into(),
         })
-        .collect();
+    };
+    let mut rows = Vec::new();
+    let mut outcomes = Vec::new();
+    for row in doc["table"].as_array().into_iter().flatten() {
+        let object = row["object"].as_str().unwrap_or("?").to_string();
+        rows.push(vec![
+            object.clone(),
+            cell(row, "oracle")?,
+            cell(row, "learned")?,
+        ]);
+        for source in ["oracle", "learned"] {
+            if let Some(v) = row.get(source).filter(|v| !v.is_null()) {
+                let s: nmf_sim::GraspSummary = serde_json::from_value(v.clone())?;
+                outcomes.push(vec![
+                    object.clone(),
+                    source.to_string(),
+                    s.held.to_string(),
+                    s.knocked.to_string(),
+                    s.missed.to_string(),
+                    s.dropped.to_string(),
+                    s.slipped.to_string(),
+                    format!("{}/{}", s.perturbations_held, s.perturbations),
+                ]);
+            }
+        }
+    }
     b.push(Block::Table(
-        vec!["object".into(), "oracle".into(), "learned".into()],
+        vec![
+            "object".into(),
+            "oracle (95 % interval)".into(),
+            "learned (95 % interval)".into(),
+        ],
         rows,
     ));
+    b.push(Block::Table(
+        [
+            "object",
+            "source",
+            "held",
+            "knocked",
+            "missed",
+            "dropped",
+            "slipped",
+            "perturbations held",
+        ]
+        .map(String::from)
+        .to_vec(),
+        outcomes,
+    ));
     b.push(Block::Text(format!(
-        "Each trial: the object at a random place and yaw; the grasp from the learned cost (cross-entropy search over SE(3)) or the best reachable ground-truth grasp; pose-reaching MPC from home; then physics (rapier3d): the fingers close with at most {} N each, the hand lifts {} m and holds {} s; success if the object is still between both fingers.",
-        config.physics.grip_force, config.physics.lift, config.physics.hold_seconds
+        "Each trial: the object at a random place and yaw; the grasp from the learned cost (cross-entropy search over SE(3)) or the best reachable ground-truth grasp; pose-reaching MPC from home through a pre-grasp; then physics (rapier3d) replays that reach with the object resting on the table — a finger or the arm that meets the object pushes it —, the fingers close with at most {} N each, the hand lifts {} m and holds {} s. Held: the object rose with the hand and moved less than {} m and {}° in it; knocked: moved beyond that before the fingers closed; the same again at {} perturbations of the reached pose (±{} m, ±{}°). The paper's Table I (Isaac Gym, 10 trials an object) has the oracle at 40 % (bowl), 100 % (box A), 40 %, 30 %, 50 % (boxes B–D) and its learned cost at 30 %, 80 %, 40 %, 40 %, 30 %, failing mostly where the fingertips hit the object; BENCHMARKS.md sets nmf's 20-trial table beside it.",
+        config.physics.grip_force,
+        config.physics.lift,
+        config.physics.hold_seconds,
+        config.physics.tolerance_translation,
+        config.physics.tolerance_rotation_deg,
+        config.trial.perturbations,
+        config.trial.perturb_translation,
+        config.trial.perturb_rotation_deg
     )));
 
     b.push(Block::Heading("Cost map".into()));

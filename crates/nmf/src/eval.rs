@@ -484,23 +484,16 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
             .find(|r| r.object == object && r.source == source)
             .map(|r| &r.summary)
     };
-    let mut table = String::from("| object | oracle | learned |\n|---|---:|---:|\n");
     let mut rows = Vec::new();
     for (name, _) in &objects {
-        let text = |s: Option<&GraspSummary>| {
-            s.map_or("—".to_string(), |s| {
-                format!(
-                    "{}/{} ({:.0} %)",
-                    s.successes,
-                    s.trials,
-                    100.0 * s.success_rate
-                )
-            })
-        };
         let (o, l) = (cell(name, "oracle"), cell(name, "learned"));
-        table.push_str(&format!("| {name} | {} | {} |\n", text(o), text(l)));
         rows.push(json!({ "object": name, "oracle": o, "learned": l }));
     }
+    let summaries: Vec<(String, &'static str, &GraspSummary)> = runs
+        .iter()
+        .map(|r| (r.object.clone(), r.source, &r.summary))
+        .collect();
+    let table = grasp_table(&summaries);
     write_file(&args.out.join("table.md"), |w| {
         w.write_all(table.as_bytes())
     })?;
@@ -519,11 +512,70 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
     })?;
     out.emit(&doc, || {
         format!(
-            "grasp success ({} trials per cell; success = still between both fingers after lifting {} m and holding {} s):\n{table}wrote trials.json, table.md and table.json to {}",
+            "grasp success ({} trials per cell; success = carried up {} m and held {} s, moving less than {} m and {} deg in the hand):\n{table}wrote trials.json, table.md and table.json to {}",
             args.trials,
             config.physics.lift,
             config.physics.hold_seconds,
+            config.physics.tolerance_translation,
+            config.physics.tolerance_rotation_deg,
             args.out.display()
         )
     })
+}
+
+/// A success count with its rate and 95 % interval: "7/20 (35 %; 18–57 %)".
+pub fn rate_cell(s: &GraspSummary) -> String {
+    format!(
+        "{}/{} ({:.0} %; {:.0}–{:.0} %)",
+        s.successes,
+        s.trials,
+        100.0 * s.success_rate,
+        100.0 * s.success_interval[0],
+        100.0 * s.success_interval[1]
+    )
+}
+
+/// The grasp-trial tables in Markdown: success per object and source with its 95 %
+/// interval, then every run's outcomes.
+pub fn grasp_table(runs: &[(String, &str, &GraspSummary)]) -> String {
+    let mut objects: Vec<&str> = Vec::new();
+    for (o, _, _) in runs {
+        if !objects.contains(&o.as_str()) {
+            objects.push(o);
+        }
+    }
+    let find = |o: &str, src: &str| {
+        runs.iter()
+            .find(|(ro, rs, _)| ro == o && *rs == src)
+            .map(|r| r.2)
+    };
+    let mut t = String::from(
+        "| object | oracle (95 % interval) | learned (95 % interval) |\n|---|---:|---:|\n",
+    );
+    for o in &objects {
+        let text = |s: Option<&GraspSummary>| s.map_or("—".to_string(), rate_cell);
+        t.push_str(&format!(
+            "| {o} | {} | {} |\n",
+            text(find(o, "oracle")),
+            text(find(o, "learned"))
+        ));
+    }
+    t.push_str(
+        "\n| object | source | held | knocked | missed | dropped | slipped | held after a knock | robust | perturbations held |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for (o, src, s) in runs {
+        t.push_str(&format!(
+            "| {o} | {src} | {} | {} | {} | {} | {} | {} | {} | {}/{} |\n",
+            s.held,
+            s.knocked,
+            s.missed,
+            s.dropped,
+            s.slipped,
+            s.held_after_knock,
+            s.robust,
+            s.perturbations_held,
+            s.perturbations
+        ));
+    }
+    t
 }

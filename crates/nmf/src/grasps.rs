@@ -29,8 +29,10 @@ pub struct GraspsArgs {
     /// Output JSON file.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Test every grasp in physics (the `[physics]` trial: close, lift, hold, with the
-    /// object on the table in the stable pose) and record each verdict as "physics".
+    /// Test every grasp in physics (the `[physics]` trial with the object on the table in
+    /// the stable pose: the open hand straight in from the pre-grasp, `trial.pregrasp`
+    /// back, at `physics.approach_speed`; close, lift, hold) and record each verdict as
+    /// "physics", each trial in "physics_trials".
     #[arg(long)]
     physics: bool,
 }
@@ -66,11 +68,15 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
     });
     spinner.finish_and_clear();
     let mut set = set?;
-    let held = if args.physics {
+    let trials = if args.physics {
         Some(physics_check(&object, &rest.pose, &mut set.grasps, config)?)
     } else {
         None
     };
+    let held = trials
+        .as_ref()
+        .map(|t| t.iter().filter(|r| r.success).count());
+    let outcomes = trials.as_deref().map(outcome_counts);
     let checker = CollisionChecker::new(gripper.clone());
     let goals = anchor_grasps(&set, k, &object, &rest.pose, &checker);
     let anchors = goals.iter().filter(|g| g.kind == GoalKind::Anchor).count();
@@ -119,9 +125,11 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
             "goals": goals.len(),
             "flipped_colliding": flipped_colliding,
             "physics_held": held,
+            "physics_outcomes": outcomes,
         },
         "grasps": set.grasps,
         "goals": goals,
+        "physics_trials": trials,
     });
     write_json(&args.out, &document)?;
     let summary = json!({
@@ -131,13 +139,18 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         "goals": goals.len(),
         "flipped_colliding": flipped_colliding,
         "physics_held": held,
+        "physics_outcomes": outcomes,
         "seconds": seconds,
         "out": args.out.display().to_string(),
     });
-    let physics_line = held.map_or(String::new(), |h| {
+    let physics_line = outcomes.as_ref().map_or(String::new(), |o| {
+        let parts: Vec<String> = o.iter().map(|(k, v)| format!("{v} {k}")).collect();
         format!(
-            "; in physics {h} of {} hold the object when lifted",
-            set.grasps.len()
+            "; in physics (straight in from {} m back, closed, lifted, held) {} of {} hold the object ({})",
+            config.trial.pregrasp,
+            held.unwrap_or(0),
+            set.grasps.len(),
+            parts.join(", ")
         )
     });
     out.emit(&summary, || {
@@ -154,13 +167,14 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
 }
 
 /// Runs the physics trial of every grasp (the object resting in `rest` at the world
-/// origin) in parallel; records each verdict in the grasp and returns how many held.
+/// origin; the hand straight in from the pre-grasp) in parallel; records each verdict in
+/// the grasp and returns the trials in the grasps' order.
 fn physics_check(
     object: &nmf_core::Object,
     rest: &nmf_core::Pose,
     grasps: &mut [nmf_grasp::Grasp],
     config: &Config,
-) -> Result<usize> {
+) -> Result<Vec<nmf_sim::TrialResult>> {
     use rayon::prelude::*;
     let physics = nmf_sim::PhysicsObject::new(object)?;
     let bar = indicatif::ProgressBar::new(grasps.len() as u64).with_style(
@@ -169,13 +183,33 @@ fn physics_check(
         )
         .expect("valid template"),
     );
-    grasps.par_iter_mut().for_each(|g| {
-        let r = physics.trial(&(rest * g.pose), rest, &config.physics);
-        g.physics = Some(r.success);
-        bar.inc(1);
-    });
+    let trials: Vec<nmf_sim::TrialResult> = grasps
+        .par_iter_mut()
+        .map(|g| {
+            let approach = nmf_sim::Approach::straight(
+                &(rest * g.pose),
+                config.trial.pregrasp,
+                config.physics.approach_speed,
+            );
+            let r = physics.trial(&approach, rest, &config.physics);
+            g.physics = Some(r.success);
+            bar.inc(1);
+            r
+        })
+        .collect();
     bar.finish_and_clear();
-    Ok(grasps.iter().filter(|g| g.physics == Some(true)).count())
+    Ok(trials)
+}
+
+/// How many trials ended in each outcome, by name.
+fn outcome_counts(trials: &[nmf_sim::TrialResult]) -> serde_json::Map<String, serde_json::Value> {
+    nmf_sim::Outcome::ALL
+        .iter()
+        .map(|o| {
+            let n = trials.iter().filter(|t| t.outcome == *o).count();
+            (o.name().to_string(), json!(n))
+        })
+        .collect()
 }
 
 fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {

@@ -321,26 +321,42 @@ fn grasps_writes_grasps_and_goals() {
     std::fs::write(&wide, cube).unwrap();
     let e = fails(&["grasps", wide.to_str().unwrap(), "--out", p]);
     assert!(e.contains("no grasp fits") && e.contains("wide.obj"), "{e}");
-    // Physics validation: every grasp gets a verdict; box grasps hold.
+    // Physics validation: every grasp gets a verdict and a trial, the outcome counts add
+    // up; most box_a grasps hold, but not every grasp of the long box_b: near its ends
+    // the slab pivots in the pads.
     let config = dir.path().join("few.toml");
     std::fs::write(&config, "[grasps]\nsamples = 100\n").unwrap();
     let checked = dir.path().join("checked.json");
-    let summary = json(&[
-        "--config",
-        config.to_str().unwrap(),
-        "grasps",
-        "box_a",
-        "--physics",
-        "--out",
-        checked.to_str().unwrap(),
-    ]);
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&checked).unwrap()).unwrap();
-    let grasps = doc["grasps"].as_array().unwrap();
-    assert!(grasps.iter().all(|g| g["physics"].is_boolean()));
-    let held = grasps.iter().filter(|g| g["physics"] == true).count();
-    assert_eq!(summary["physics_held"], held);
-    assert!(held * 10 >= grasps.len() * 9, "{held} of {}", grasps.len());
+    let check = |object: &str| {
+        let summary = json(&[
+            "--config",
+            config.to_str().unwrap(),
+            "grasps",
+            object,
+            "--physics",
+            "--out",
+            checked.to_str().unwrap(),
+        ]);
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&checked).unwrap()).unwrap();
+        let grasps = doc["grasps"].as_array().unwrap().clone();
+        assert!(grasps.iter().all(|g| g["physics"].is_boolean()));
+        let held = grasps.iter().filter(|g| g["physics"] == true).count();
+        assert_eq!(summary["physics_held"], held);
+        let trials = doc["physics_trials"].as_array().unwrap();
+        assert_eq!(trials.len(), grasps.len());
+        let outcomes = summary["physics_outcomes"].as_object().unwrap();
+        let total: u64 = outcomes.values().map(|v| v.as_u64().unwrap()).sum();
+        assert_eq!(total as usize, grasps.len());
+        assert_eq!(outcomes["held"], held);
+        (held, grasps.len(), outcomes.clone())
+    };
+    let (held, n, _) = check("box_a");
+    assert!(held * 10 >= n * 8, "box_a: {held} of {n}");
+    let (held, n, outcomes) = check("box_b");
+    assert!(held < n, "box_b: {held} of {n}");
+    let pivoted = outcomes["dropped"].as_u64().unwrap() + outcomes["slipped"].as_u64().unwrap();
+    assert!(pivoted > 0, "box_b: {outcomes:?}");
 }
 
 #[test]
@@ -570,7 +586,27 @@ fn train_and_query_a_tiny_model() {
         );
     }
     let md = std::fs::read_to_string(g1.join("table.md")).unwrap();
-    assert!(md.starts_with("| object | oracle | learned |") && md.contains("| box_a |"));
+    assert!(
+        md.starts_with("| object | oracle (95 % interval) | learned (95 % interval) |")
+            && md.contains("| box_a | learned |"),
+        "{md}"
+    );
+    // Each trial records the pose reached, its physics and its perturbations.
+    let trials: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(g1.join("trials.json")).unwrap()).unwrap();
+    let t = &trials[0]["trial"];
+    assert_eq!(t["reached"].as_array().unwrap().len(), 4);
+    assert!(t["physics"]["outcome"].is_string());
+    assert_eq!(t["perturbations"].as_array().unwrap().len(), 6);
+    let s = &row["learned"];
+    let counted: u64 = ["held", "knocked", "missed", "dropped", "slipped"]
+        .iter()
+        .map(|k| s[k].as_u64().unwrap())
+        .sum();
+    assert_eq!(counted, 2);
+    let [lo, hi] =
+        [&s["success_interval"][0], &s["success_interval"][1]].map(|v| v.as_f64().unwrap());
+    assert!(0.0 <= lo && lo <= s["success_rate"].as_f64().unwrap() && hi <= 1.0);
     let (oracle_only, _) = grasp("grasp3", &["--oracle", "--object", "box_a"]);
     assert!(oracle_only["table"][0]["learned"].is_null());
     let g1 = g1.to_str().unwrap();
