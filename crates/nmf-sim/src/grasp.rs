@@ -218,6 +218,17 @@ impl Bench {
     /// controller's model sees (arm spheres — the gripper's included — vs the table, the
     /// arm's vs the object, self-collision): a pose the MPC can settle at.
     fn reachable(&self, gripper: &Pose, object_pose: &Pose) -> bool {
+        self.reachable_skipping(gripper, object_pose, self.gripper_link)
+    }
+
+    /// [`Bench::reachable`], with the spheres of `skip_link` left out of the object
+    /// check (none: the hand's count too, as on the way to a pre-grasp).
+    fn reachable_skipping(
+        &self,
+        gripper: &Pose,
+        object_pose: &Pose,
+        skip_link: Option<usize>,
+    ) -> bool {
         let r = self
             .robot
             .ik(&(gripper * Gripper::tcp()), self.robot.home(), &self.ik);
@@ -232,7 +243,7 @@ impl Bench {
                 .hits_table(&spheres, nmf_core::TABLE_HEIGHT, None)
             || self
                 .robot
-                .hits_object(&spheres, object_pose, &self.grid, self.gripper_link))
+                .hits_object(&spheres, object_pose, &self.grid, skip_link))
     }
 
     /// The learned grasp pose: cross-entropy search on C = V̂ + w_c·[p̂ ≥ τ] (poses
@@ -366,10 +377,18 @@ impl Bench {
         }
     }
 
-    /// The oracle's grasp: of the ground-truth grasps the arm can settle at (pre-grasp
-    /// reachable too), one of the highest score (within 0.02 of the best), the one the
-    /// hand at home turns least to; and its score.
-    fn oracle_grasp(&self, object_pose: &Pose, pregrasp: f64) -> Option<(Pose, f64)> {
+    /// The oracle's grasp: of the ground-truth grasps the arm can settle at (the
+    /// pre-grasp too, with the hand clear of the object) and that hold in physics when the hand comes straight in from the
+    /// pre-grasp (as `nmf grasps --physics` tests them: the ground truth is the set of
+    /// grasps that work, as ACRONYM's are), one of the highest score (within 0.02 of the
+    /// best), the one the hand at home turns least to; and its score.
+    fn oracle_grasp(
+        &self,
+        object_pose: &Pose,
+        pregrasp: f64,
+        physics_object: &PhysicsObject,
+        physics: &PhysicsConfig,
+    ) -> Option<(Pose, f64)> {
         let home = self.home_gripper();
         let mut order: Vec<usize> = (0..self.grasps.len()).collect();
         order.sort_by(|&a, &b| self.grasp_scores[b].total_cmp(&self.grasp_scores[a]));
@@ -385,11 +404,42 @@ impl Bench {
                 continue;
             }
             let pre = g * Translation3::new(0.0, 0.0, -pregrasp);
-            if self.reachable(&g, object_pose) && self.reachable(&pre, object_pose) {
+            // Physics last: it costs a hundred IK solves.
+            if self.reachable(&g, object_pose)
+                && self.reachable_skipping(&pre, object_pose, None)
+                && self.holds(i, pregrasp, physics_object, physics)
+            {
                 best = Some((g, score, turn));
             }
         }
         best.map(|(g, score, _)| (g, score))
+    }
+
+    /// Whether grasp `i` holds in physics with the object at rest and the hand straight in
+    /// from `pregrasp` back; found once and kept.
+    fn holds(
+        &self,
+        i: usize,
+        pregrasp: f64,
+        physics_object: &PhysicsObject,
+        physics: &PhysicsConfig,
+    ) -> bool {
+        let mut cache = self.holds.lock().unwrap_or_else(|e| e.into_inner());
+        let key = (pregrasp, physics.clone());
+        if cache.key.as_ref() != Some(&key) {
+            cache.key = Some(key);
+            cache.verdicts = vec![None; self.grasps.len()];
+        }
+        *cache.verdicts[i].get_or_insert_with(|| {
+            let g = self.rest * self.grasps[i];
+            physics_object
+                .trial(
+                    &Approach::straight(&g, pregrasp, physics.approach_speed),
+                    &self.rest,
+                    physics,
+                )
+                .success
+        })
     }
 
     /// The gripper's pose at the robot's home configuration.
@@ -412,10 +462,17 @@ impl Bench {
             q: self.robot.home().to_vec(),
             qd: vec![0.0; self.robot.dof()],
         };
-        let world = World {
+        // Until the pre-grasp the hand's spheres count against the object like the arm's,
+        // so the reach goes around it; from there on the hand must come close, and only
+        // the arm's count.
+        let clear_of_object = World {
             robot: &self.robot,
             object: Some((&self.grid, *object_pose)),
+            gripper_link: None,
+        };
+        let into_grasp = World {
             gripper_link: self.gripper_link,
+            ..clear_of_object
         };
         let pre = target * Translation3::new(0.0, 0.0, -config.pregrasp);
         let mut goal = if config.pregrasp > 0.0 { pre } else { *target };
@@ -429,7 +486,12 @@ impl Bench {
                 velocity: Vector3::zeros(),
                 rotation_weight: mpc.costs().reach_rotation,
             };
-            let report = mpc.step(&world, &task as &dyn TaskCost, &state);
+            let world = if goal == *target {
+                &into_grasp
+            } else {
+                &clear_of_object
+            };
+            let report = mpc.step(world, &task as &dyn TaskCost, &state);
             self.integrate(&mut state, &report.action, dt);
             path.push(state.q.clone());
             let now = gripper(&state.q);
@@ -532,10 +594,10 @@ impl Bench {
                 (toward(&g, &self.home_gripper()), cost)
             }
             GraspSource::Oracle => self
-                .oracle_grasp(&object_pose, config.pregrasp)
+                .oracle_grasp(&object_pose, config.pregrasp, physics_object, physics)
                 .ok_or_else(|| {
                     Error::Episode(format!(
-                        "trial {index}: the arm reaches none of the {} grasps",
+                        "trial {index}: the arm reaches none of the {} grasps that hold in physics",
                         self.grasps.len()
                     ))
                 })?,

@@ -99,6 +99,7 @@ impl Bench {
             grasp_scores: set.grasps.iter().map(|g| g.score).collect(),
             gripper_link,
             ik,
+            holds: Default::default(),
             object,
         })
     }

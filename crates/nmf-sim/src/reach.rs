@@ -138,6 +138,17 @@ pub struct Bench {
     /// The link carrying the gripper's spheres.
     pub gripper_link: Option<usize>,
     pub ik: IkOptions,
+    /// Each grasp's physics verdict with the object at `rest` and the hand straight in
+    /// from the pre-grasp, found when the oracle first asks (a placement on the table does
+    /// not change it), and the pre-grasp distance and physics they were found with.
+    pub(crate) holds: std::sync::Mutex<HoldCache>,
+}
+
+/// Physics verdicts of a bench's grasps (see [`Bench::holds`]'s field).
+#[derive(Default)]
+pub(crate) struct HoldCache {
+    pub key: Option<(f64, crate::PhysicsConfig)>,
+    pub verdicts: Vec<Option<bool>>,
 }
 
 /// One episode's draw.
