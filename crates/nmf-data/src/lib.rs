@@ -88,6 +88,17 @@ pub struct Setup {
     pub goals_world: Vec<Pose>,
     pub goal_qs: Vec<Vec<f64>>,
     pub goals_object: Vec<Pose>,
+    /// What each goal is: an anchor or a flip, of which anchor.
+    pub goal_records: Vec<GoalRecord>,
+}
+
+/// A goal's kind and anchor, as the manifest records them.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GoalRecord {
+    pub kind: nmf_grasp::GoalKind,
+    pub anchor: usize,
+    /// The anchor's grasp, by index into the grasp set the dataset sampled.
+    pub grasp: usize,
 }
 
 /// Where the object stands and which goals the trajectories end at.
@@ -117,9 +128,9 @@ impl Default for SceneConfig {
 }
 
 impl Setup {
-    /// The object in its stable pose at its place, grasps and anchor goals (those that
-    /// collide, or that the arm cannot reach, are left out and counted in the returned
-    /// message list).
+    /// The object in its stable pose at its place, grasps and the goals of
+    /// [`reachable_goals`] (a shortfall of anchors is said in the returned message list;
+    /// none at all is an error).
     pub fn new(
         object: nmf_core::Object,
         scene: &SceneConfig,
@@ -133,31 +144,27 @@ impl Setup {
         let place = placement(&rest, scene);
         let set =
             nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps).map_err(|e| invalid(&e))?;
-        let checker = CollisionChecker::new(gripper.clone());
-        let goals = nmf_grasp::anchor_grasps(&set, scene.anchors, &object, &rest, &checker);
+        let (goals, goal_qs) = reachable_goals(&object, &set, scene, &gripper, &robot, &ik)?;
         let mut notes = Vec::new();
-        let (mut goals_world, mut goal_qs, mut goals_object) = (Vec::new(), Vec::new(), Vec::new());
-        for g in &goals {
-            if g.collides {
-                notes.push(format!(
-                    "goal {:?} of anchor {} collides; left out",
-                    g.kind, g.anchor
-                ));
-                continue;
-            }
-            let world = place * g.pose;
-            match nmf_plan::goal_configuration(&world, &robot, &ik) {
-                Some(q) => {
-                    goals_world.push(world);
-                    goal_qs.push(q);
-                    goals_object.push(g.pose);
-                }
-                None => notes.push(format!(
-                    "goal {:?} of anchor {} is out of the arm's reach; left out",
-                    g.kind, g.anchor
-                )),
-            }
+        let anchors = goals.len() / 2;
+        if anchors < scene.anchors {
+            notes.push(format!(
+                "only {anchors} of the {} anchors asked for: of {} grasps, no more have both \
+                 the grasp and its flip free and within the arm's reach",
+                scene.anchors,
+                set.grasps.len()
+            ));
         }
+        let goals_object: Vec<Pose> = goals.iter().map(|g| g.pose).collect();
+        let goals_world = goals_object.iter().map(|g| place * g).collect();
+        let goal_records = goals
+            .iter()
+            .map(|g| GoalRecord {
+                kind: g.kind,
+                anchor: g.anchor,
+                grasp: g.grasp,
+            })
+            .collect();
         let scene = Scene::new(object, place, gripper, &grasps.sdf, scene.bounds)
             .map_err(|e| invalid(&e))?;
         Ok((
@@ -168,10 +175,70 @@ impl Setup {
                 goals_world,
                 goal_qs,
                 goals_object,
+                goal_records,
             },
             notes,
         ))
     }
+}
+
+/// A dataset's goals: `scene.anchors` anchor grasps of `set` and their flips
+/// ([`nmf_grasp::anchor_grasps`]), every one free of the object and the table and
+/// reachable by `robot` (an IK solution from home, [`nmf_plan::goal_configuration`]) with
+/// the object in its stable pose at `scene.place`; and each goal's arm configuration.
+/// An error when no grasp qualifies.
+pub fn reachable_goals(
+    object: &nmf_core::Object,
+    set: &nmf_grasp::GraspSet,
+    scene: &SceneConfig,
+    gripper: &Gripper,
+    robot: &Robot,
+    ik: &IkOptions,
+) -> Result<(Vec<nmf_grasp::Goal>, Vec<Vec<f64>>)> {
+    let rest = rest_pose(object, scene)?;
+    let place = placement(&rest, scene);
+    let checker = CollisionChecker::new(gripper.clone());
+    // The IK solutions found while the anchors are picked, kept for the goals.
+    let mut solved: Vec<(Pose, Vec<f64>)> = Vec::new();
+    let goals = nmf_grasp::anchor_grasps(set, scene.anchors, object, &rest, &checker, |p| {
+        match nmf_plan::goal_configuration(&(place * p), robot, ik) {
+            Some(q) => {
+                solved.push((*p, q));
+                true
+            }
+            None => false,
+        }
+    });
+    if goals.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: none of its {} grasps in stable pose {} is free of the table with its flip \
+             and within the arm's reach at the place ({}, {})",
+            object.name(),
+            set.grasps.len(),
+            scene.stable_pose,
+            scene.place[0],
+            scene.place[1]
+        )));
+    }
+    let qs = goals
+        .iter()
+        .map(|g| {
+            solved
+                .iter()
+                .find(|(p, _)| *p == g.pose)
+                .map(|(_, q)| q.clone())
+                .expect("every goal was admitted with its IK solution")
+        })
+        .collect();
+    Ok((goals, qs))
+}
+
+/// The table top z = TABLE_HEIGHT (world) in the frame of an object at `place`: normal
+/// and offset `[n, d]` with n·x = d.
+fn table_plane(place: &Pose) -> [f64; 4] {
+    let n = place.rotation.inverse() * nalgebra::Vector3::z();
+    let d = nmf_core::TABLE_HEIGHT - place.translation.vector.z;
+    [n.x, n.y, n.z, d]
 }
 
 /// Where the object stands: its stable pose `rest` moved to its place on the table.
@@ -253,15 +320,20 @@ pub struct Counts {
     pub no_start: u64,
     pub plan_failed: u64,
     /// Plans that failed, and plans rejected after planning: IK failures, IK branch
-    /// jumps, collisions of the dense path; and dropped: start path length above φ.
-    /// Counted per plan (an attempt plans to `start.goals` goals).
+    /// jumps, collisions at the dense waypoints and between them; and dropped: start path
+    /// length above φ. Counted per plan (an attempt plans to `start.goals` goals).
     pub ik_failed: u64,
     pub ik_jump: u64,
     pub collision: u64,
+    #[serde(default)]
+    pub motion_collision: u64,
     pub dropped_too_long: u64,
     pub waypoints: u64,
     pub collision_samples: u64,
     pub collision_positive: u64,
+    /// Accepted trajectories ending at each goal, by goal index.
+    #[serde(default)]
+    pub per_goal: Vec<u64>,
 }
 
 impl Counts {
@@ -276,10 +348,12 @@ impl Counts {
             ik_failed,
             ik_jump,
             collision,
+            motion_collision,
             dropped_too_long,
             waypoints,
             collision_samples,
             collision_positive,
+            per_goal,
         } = o;
         self.slots += slots;
         self.accepted += accepted;
@@ -290,10 +364,17 @@ impl Counts {
         self.ik_failed += ik_failed;
         self.ik_jump += ik_jump;
         self.collision += collision;
+        self.motion_collision += motion_collision;
         self.dropped_too_long += dropped_too_long;
         self.waypoints += waypoints;
         self.collision_samples += collision_samples;
         self.collision_positive += collision_positive;
+        if self.per_goal.len() < per_goal.len() {
+            self.per_goal.resize(per_goal.len(), 0);
+        }
+        for (a, b) in self.per_goal.iter_mut().zip(per_goal) {
+            *a += b;
+        }
     }
 }
 
@@ -313,6 +394,13 @@ pub struct Manifest {
     pub spec: DatasetSpec,
     /// Goal poses (gripper frame in the object frame, row-major 4×4), by goal index.
     pub goals: Vec<[[f64; 4]; 4]>,
+    /// Each goal's kind and anchor, by goal index (empty in datasets made before them).
+    #[serde(default)]
+    pub goal_records: Vec<GoalRecord>,
+    /// The table's plane in the object frame: a unit normal n (up, away from the table)
+    /// and offset d, the table being n·x = d (absent in datasets made before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table_plane: Option<[f64; 4]>,
     /// The shard this manifest covers; absent for a whole dataset.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<Shard>,
@@ -391,11 +479,14 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
                 Err(DensifyFailure::Ik(_)) => counts.ik_failed += 1,
                 Err(DensifyFailure::Jump(_)) => counts.ik_jump += 1,
                 Err(DensifyFailure::Collision(_)) => counts.collision += 1,
+                Err(DensifyFailure::MotionCollision(_)) => counts.motion_collision += 1,
                 Err(DensifyFailure::TooLong(_)) => counts.dropped_too_long += 1,
             }
         }
         if let Some((goal, t)) = best {
             counts.accepted += 1;
+            counts.per_goal = vec![0; setup.goals_world.len()];
+            counts.per_goal[goal] = 1;
             counts.waypoints += t.poses.len() as u64;
             trajectory = Some((goal, t));
             break;
@@ -536,6 +627,8 @@ pub fn generate(
         fingerprint: fp.clone(),
         spec: spec.clone(),
         goals,
+        goal_records: setup.goal_records.clone(),
+        table_plane: Some(table_plane(setup.scene.object_pose())),
         shard: (shard.count > 1).then_some(shard),
         counts: Counts::default(),
         chunks: BTreeMap::new(),

@@ -100,6 +100,29 @@ fn same_seed_same_bytes_whatever_the_threads_and_shards() {
     assert_eq!(m.counts.slots, 12);
     assert!(m.counts.accepted >= 6, "{:?}", m.counts);
     assert_eq!(m.files.len(), 6);
+    // Every goal is recorded: 4 anchors and their flips; trajectories per goal add up.
+    assert_eq!(m.goals.len(), 8);
+    assert_eq!(m.goal_records.len(), 8);
+    for (i, r) in m.goal_records.iter().enumerate() {
+        assert_eq!(r.anchor, i / 2);
+        let kind = if i % 2 == 0 {
+            nmf_grasp::GoalKind::Anchor
+        } else {
+            nmf_grasp::GoalKind::Flipped
+        };
+        assert_eq!(r.kind, kind);
+    }
+    assert_eq!(m.counts.per_goal.iter().sum::<u64>(), m.counts.accepted);
+    // The table plane, in the object frame, touches the object's lowest point.
+    let [nx, ny, nz, d] = m.table_plane.unwrap();
+    let lowest = setup
+        .scene
+        .object()
+        .vertices()
+        .iter()
+        .map(|v| nx * v.x + ny * v.y + nz * v.z)
+        .fold(f64::INFINITY, f64::min);
+    assert!((lowest - d).abs() < 1e-9, "{lowest} vs {d}");
     // Three shards, merged, equal the whole run byte for byte.
     for i in 0..3 {
         run(c.path(), &setup, 2, Shard { index: i, count: 3 }, false);

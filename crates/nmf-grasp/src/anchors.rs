@@ -1,13 +1,14 @@
 //! Anchor grasps: farthest point sampling over the valid grasps under the keypoint
-//! distance, and each anchor's 180° flip about the gripper z axis.
+//! distance of the symmetric hand (a grasp and its 180° flip are the same grasp), among
+//! the grasps whose both goals are free and reachable; each anchor followed by its flip.
 
 use nalgebra::{UnitQuaternion, Vector3};
-use nmf_core::{CollisionChecker, Object, Pose, farthest_point_sampling, step_length};
-use serde::Serialize;
+use nmf_core::{CollisionChecker, Object, Pose, farthest_point_sampling_admitted, step_length};
+use serde::{Deserialize, Serialize};
 
 use crate::GraspSet;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum GoalKind {
     Anchor,
@@ -24,51 +25,71 @@ pub struct Goal {
     pub anchor: usize,
     /// Index of the anchor's grasp in the grasp set.
     pub grasp: usize,
-    /// Whether the pose collides with the object or the table (exact checks). Anchors
-    /// never do; a flip can, and is reported rather than dropped.
-    pub collides: bool,
 }
 
-/// Picks `k` anchors among `set`'s grasps (farthest point sampling with the mean
-/// keypoint distance, starting from the best-scoring grasp) and returns each followed by
-/// its flip: up to 2k goals. `rest` is the object's pose in the world (for the table).
+/// The grasp turned half a turn about the gripper's z axis: the same grasp for the
+/// parallel-jaw hand, with the fingers swapped.
+pub fn flipped(pose: &Pose) -> Pose {
+    pose * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+}
+
+/// The keypoint distance between two grasps of the symmetric hand: to `b` or to its flip,
+/// whichever is nearer, so a grasp and its twin are never counted as two places.
+pub fn grasp_distance(a: &Pose, b: &Pose) -> f64 {
+    step_length(a, b).min(step_length(a, &flipped(b)))
+}
+
+/// Picks `k` anchors among `set`'s grasps and returns each followed by its flip: up to
+/// 2k goals, every one of them free of the object and the table (exact checks; `rest` is
+/// the object's pose in the world) and accepted by `reachable` (the gripper pose in the
+/// object frame; the caller's arm and placement). The first anchor is the best-scoring
+/// such grasp; the rest follow by farthest point sampling under [`grasp_distance`], a
+/// grasp that fails a check giving way to the next farthest. Fewer than `k` anchors come
+/// back only when fewer grasps pass.
 pub fn anchor_grasps(
     set: &GraspSet,
     k: usize,
     object: &Object,
     rest: &Pose,
     checker: &CollisionChecker,
+    mut reachable: impl FnMut(&Pose) -> bool,
 ) -> Vec<Goal> {
-    let best =
-        set.grasps.iter().enumerate().fold(
-            0,
-            |b, (i, g)| if g.score > set.grasps[b].score { i } else { b },
-        );
-    let picked =
-        farthest_point_sampling(&set.grasps, k, best, |a, b| step_length(&a.pose, &b.pose));
-    let flip = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
     let collides =
         |p: &Pose| checker.collides_exact(object, p) || checker.hits_table_exact(&(rest * p));
+    let mut admit = |i: usize| {
+        let pose = set.grasps[i].pose;
+        let twin = flipped(&pose);
+        !collides(&pose) && !collides(&twin) && reachable(&pose) && reachable(&twin)
+    };
+    let mut by_score: Vec<usize> = (0..set.grasps.len()).collect();
+    by_score.sort_by(|&a, &b| set.grasps[b].score.total_cmp(&set.grasps[a].score));
+    let Some(best) = by_score.into_iter().find(|&i| admit(i)) else {
+        return Vec::new();
+    };
+    let picked = farthest_point_sampling_admitted(
+        &set.grasps,
+        k,
+        best,
+        |a, b| grasp_distance(&a.pose, &b.pose),
+        admit,
+    );
     picked
         .iter()
         .enumerate()
         .flat_map(|(anchor, &grasp)| {
             let pose = set.grasps[grasp].pose;
-            let flipped = pose * flip;
             [
                 Goal {
                     pose,
                     kind: GoalKind::Anchor,
                     anchor,
                     grasp,
-                    collides: collides(&pose),
                 },
                 Goal {
-                    pose: flipped,
+                    pose: flipped(&pose),
                     kind: GoalKind::Flipped,
                     anchor,
                     grasp,
-                    collides: collides(&flipped),
                 },
             ]
         })

@@ -12,7 +12,7 @@ mod anchors;
 mod antipodal;
 mod stable;
 
-pub use anchors::{Goal, GoalKind, anchor_grasps};
+pub use anchors::{Goal, GoalKind, anchor_grasps, flipped, grasp_distance};
 pub use antipodal::{Grasp, GraspConfig, GraspSet, sample_grasps};
 pub use stable::{StablePose, stable_poses};
 

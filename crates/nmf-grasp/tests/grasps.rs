@@ -3,13 +3,33 @@
 use nalgebra::{Point3, Vector3};
 use nmf_core::gripper::TCP_Z;
 use nmf_core::{CollisionChecker, Gripper, Object, step_length};
-use nmf_grasp::{GoalKind, GraspConfig, anchor_grasps, sample_grasps, stable_poses};
+use nmf_grasp::{
+    GoalKind, GraspConfig, anchor_grasps, grasp_distance, sample_grasps, stable_poses,
+};
 
 fn small_config() -> GraspConfig {
     GraspConfig {
         samples: 400,
         ..Default::default()
     }
+}
+
+/// A built-in object in its likeliest stable pose, a checker for the default hand, and
+/// the object's grasps.
+fn grasps_on(
+    name: &str,
+) -> (
+    Object,
+    nmf_core::Pose,
+    CollisionChecker,
+    nmf_grasp::GraspSet,
+) {
+    let object = Object::builtin(name).unwrap();
+    let rest = stable_poses(&object).unwrap()[0].pose;
+    let gripper = Gripper::default();
+    let checker = CollisionChecker::new(gripper.clone());
+    let set = sample_grasps(&object, &rest, &gripper, &small_config()).unwrap();
+    (object, rest, checker, set)
 }
 
 #[test]
@@ -98,13 +118,9 @@ fn sampling_is_deterministic_and_thread_independent() {
 
 #[test]
 fn anchors_spread_out_and_flips_swap_the_fingers() {
-    let object = Object::builtin("box_a").unwrap();
-    let rest = stable_poses(&object).unwrap()[0].pose;
-    let gripper = Gripper::default();
-    let checker = CollisionChecker::new(gripper.clone());
-    let set = sample_grasps(&object, &rest, &gripper, &small_config()).unwrap();
+    let (object, rest, checker, set) = grasps_on("box_a");
     let k = 16;
-    let goals = anchor_grasps(&set, k, &object, &rest, &checker);
+    let goals = anchor_grasps(&set, k, &object, &rest, &checker, |_| true);
     assert_eq!(goals.len(), 2 * k);
     let anchors: Vec<_> = goals
         .iter()
@@ -143,13 +159,66 @@ fn anchors_spread_out_and_flips_swap_the_fingers() {
             (a.kind, f.kind, a.anchor),
             (GoalKind::Anchor, GoalKind::Flipped, f.anchor)
         );
-        assert!(!a.collides);
+        assert!(
+            !checker.collides_exact(&object, &a.pose) && !checker.collides_exact(&object, &f.pose)
+        );
         // Same TCP, same approach, fingers swapped.
         let tcp = |p: &nmf_core::Pose| p * Point3::new(0.0, 0.0, TCP_Z);
         assert!((tcp(&a.pose) - tcp(&f.pose)).norm() < 1e-12);
         assert!((a.pose.rotation * Vector3::z() - f.pose.rotation * Vector3::z()).norm() < 1e-12);
         assert!((a.pose.rotation * Vector3::x() + f.pose.rotation * Vector3::x()).norm() < 1e-12);
     }
+}
+
+#[test]
+fn anchors_are_spread_over_grasps_up_to_the_flip() {
+    // A grasp and its flip are one grasp of the symmetric hand: the anchors, picked by
+    // farthest point sampling under that distance, lie farther from each other than any
+    // grasp lies from its nearest anchor — which fails when an anchor sits next to
+    // another's flip.
+    let (object, rest, checker, set) = grasps_on("box_a");
+    let goals = anchor_grasps(&set, 16, &object, &rest, &checker, |_| true);
+    let anchors: Vec<_> = goals
+        .iter()
+        .filter(|g| g.kind == GoalKind::Anchor)
+        .map(|g| g.pose)
+        .collect();
+    let mut closest_pair = f64::INFINITY;
+    for i in 0..anchors.len() {
+        for j in 0..i {
+            closest_pair = closest_pair.min(grasp_distance(&anchors[i], &anchors[j]));
+        }
+    }
+    let cover = set
+        .grasps
+        .iter()
+        .map(|g| {
+            anchors
+                .iter()
+                .map(|a| grasp_distance(&g.pose, a))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max);
+    assert!(closest_pair >= cover - 1e-12, "{closest_pair} < {cover}");
+    assert!(closest_pair > 0.01, "{closest_pair}");
+}
+
+#[test]
+fn anchors_and_their_flips_are_all_reachable() {
+    // Only grasps whose TCP is on the object's +x side, and whose flip the "arm" takes
+    // too: the anchors are picked among those, not dropped after picking.
+    let (object, rest, checker, set) = grasps_on("box_b");
+    let tcp = |p: &nmf_core::Pose| p * Point3::new(0.0, 0.0, TCP_Z);
+    let mut asked = 0;
+    let goals = anchor_grasps(&set, 8, &object, &rest, &checker, |p| {
+        asked += 1;
+        tcp(p).x > 0.0
+    });
+    assert_eq!(goals.len(), 16);
+    assert!(goals.iter().all(|g| tcp(&g.pose).x > 0.0));
+    assert!(asked < set.grasps.len(), "{asked} of {}", set.grasps.len());
+    // Nothing reachable: no goals.
+    assert!(anchor_grasps(&set, 8, &object, &rest, &checker, |_| false).is_empty());
 }
 
 #[test]

@@ -140,6 +140,12 @@ pub struct TrainConfig {
     /// Training poses per epoch and field (0: one pass over the path-length training
     /// set). The default, 200 steps, checkpoints every few minutes on a CPU.
     pub samples_per_epoch: usize,
+    /// The path-length loss weighs a pose with label y by 1 + `near_goal_weight` ·
+    /// exp(−y / `near_goal_scale`) (a weighted mean of |V̂ − y|): the grasp search needs
+    /// the field sharpest in the last centimetres, which a plain L1 averages away. 0: plain
+    /// L1.
+    pub near_goal_weight: f64,
+    pub near_goal_scale: f64,
 }
 
 impl Default for TrainConfig {
@@ -157,6 +163,8 @@ impl Default for TrainConfig {
             data_fraction: 1.0,
             validation_max: 20_000,
             samples_per_epoch: 204_800,
+            near_goal_weight: 0.0,
+            near_goal_scale: 0.02,
         }
     }
 }
@@ -195,6 +203,12 @@ impl TrainConfig {
         }
         if self.validation_max == 0 {
             return bad("validation_max", "must be positive");
+        }
+        if !(self.near_goal_weight >= 0.0 && self.near_goal_weight <= 1000.0) {
+            return bad("near_goal_weight", "must be in [0, 1000]");
+        }
+        if !(self.near_goal_scale > 0.0 && self.near_goal_scale <= 1.0) {
+            return bad("near_goal_scale", "must be in (0, 1] (m)");
         }
         Ok(())
     }

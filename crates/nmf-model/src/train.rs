@@ -61,6 +61,10 @@ pub struct EpochMetrics {
     pub val_path_l1_p99: f64,
     /// L1 of predicting the training mean for every validation pose.
     pub val_mean_predictor_l1: f64,
+    /// L1 over the validation waypoints within [`NEAR_GOAL`] of a grasp (label below it),
+    /// where the grasp search needs the field sharp; 0 when there are none.
+    #[serde(default)]
+    pub val_near_path_l1: f64,
     pub val_collision_bce: f64,
     pub val_collision_accuracy: f64,
     pub val_collision_precision: f64,
@@ -68,12 +72,15 @@ pub struct EpochMetrics {
     pub val_collision_auroc: f64,
 }
 
-const CSV_HEADER: &str = "epoch,steps,samples,seconds,train_path_l1,train_collision_bce,val_path_l1,val_path_l1_p50,val_path_l1_p90,val_path_l1_p99,val_mean_predictor_l1,val_collision_bce,val_collision_accuracy,val_collision_precision,val_collision_recall,val_collision_auroc";
+const CSV_HEADER: &str = "epoch,steps,samples,seconds,train_path_l1,train_collision_bce,val_path_l1,val_path_l1_p50,val_path_l1_p90,val_path_l1_p99,val_mean_predictor_l1,val_collision_bce,val_collision_accuracy,val_collision_precision,val_collision_recall,val_collision_auroc,val_near_path_l1";
+
+/// Labels below this (m) count as near a grasp for [`EpochMetrics::val_near_path_l1`].
+pub const NEAR_GOAL: f32 = 0.02;
 
 impl EpochMetrics {
     fn csv(&self) -> String {
         format!(
-            "{},{},{},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+            "{},{},{},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
             self.epoch,
             self.steps,
             self.samples,
@@ -89,7 +96,8 @@ impl EpochMetrics {
             self.val_collision_accuracy,
             self.val_collision_precision,
             self.val_collision_recall,
-            self.val_collision_auroc
+            self.val_collision_auroc,
+            self.val_near_path_l1
         )
     }
 }
@@ -209,7 +217,15 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         for _ in 0..steps_per_epoch {
             let step = desc.steps + 1;
             let batch = Batch::sample(&objects, &desc.normalisation, cfg, tc, opts.seed, step);
-            let (next, l1, bce) = train_step(model, &mut optim, &batch, cfg, tc, &devices);
+            let (next, l1, bce) = train_step(
+                model,
+                &mut optim,
+                &batch,
+                cfg,
+                tc,
+                desc.normalisation.path_length_scale as f64,
+                &devices,
+            );
             model = next;
             let l1_m = l1 * desc.normalisation.path_length_scale as f64;
             if !l1.is_finite() || !bce.is_finite() {
@@ -377,6 +393,7 @@ fn train_step(
     b: &Batch,
     cfg: &ModelConfig,
     tc: &TrainConfig,
+    path_length_scale: f64,
     devices: &[Device],
 ) -> (Fields, f64, f64) {
     let (c, p) = (b.clouds.len(), tc.poses_per_cloud);
@@ -413,7 +430,21 @@ fn train_step(
             crate::config::PathOutput::Softplus => softplus(zv),
             crate::config::PathOutput::Linear => zv,
         };
-        let l1 = (pred - t1(&b.path_y)).abs().mean();
+        let y = t1(&b.path_y);
+        let error = (pred - y.clone()).abs();
+        let l1 = error.clone().mean();
+        let path_loss = if tc.near_goal_weight > 0.0 {
+            // Labels are in units of the normalisation scale.
+            let scale = tc.near_goal_scale / path_length_scale;
+            let w = y
+                .div_scalar(-scale)
+                .exp()
+                .mul_scalar(tc.near_goal_weight)
+                .add_scalar(1.0);
+            (error * w.clone()).sum() / w.sum()
+        } else {
+            l1.clone()
+        };
         let zc = replica
             .collision
             .forward(clouds, cloud_of, t2(&b.collision_x), cfg);
@@ -427,7 +458,7 @@ fn train_step(
         let share = (hi - lo) as f64 / c as f64;
         l1_sum += values[0] as f64 * share;
         bce_sum += values[1] as f64 * share;
-        let g = (l1 + bce).mul_scalar(share).backward();
+        let g = (path_loss + bce).mul_scalar(share).backward();
         grads.push((GradientsParams::from_grads(g, &replica), device.clone()));
     }
     let model = optim.step_multi(tc.learning_rate, model, MultiGradientsParams { grads });
@@ -446,14 +477,20 @@ fn validate(
     let max = desc.train.validation_max;
     let mean = desc.normalisation.path_length_scale;
     let (mut errors, mut baseline) = (Vec::new(), 0f64);
+    let (mut near, mut near_n) = (0f64, 0usize);
     let (mut probs, mut labels, mut bce) = (Vec::new(), Vec::new(), 0f64);
     for (i, o) in objects.iter().enumerate() {
         let emb = vf.embed_object(&o.object, mix(seed ^ 0x7a11d ^ mix(i as u64)))?;
         let share = (max / objects.len()).max(1);
         let pv = subsample(&o.path_val, share);
         for (pred, label) in emb.query(&pv.poses).iter().zip(&pv.labels) {
-            errors.push((pred.path_length - label).abs());
+            let e = (pred.path_length - label).abs();
+            errors.push(e);
             baseline += (mean - label).abs() as f64;
+            if *label < NEAR_GOAL {
+                near += e as f64;
+                near_n += 1;
+            }
         }
         let cv = subsample(&o.collision_val, share);
         for (pred, &label) in emb.query(&cv.poses).iter().zip(&cv.labels) {
@@ -478,6 +515,7 @@ fn validate(
         val_path_l1_p90: quantile(&mut errors, 0.9),
         val_path_l1_p99: quantile(&mut errors, 0.99),
         val_mean_predictor_l1: baseline / n,
+        val_near_path_l1: near / near_n.max(1) as f64,
         val_collision_bce: bce / labels.len().max(1) as f64,
         val_collision_accuracy: c.accuracy,
         val_collision_precision: c.precision,

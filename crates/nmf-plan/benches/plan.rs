@@ -30,9 +30,9 @@ fn setup(name: &str) -> (Scene, Vec<Pose>) {
         &object,
         &rest,
         &CollisionChecker::new(gripper.clone()),
+        |_| true,
     )
     .into_iter()
-    .filter(|g| !g.collides)
     .map(|g| place * g.pose)
     .collect();
     (

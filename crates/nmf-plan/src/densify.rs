@@ -21,6 +21,11 @@ pub struct DensifyConfig {
     pub max_ik_jump: f64,
     /// Trajectories whose start has a longer remaining path are dropped (paper: φ = 1).
     pub phi: f64,
+    /// The motion between dense waypoints is checked too, at configurations along the
+    /// joint-space line close enough that no point of the gripper or centre of an arm
+    /// sphere moves more than this (m) between two checked ones: a collision that starts
+    /// and ends between checks reaches at most half of it into the object.
+    pub motion_resolution: f64,
 }
 
 impl Default for DensifyConfig {
@@ -30,6 +35,7 @@ impl Default for DensifyConfig {
             max_joint_step: 0.05,
             max_ik_jump: 0.5,
             phi: 1.0,
+            motion_resolution: 0.002,
         }
     }
 }
@@ -53,6 +59,8 @@ pub enum DensifyFailure {
     Jump(usize),
     #[error("collision at dense waypoint {0}")]
     Collision(usize),
+    #[error("collision on the way from dense waypoint {0} to the next")]
+    MotionCollision(usize),
     #[error("the start's path length {0:.3} exceeds phi")]
     TooLong(f64),
 }
@@ -123,18 +131,45 @@ pub fn densify(
         }
     }
     let gripper_link = robot.link_index("nmf_gripper");
-    let mut world = WorldSpheres::default();
-    let mut poses = Vec::with_capacity(joints.len());
-    for (i, q) in joints.iter().enumerate() {
+    let reach = {
+        let b = scene.checker().gripper().bounding_sphere();
+        (b.center, b.radius)
+    };
+    // The gripper pose (world) and the arm's spheres at `q`, and whether all are clear.
+    let check = |q: &[f64], world: &mut WorldSpheres| {
         let gripper = robot.tcp(q) * tcp.inverse();
-        robot.world_spheres(q, &mut world);
+        robot.world_spheres(q, world);
         let clear = scene.is_clear(&gripper)
-            && !robot.self_collides(&world)
-            && !robot.hits_table(&world, nmf_core::TABLE_HEIGHT, gripper_link)
-            && !robot.hits_object(&world, scene.object_pose(), scene.grid(), gripper_link);
+            && !robot.self_collides(world)
+            && !robot.hits_table(world, nmf_core::TABLE_HEIGHT, gripper_link)
+            && !robot.hits_object(world, scene.object_pose(), scene.grid(), gripper_link);
+        (gripper, clear)
+    };
+    let mut world = WorldSpheres::default();
+    let mut between = WorldSpheres::default();
+    let mut poses = Vec::with_capacity(joints.len());
+    let mut previous: Option<(Pose, Vec<nalgebra::Point3<f64>>)> = None;
+    for (i, q) in joints.iter().enumerate() {
+        let (gripper, clear) = check(q, &mut world);
         if !clear {
             return Err(DensifyFailure::Collision(i));
         }
+        if let Some((last, centres)) = &previous {
+            let moved = sweep(last, &gripper, reach).max(largest_move(centres, &world.centers));
+            let steps = (moved / config.motion_resolution).ceil() as usize;
+            for s in 1..steps {
+                let t = s as f64 / steps as f64;
+                let mid: Vec<f64> = joints[i - 1]
+                    .iter()
+                    .zip(q)
+                    .map(|(a, b)| a + (b - a) * t)
+                    .collect();
+                if !check(&mid, &mut between).1 {
+                    return Err(DensifyFailure::MotionCollision(i - 1));
+                }
+            }
+        }
+        previous = Some((gripper, world.centers.clone()));
         poses.push(scene.to_object(&gripper));
     }
     let remaining = remaining_path_lengths(&poses);
@@ -146,6 +181,24 @@ pub fn densify(
         poses,
         remaining,
     })
+}
+
+/// The farthest any point of a body within the sphere `reach` (centre in the body frame,
+/// radius) moves from pose `a` to pose `b`: the centre's shift plus the chord its
+/// radius sweeps. (Exact at the ends; along a joint-space line between close
+/// configurations the motion is near enough to rigid and straight.)
+fn sweep(a: &Pose, b: &Pose, reach: ([f64; 3], f64)) -> f64 {
+    let c = nalgebra::Point3::from(reach.0);
+    let turn = nmf_core::se3::rotation_angle(&a.rotation, &b.rotation);
+    (a * c - b * c).norm() + 2.0 * reach.1 * (turn / 2.0).sin()
+}
+
+/// The largest distance between corresponding points.
+fn largest_move(a: &[nalgebra::Point3<f64>], b: &[nalgebra::Point3<f64>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max)
 }
 
 /// The path with every edge cut into pieces no longer than `spacing`.

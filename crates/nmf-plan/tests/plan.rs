@@ -1,12 +1,12 @@
 //! Planning and densification on built-in objects in front of the Panda.
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use nmf_core::se3::interpolate;
 use nmf_core::{CollisionChecker, Gripper, Object, Pose, path_length, step_length};
 use nmf_grasp::{anchor_grasps, sample_grasps, stable_poses};
 use nmf_plan::{
-    DensifyConfig, PlannerConfig, PlannerKind, Scene, StartConfig, densify, goal_configuration,
-    plan, sample_start,
+    DensifyConfig, DensifyFailure, PlannerConfig, PlannerKind, Scene, StartConfig, densify,
+    goal_configuration, plan, sample_start,
 };
 use nmf_robot::{IkOptions, Robot};
 use rand::SeedableRng;
@@ -37,9 +37,9 @@ fn setup(name: &str) -> (Scene, Vec<Pose>) {
         &object,
         &rest,
         &CollisionChecker::new(gripper.clone()),
+        |_| true,
     )
     .into_iter()
-    .filter(|g| !g.collides)
     .map(|g| place * g.pose)
     .collect();
     (
@@ -152,6 +152,44 @@ fn densified_trajectories_reach_the_grasp_with_correct_labels() {
     assert!(
         accepted >= 10,
         "only {accepted} of 20 trajectories accepted"
+    );
+}
+
+#[test]
+fn the_motion_between_waypoints_is_checked() {
+    // The open hand, pointing down with its fingers along world y, swept sideways through
+    // the cube at mid-height: both ends are clear, the sweep is not.
+    let (scene, _) = setup("box_d");
+    let robot = Robot::panda();
+    let ik = IkOptions::default();
+    let c = scene.object_pose().translation.vector;
+    let down = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::new(0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0),
+    ));
+    let at = |y: f64| {
+        Isometry3::from_parts(Translation3::new(c.x, c.y + y, c.z), down) * Gripper::tcp().inverse()
+    };
+    let path = [at(-0.15), at(0.15)];
+    assert!(exact_free(&scene, &path[0]) && exact_free(&scene, &path[1]));
+    let goal_q = goal_configuration(&path[1], &robot, &ik).unwrap();
+    // One edge, one joint-space step: without the motion check (a resolution longer
+    // than the sweep) the two clear waypoints pass.
+    let coarse = DensifyConfig {
+        waypoint_spacing: 1.0,
+        max_joint_step: 1.0,
+        max_ik_jump: 10.0,
+        motion_resolution: 1.0,
+        ..Default::default()
+    };
+    let t = densify(&path, &goal_q, &scene, &robot, &ik, &coarse).unwrap();
+    assert_eq!(t.poses.len(), 2);
+    let fine = DensifyConfig {
+        motion_resolution: 0.002,
+        ..coarse
+    };
+    assert_eq!(
+        densify(&path, &goal_q, &scene, &robot, &ik, &fine).unwrap_err(),
+        DensifyFailure::MotionCollision(0)
     );
 }
 

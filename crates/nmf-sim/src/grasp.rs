@@ -47,6 +47,10 @@ pub struct GraspTrialConfig {
     pub perturbations: usize,
     pub perturb_translation: f64,
     pub perturb_rotation_deg: f64,
+    /// The search's result is refined by gradient descent on the field: at most this
+    /// many steps, the first `refine_step` long (m; the step adapts); 0 steps: off.
+    pub refine_steps: usize,
+    pub refine_step: f64,
 }
 
 impl Default for GraspTrialConfig {
@@ -63,6 +67,8 @@ impl Default for GraspTrialConfig {
             perturbations: 6,
             perturb_translation: 0.003,
             perturb_rotation_deg: 3.0,
+            refine_steps: 100,
+            refine_step: 0.002,
         }
     }
 }
@@ -96,10 +102,17 @@ impl GraspTrialConfig {
             ("settle_rotation_deg", self.settle_rotation_deg, 180.0),
             ("perturb_translation", self.perturb_translation, 0.1),
             ("perturb_rotation_deg", self.perturb_rotation_deg, 90.0),
+            ("refine_step", self.refine_step, 0.1),
         ] {
             if !(v.is_finite() && v >= 0.0 && v <= hi) {
                 return bad(format!("trial.{name} = {v} must be in [0, {hi}]"));
             }
+        }
+        if self.refine_steps > 100_000 || (self.refine_steps > 0 && self.refine_step == 0.0) {
+            return bad(format!(
+                "trial.refine_steps = {} must be in 0 ..= 100000, with trial.refine_step > 0",
+                self.refine_steps
+            ));
         }
         if self.perturbations > 100 {
             return bad(format!(
@@ -177,6 +190,11 @@ struct Reach {
     settled: bool,
 }
 
+/// On the approach line the set-point moves on only while the hand is this close to it
+/// (m, degrees).
+const LINE_TRANSLATION: f64 = 0.01;
+const LINE_ROTATION_DEG: f64 = 10.0;
+
 /// Arm spheres that pass this close (m) to the object's surface during a reach join the
 /// physics as kinematic balls; the rest cannot touch it.
 const ARM_MARGIN: f64 = 0.03;
@@ -184,7 +202,7 @@ const ARM_MARGIN: f64 = 0.03;
 /// The parallel-jaw hand is symmetric under a half turn about its approach axis: of a
 /// grasp and its half-turned twin, the one closer in orientation to `hand`.
 fn toward(grasp: &Pose, hand: &Pose) -> Pose {
-    let twin = grasp * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+    let twin = nmf_grasp::flipped(grasp);
     if rotation_angle(&twin.rotation, &hand.rotation)
         < rotation_angle(&grasp.rotation, &hand.rotation)
     {
@@ -192,6 +210,85 @@ fn toward(grasp: &Pose, hand: &Pose) -> Pose {
     } else {
         *grasp
     }
+}
+
+/// The search's final estimate averages the last elites within this distance (m) and
+/// angle (radians) of the cheapest: one goal's basin.
+const BASIN_TRANSLATION: f64 = 0.02;
+const BASIN_ROTATION: f64 = 0.35;
+
+/// The mean of poses: of their positions, and the normalised sum of their quaternions
+/// (each on the first one's hemisphere: the first is the cheapest elite); none for no
+/// poses.
+fn mean_pose(poses: &[Pose]) -> Option<Pose> {
+    let first = poses.first()?.rotation.into_inner();
+    let n = poses.len() as f64;
+    let t = poses
+        .iter()
+        .map(|p| p.translation.vector)
+        .sum::<Vector3<f64>>()
+        / n;
+    let q = poses
+        .iter()
+        .map(|p| {
+            let q = p.rotation.into_inner();
+            if q.dot(&first) < 0.0 { -q } else { q }
+        })
+        .fold(nalgebra::Quaternion::new(0.0, 0.0, 0.0, 0.0), |a, b| a + b);
+    Some(Pose::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_quaternion(q),
+    ))
+}
+
+/// Gradient descent on the learned grasp cost C = V̂ + w_c·[p̂ ≥ τ] from `start` (gripper,
+/// world), `config.refine_steps` steps at most: each along −∇V̂ (a twist about the
+/// gripper's origin, rotation scaled by a 0.1 m lever so both parts move the hand
+/// alike), its length adapted — longer after a step that lowers C, halved (and not
+/// taken) after one that does not; so the collision indicator is never stepped into.
+/// `collision` is (w_c, τ). The pose reached and its cost.
+fn refine(
+    field: &Embedded,
+    object_pose: &Pose,
+    start: &Pose,
+    collision: (f64, f64),
+    config: &GraspTrialConfig,
+) -> (Pose, f64) {
+    const LEVER: f64 = 0.1;
+    let (weight, threshold) = (collision.0 as f32, collision.1 as f32);
+    let cost_at = |g: &Pose| {
+        let p = nmf_model::infer::pose9(g);
+        let c = field.grasp_cost(&[p], weight, threshold)[0];
+        (
+            f64::from(c.cost),
+            nmf_model::infer::twist_gradient(&p, &c.gradient),
+        )
+    };
+    let mut pose = object_pose.inverse() * start;
+    let (mut cost, mut grad) = cost_at(&pose);
+    let mut step = config.refine_step;
+    for _ in 0..config.refine_steps {
+        let t = Vector3::new(grad[0], grad[1], grad[2]).cast::<f64>();
+        let w = Vector3::new(grad[3], grad[4], grad[5]).cast::<f64>() / LEVER;
+        let norm = (t.norm_squared() + w.norm_squared()).sqrt();
+        if !norm.is_finite() || norm == 0.0 || step < config.refine_step * 1e-3 {
+            break;
+        }
+        let dt = -t * (step / norm);
+        let dw = -w * (step / norm / LEVER);
+        let next = Pose::from_parts(
+            Translation3::from(pose.translation.vector + dt),
+            UnitQuaternion::from_scaled_axis(dw) * pose.rotation,
+        );
+        let (c, g) = cost_at(&next);
+        if c < cost {
+            (pose, cost, grad) = (next, c, g);
+            step = (step * 1.5).min(4.0 * config.refine_step);
+        } else {
+            step *= 0.5;
+        }
+    }
+    (object_pose * pose, cost)
 }
 
 /// Errors between two gripper poses' TCPs: (translation m, rotation degrees).
@@ -247,7 +344,8 @@ impl Bench {
     }
 
     /// The learned grasp pose: cross-entropy search on C = V̂ + w_c·[p̂ ≥ τ] (poses
-    /// whose hand reaches into the table excluded); the best pose seen, and its cost.
+    /// whose hand reaches into the table excluded); the best pose seen, and its cost;
+    /// none when no sampled pose of finite cost was within the arm's reach.
     fn search_grasp(
         &self,
         field: &Embedded,
@@ -255,7 +353,7 @@ impl Bench {
         mpc: &Mppi,
         config: &GraspTrialConfig,
         rng: &mut ChaCha8Rng,
-    ) -> (Pose, f64) {
+    ) -> Option<(Pose, f64)> {
         let task = GraspCost {
             field,
             object_pose: *object_pose,
@@ -275,7 +373,9 @@ impl Bench {
         let mut std_t = Vector3::repeat(config.search_radius / 2.0);
         let mut mean_r = UnitQuaternion::identity();
         let mut std_r = 0.0;
-        let mut best = (Pose::identity(), f64::INFINITY);
+        let mut best: Option<(Pose, f64)> = None;
+        // The last iteration's elites around its cheapest one (TCP poses).
+        let mut basin: Vec<Pose> = Vec::new();
         let mut costs = vec![0.0; config.samples];
         for iteration in 0..config.iterations {
             // TCP poses (world); the cost takes gripper poses.
@@ -320,37 +420,31 @@ impl Bench {
                 .take(config.elites)
                 .collect();
             if let Some(&i) = chosen.first()
-                && costs[i] < best.1
+                && best.is_none_or(|b| costs[i] < b.1)
             {
-                best = (grippers[i], costs[i]);
+                best = Some((grippers[i], costs[i]));
             }
-            let elites: Vec<&Pose> = chosen.iter().map(|&i| &tcps[i]).collect();
-            if elites.len() < 2 {
+            let elites: Vec<Pose> = chosen.iter().map(|&i| tcps[i]).collect();
+            let Some(mean) = mean_pose(&elites).filter(|_| elites.len() >= 2) else {
                 continue;
-            }
-            let n = elites.len() as f64;
-            mean_t = elites
+            };
+            basin = elites
                 .iter()
-                .map(|p| p.translation.vector - centre)
-                .sum::<Vector3<f64>>()
-                / n;
+                .filter(|p| {
+                    (p.translation.vector - elites[0].translation.vector).norm() < BASIN_TRANSLATION
+                        && rotation_angle(&p.rotation, &elites[0].rotation) < BASIN_ROTATION
+                })
+                .copied()
+                .collect();
+            let n = elites.len() as f64;
+            mean_t = mean.translation.vector - centre;
             let var = elites
                 .iter()
                 .map(|p| (p.translation.vector - centre - mean_t).map(|v| v * v))
                 .sum::<Vector3<f64>>()
                 / n;
             std_t = var.map(|v| v.sqrt().max(1e-3));
-            // Mean rotation: the normalised sum of the elites' quaternions, each on the
-            // best one's hemisphere.
-            let q0 = elites[0].rotation.into_inner();
-            let sum = elites
-                .iter()
-                .map(|p| {
-                    let q = p.rotation.into_inner();
-                    if q.dot(&q0) < 0.0 { -q } else { q }
-                })
-                .fold(nalgebra::Quaternion::new(0.0, 0.0, 0.0, 0.0), |a, b| a + b);
-            mean_r = UnitQuaternion::from_quaternion(sum);
+            mean_r = mean.rotation;
             let spread = elites
                 .iter()
                 .map(|p| rotation_angle(&p.rotation, &mean_r).powi(2))
@@ -360,28 +454,51 @@ impl Bench {
             std_r = (spread / 3.0).sqrt().max(0.01);
         }
         // The learned V̂ is flat (≈ 0) over a basin around each goal, so the best single
-        // sample is anywhere in it; the final distribution's mean — the elites' centre —
-        // is the better estimate of the goal, unless it costs more.
-        let mean = Pose::from_parts(Translation3::from(centre + mean_t), mean_r)
-            * Gripper::tcp().inverse();
+        // sample is anywhere in it; the centre of the last elites in the cheapest one's
+        // basin is the better estimate of the goal, unless it costs more. (All elites'
+        // mean could fall between two goals' basins.)
+        let best = best?;
         let mut c = [0.0];
-        task.evaluate(std::slice::from_ref(&mean), &[0.0], &mut c);
-        if c[0].is_finite()
-            && !checker.hits_table_fast(&mean)
-            && c[0] <= best.1 + 0.005
-            && self.reachable(&mean, object_pose)
+        let start = match mean_pose(&basin) {
+            Some(m) => {
+                let mean = m * Gripper::tcp().inverse();
+                task.evaluate(std::slice::from_ref(&mean), &[0.0], &mut c);
+                if c[0].is_finite()
+                    && !checker.hits_table_fast(&mean)
+                    && c[0] <= best.1 + 0.005
+                    && self.reachable(&mean, object_pose)
+                {
+                    (mean, c[0])
+                } else {
+                    best
+                }
+            }
+            None => best,
+        };
+        // Sampling ends near a minimum, not at it: descend the field from there.
+        let (refined, cost) = refine(
+            field,
+            object_pose,
+            &start.0,
+            (task.collision_weight, task.threshold),
+            config,
+        );
+        if cost < start.1
+            && !checker.hits_table_fast(&refined)
+            && self.reachable(&refined, object_pose)
         {
-            (mean, c[0])
+            Some((refined, cost))
         } else {
-            best
+            Some(start)
         }
     }
 
     /// The oracle's grasp: of the ground-truth grasps the arm can settle at (the
-    /// pre-grasp too, with the hand clear of the object) and that hold in physics when the hand comes straight in from the
-    /// pre-grasp (as `nmf grasps --physics` tests them: the ground truth is the set of
-    /// grasps that work, as ACRONYM's are), one of the highest score (within 0.02 of the
-    /// best), the one the hand at home turns least to; and its score.
+    /// pre-grasp too, with the hand clear of the object) and that hold in physics when the
+    /// hand comes straight in from the pre-grasp (as `nmf grasps --physics` tests them: the
+    /// ground truth is the set of grasps that work, as ACRONYM's are), one of the highest
+    /// score (within 0.02 of the best), the one the hand at home turns least to; and its
+    /// score.
     fn oracle_grasp(
         &self,
         object_pose: &Pose,
@@ -447,14 +564,20 @@ impl Bench {
         self.robot.tcp(self.robot.home()) * Gripper::tcp().inverse()
     }
 
-    /// Drives the arm from home to the pre-grasp, then to `target`, with pose-reaching
-    /// MPPI, until it settles at `target` or the time is up.
+    /// Drives the arm from home to the pre-grasp, then along the approach line to
+    /// `target` with pose-reaching MPPI, until it settles at `target` or the time is up.
+    /// On the line the set-point moves from the pre-grasp to the grasp at
+    /// `approach_speed` (m/s) while the hand keeps within [`LINE_TRANSLATION`] and
+    /// [`LINE_ROTATION_DEG`] of it, so the hand comes in along its approach axis, as a
+    /// Cartesian approach does, and not on whatever curve a controller aimed at the grasp
+    /// itself would take past the object.
     fn reach_grasp(
         &self,
         mpc: &mut Mppi,
         target: &Pose,
         object_pose: &Pose,
         config: &GraspTrialConfig,
+        approach_speed: f64,
     ) -> Reach {
         let dt = mpc.config().dt;
         mpc.reset();
@@ -475,18 +598,28 @@ impl Bench {
             ..clear_of_object
         };
         let pre = target * Translation3::new(0.0, 0.0, -config.pregrasp);
-        let mut goal = if config.pregrasp > 0.0 { pre } else { *target };
-        let mut pregrasp_seconds = (config.pregrasp == 0.0).then_some(0.0);
+        // Progress along the approach line (0: the pre-grasp, 1: the grasp); none before.
+        let mut along = (config.pregrasp == 0.0).then_some(1.0);
+        let advance = if config.pregrasp > 0.0 {
+            approach_speed * dt / config.pregrasp
+        } else {
+            1.0
+        };
+        let mut pregrasp_seconds = along.map(|_| 0.0);
         let steps = (config.reach_seconds / dt).ceil() as usize;
         let mut path = vec![state.q.clone()];
         let gripper = |q: &[f64]| self.robot.tcp(q) * Gripper::tcp().inverse();
         for step in 0..steps {
+            let goal = match along {
+                None => pre,
+                Some(s) => nmf_core::se3::interpolate(&pre, target, s),
+            };
             let task = PoseReaching {
                 goals: vec![goal],
                 velocity: Vector3::zeros(),
                 rotation_weight: mpc.costs().reach_rotation,
             };
-            let world = if goal == *target {
+            let world = if along.is_some() {
                 &into_grasp
             } else {
                 &clear_of_object
@@ -499,28 +632,37 @@ impl Bench {
             if step % 100 == 0 {
                 log::debug!(
                     "reach step {step}: {} {t:.4} m {r:.1} deg, best cost {:.3}",
-                    if goal == *target {
-                        "grasp"
-                    } else {
-                        "pre-grasp"
+                    match along {
+                        None => "pre-grasp".to_string(),
+                        Some(s) => format!("approach {s:.2}"),
                     },
                     report.best_cost
                 );
             }
-            if goal != *target {
-                // On to the grasp once near the pre-grasp, or when half the time is gone
+            match along {
+                // On to the line once near the pre-grasp, or when half the time is gone
                 // (a plan stalled short of the pre-grasp's orientation may still make it).
-                if (t <= 0.01 && r <= 10.0) || 2 * step >= steps {
-                    goal = *target;
-                    pregrasp_seconds = Some((step + 1) as f64 * dt);
+                None => {
+                    if (t <= 0.01 && r <= 10.0) || 2 * step >= steps {
+                        along = Some(0.0);
+                        pregrasp_seconds = Some((step + 1) as f64 * dt);
+                    }
                 }
-            } else if t <= config.settle_translation && r <= config.settle_rotation_deg {
-                return Reach {
-                    path,
-                    dt,
-                    pregrasp_seconds,
-                    settled: true,
-                };
+                Some(s) if s < 1.0 => {
+                    if t <= LINE_TRANSLATION && r <= LINE_ROTATION_DEG {
+                        along = Some((s + advance).min(1.0));
+                    }
+                }
+                Some(_) => {
+                    if t <= config.settle_translation && r <= config.settle_rotation_deg {
+                        return Reach {
+                            path,
+                            dt,
+                            pregrasp_seconds,
+                            settled: true,
+                        };
+                    }
+                }
             }
         }
         Reach {
@@ -590,7 +732,15 @@ impl Bench {
         let object_pose = self.draw_placement(area, &mut rng);
         let (target, target_cost) = match source {
             GraspSource::Learned(field) => {
-                let (g, cost) = self.search_grasp(field, &object_pose, mpc, config, &mut rng);
+                let (g, cost) = self
+                    .search_grasp(field, &object_pose, mpc, config, &mut rng)
+                    .ok_or_else(|| {
+                        Error::Episode(format!(
+                            "trial {index}: the grasp search found no pose of finite cost \
+                             within the arm's reach ({} iterations of {} poses)",
+                            config.iterations, config.samples
+                        ))
+                    })?;
                 (toward(&g, &self.home_gripper()), cost)
             }
             GraspSource::Oracle => self
@@ -612,7 +762,7 @@ impl Bench {
             })
             .expect("a bench has grasps");
         let (tt, tr) = tcp_errors(&target, &truth);
-        let reach = self.reach_grasp(mpc, &target, &object_pose, config);
+        let reach = self.reach_grasp(mpc, &target, &object_pose, config, physics.approach_speed);
         let approach = self.approach(&reach, &object_pose)?;
         let reached = *approach.grasp();
         let (rt, rr) = tcp_errors(&reached, &target);
@@ -721,5 +871,97 @@ pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
         perturbations: trials.iter().map(|t| t.perturbations.len()).sum(),
         settled: count(&|t| t.settled),
         grasp_collisions: count(&|t| t.physics.grasp_collision),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hand_comes_in_along_its_approach_axis() {
+        let bench = Bench::panda(nmf_core::Object::builtin("box_a").unwrap()).unwrap();
+        let mut mpc = Mppi::new(
+            &bench.robot,
+            &bench.acceleration_limits,
+            nmf_mpc::MppiConfig {
+                seed: 5,
+                ..Default::default()
+            },
+            nmf_mpc::CostConfig::default(),
+        )
+        .unwrap();
+        let config = GraspTrialConfig::default();
+        let object_pose = Pose::translation(0.5, 0.1, 0.0) * bench.rest;
+        let home = bench.home_gripper();
+        // The best-scored grasp the arm reaches, its pre-grasp too.
+        let mut order: Vec<usize> = (0..bench.grasps.len()).collect();
+        order.sort_by(|&a, &b| bench.grasp_scores[b].total_cmp(&bench.grasp_scores[a]));
+        let target = order
+            .iter()
+            .map(|&i| toward(&(object_pose * bench.grasps[i]), &home))
+            .find(|g| {
+                let pre = g * Translation3::new(0.0, 0.0, -config.pregrasp);
+                bench.reachable(g, &object_pose)
+                    && bench.reachable_skipping(&pre, &object_pose, None)
+            })
+            .unwrap();
+        let speed = 0.05;
+        let reach = bench.reach_grasp(&mut mpc, &target, &object_pose, &config, speed);
+        assert!(reach.settled);
+        let turned = reach.pregrasp_seconds.unwrap();
+        // The set-point needs pregrasp / speed to travel the line.
+        let seconds = (reach.path.len() - 1) as f64 * reach.dt;
+        assert!(seconds - turned >= config.pregrasp / speed - 1e-9);
+        // From the pre-grasp on, the TCP stays near the line from the pre-grasp's TCP to
+        // the grasp's (an MPPI aimed at the grasp itself cuts the corner). (At the default
+        // particle count: with 64 the hand's orientation wanders on the way.)
+        let tcp = |g: &Pose| (g * Gripper::tcp()).translation.vector;
+        let (a, b) = (
+            tcp(&(target * Translation3::new(0.0, 0.0, -config.pregrasp))),
+            tcp(&target),
+        );
+        let axis = (b - a).normalize();
+        let first = (turned / reach.dt).round() as usize;
+        let off_line = reach.path[first..]
+            .iter()
+            .map(|q| {
+                let p = tcp(&(bench.robot.tcp(q) * Gripper::tcp().inverse())) - a;
+                (p - axis * p.dot(&axis)).norm()
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            off_line < LINE_TRANSLATION,
+            "{off_line} m off the line; turned at {turned} s of {seconds} s"
+        );
+    }
+
+    #[test]
+    fn refinement_descends_the_field_and_stays_put_when_off() {
+        let object = nmf_core::Object::builtin("box_a").unwrap();
+        let field = nmf_model::ValueField::untrained(&nmf_model::ModelConfig::default(), 3)
+            .embed_object(&object, 0)
+            .unwrap();
+        let object_pose = Pose::translation(0.5, 0.0, 0.06);
+        let start = object_pose * Pose::translation(0.03, -0.02, 0.12);
+        let cost = |g: &Pose| {
+            let p = nmf_model::infer::pose9(&(object_pose.inverse() * g));
+            f64::from(field.grasp_cost(&[p], 1.0, 0.25)[0].cost)
+        };
+        let config = GraspTrialConfig::default();
+        let (refined, c) = refine(&field, &object_pose, &start, (1.0, 0.25), &config);
+        assert!(
+            (c - cost(&refined)).abs() < 1e-9,
+            "{c} vs {}",
+            cost(&refined)
+        );
+        assert!(c < cost(&start), "{c} vs {}", cost(&start));
+        let off = GraspTrialConfig {
+            refine_steps: 0,
+            ..config
+        };
+        let (same, c0) = refine(&field, &object_pose, &start, (1.0, 0.25), &off);
+        assert!((same.translation.vector - start.translation.vector).norm() < 1e-12);
+        assert!((c0 - cost(&start)).abs() < 1e-9);
     }
 }

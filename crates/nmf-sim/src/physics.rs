@@ -45,8 +45,9 @@ pub struct PhysicsConfig {
     pub lift: f64,
     pub lift_seconds: f64,
     pub hold_seconds: f64,
-    /// Speed (m/s) of the straight approach along the hand's approach axis from the
-    /// pre-grasp (`trial.pregrasp` back) that `nmf grasps --physics` gives every grasp.
+    /// Speed (m/s) of the hand along its approach axis from the pre-grasp
+    /// (`trial.pregrasp` back) to the grasp: the set-point's in a grasp trial's reach, the
+    /// hand's in the straight approach `nmf grasps --physics` gives every grasp.
     pub approach_speed: f64,
     /// How far (m, its centre of mass) and how much (degrees) the object may move: before
     /// the fingers close (more: it was knocked), and in the hand's frame between closing

@@ -107,6 +107,10 @@ max_joint_step = 0.05
 max_ik_jump = 0.5
 # Trajectories whose start has a longer remaining path are dropped (paper: phi = 1.0 m).
 phi = 1.0
+# The motion between dense waypoints is checked too, at joint-space steps small enough
+# that no point of the gripper and no arm sphere's centre moves more than this (m): a
+# collision between two checks reaches at most half of it into the object.
+motion_resolution = 0.002
 
 [collision_labels]
 # Poses labelled with the exact gripper-object collision check per trajectory slot.
@@ -229,6 +233,12 @@ validation_max = 20000
 # Training poses per epoch and field (0: one pass over the path-length training set).
 # The default, 200 steps, checkpoints every few minutes on a CPU.
 samples_per_epoch = 204800
+# The path-length loss weighs a pose with label y (m) by
+# 1 + near_goal_weight * exp(-y / near_goal_scale): the grasp search needs the field
+# sharp in the last centimetres before a grasp. 0 is a plain L1.
+near_goal_weight = 0.0
+# The label (m) over which that extra weight falls by a factor e.
+near_goal_scale = 0.02
 
 [mpc]
 # MPPI in joint space over joint accelerations (STORM's Franka reacher where it has a
@@ -348,6 +358,13 @@ perturb_translation = 0.003
 # ... and turns this much (degrees, a random axis through the TCP); trials.json says how
 # many of them hold.
 perturb_rotation_deg = 3.0
+# The search's result is then refined by gradient descent on the learned path length
+# (steps that would raise the cost, the collision term included, are not taken): at
+# most this many steps ...
+refine_steps = 100
+# ... the first this long (m of hand motion; longer after a step that helps, halved
+# after one that does not). 0 steps: the search's result as it is.
+refine_step = 0.002
 
 [physics]
 # The physics grasp trial (rapier3d; also `nmf grasps --physics`): the object resting on
@@ -374,8 +391,10 @@ lift = 0.15
 lift_seconds = 1.5
 # ... and holds for this time (s).
 hold_seconds = 2.0
-# `nmf grasps --physics`: the hand comes straight in from the pre-grasp (trial.pregrasp
-# back along its approach axis) at this speed (m/s).
+# The hand comes in from the pre-grasp (trial.pregrasp back along its approach axis) at
+# this speed (m/s): the set-point of a grasp trial's reach moves along that line at it
+# (while the hand keeps within 1 cm and 10 deg of it), and `nmf grasps --physics` moves
+# the hand straight in at it.
 approach_speed = 0.05
 # Held: the object's lowest point rose at least half the lift, both fingers still touch it,
 # and between closing and the end of the hold it moved less than this (m, its centre of
@@ -789,6 +808,12 @@ impl Config {
             "(0, inf)",
         )?;
         check("densify.phi", ds.phi, |v| v > 0.0, "(0, inf)")?;
+        check(
+            "densify.motion_resolution",
+            ds.motion_resolution,
+            |v| (1e-4..=0.1).contains(&v),
+            "[0.0001, 0.1]",
+        )?;
         let cl = &self.collision_labels;
         check(
             "collision_labels.positive_fraction",

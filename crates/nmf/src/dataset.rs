@@ -179,7 +179,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
     });
     out.emit(&doc, || {
         format!(
-            "{}: {} of {} slots accepted ({} attempts: {} without a start, {} unplanned, {} IK failures, {} IK jumps, {} collisions, {} longer than phi), {} waypoints, {} collision labels ({} colliding)\n{:.1} s, {:.0} accepted trajectories/s; wrote {} files and the manifest to {}",
+            "{}: {} of {} slots accepted ({} attempts: {} without a start, {} unplanned, {} IK failures, {} IK jumps, {} collisions at waypoints, {} between them, {} longer than phi), {} waypoints, {} collision labels ({} colliding); {} of {} goals end a trajectory (the fewest {}, the most {})\n{:.1} s, {:.0} accepted trajectories/s; wrote {} files and the manifest to {}",
             spec.object,
             c.accepted,
             c.slots,
@@ -189,10 +189,15 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
             c.ik_failed,
             c.ik_jump,
             c.collision,
+            c.motion_collision,
             c.dropped_too_long,
             c.waypoints,
             c.collision_samples,
             c.collision_positive,
+            c.per_goal.iter().filter(|&&n| n > 0).count(),
+            manifest.goals.len(),
+            c.per_goal.iter().min().copied().unwrap_or(0),
+            c.per_goal.iter().max().copied().unwrap_or(0),
             seconds,
             c.accepted as f64 / seconds,
             manifest.files.len(),

@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use nmf_core::{CollisionChecker, Gripper};
-use nmf_grasp::{GoalKind, anchor_grasps, sample_grasps, stable_poses};
+use nmf_core::Gripper;
+use nmf_grasp::{sample_grasps, stable_poses};
 use serde_json::json;
 
 use crate::config::Config;
@@ -77,22 +77,28 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         .as_ref()
         .map(|t| t.iter().filter(|r| r.success).count());
     let outcomes = trials.as_deref().map(outcome_counts);
-    let checker = CollisionChecker::new(gripper.clone());
-    let goals = anchor_grasps(&set, k, &object, &rest.pose, &checker);
-    let anchors = goals.iter().filter(|g| g.kind == GoalKind::Anchor).count();
+    // The goals a dataset of this object gets: anchors whose grasp and flip the arm
+    // reaches at the dataset's place.
+    let scene = nmf_data::SceneConfig {
+        stable_pose: index,
+        place: config.dataset.place,
+        bounds: config.dataset.bounds,
+        anchors: k,
+    };
+    let robot = crate::robot::load(config, None, None)?;
+    let (goals, _) = nmf_data::reachable_goals(
+        &object,
+        &set,
+        &scene,
+        &gripper,
+        &robot,
+        &config.ik.options(seed),
+    )?;
+    let anchors = goals.len() / 2;
     if anchors < k {
         log::warn!(
-            "only {} valid grasps, so only {anchors} anchors of the {k} asked for",
+            "only {anchors} of the {k} anchors asked for: of {} grasps, no more have both the grasp and its flip free and within the arm's reach",
             set.grasps.len()
-        );
-    }
-    let flipped_colliding = goals
-        .iter()
-        .filter(|g| g.kind == GoalKind::Flipped && g.collides)
-        .count();
-    if flipped_colliding > 0 {
-        log::warn!(
-            "{flipped_colliding} flipped goals collide (kept and marked \"collides\": true)"
         );
     }
     let seconds = started.elapsed().as_secs_f64();
@@ -123,7 +129,6 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
             "grasps": set.grasps.len(),
             "anchors": anchors,
             "goals": goals.len(),
-            "flipped_colliding": flipped_colliding,
             "physics_held": held,
             "physics_outcomes": outcomes,
         },
@@ -137,7 +142,6 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         "stable_pose": index,
         "grasps": set.grasps.len(),
         "goals": goals.len(),
-        "flipped_colliding": flipped_colliding,
         "physics_held": held,
         "physics_outcomes": outcomes,
         "seconds": seconds,
@@ -155,7 +159,7 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
     });
     out.emit(&summary, || {
         format!(
-            "{}: {} valid grasps in stable pose {index} (p = {:.2}) of {}, {} goals ({anchors} anchors + flips, {flipped_colliding} flips colliding){physics_line} in {seconds:.2} s\nwrote {}",
+            "{}: {} valid grasps in stable pose {index} (p = {:.2}) of {}, {} goals ({anchors} anchors + flips, each free and reachable){physics_line} in {seconds:.2} s\nwrote {}",
             object.name(),
             set.grasps.len(),
             rest.probability,

@@ -122,13 +122,14 @@ pub fn run_train(out: &Output, config: &Config, args: &TrainArgs) -> Result<()> 
                 b.finish_and_clear();
             }
             eprintln!(
-                "epoch {}: train L1 {:.4} m, BCE {:.4} | val L1 {:.4} m (p50 {:.4}, p90 {:.4}; mean predictor {:.4}), BCE {:.4}, acc {:.3}, prec {:.3}, rec {:.3}, AUROC {:.4} | {:.0} s",
+                "epoch {}: train L1 {:.4} m, BCE {:.4} | val L1 {:.4} m (p50 {:.4}, p90 {:.4}; within 2 cm of a grasp {:.4}; mean predictor {:.4}), BCE {:.4}, acc {:.3}, prec {:.3}, rec {:.3}, AUROC {:.4} | {:.0} s",
                 m.epoch,
                 m.train_path_l1,
                 m.train_collision_bce,
                 m.val_path_l1,
                 m.val_path_l1_p50,
                 m.val_path_l1_p90,
+                m.val_near_path_l1,
                 m.val_mean_predictor_l1,
                 m.val_collision_bce,
                 m.val_collision_accuracy,
