@@ -144,17 +144,12 @@ impl Setup {
         let place = placement(&rest, scene);
         let set =
             nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps).map_err(|e| invalid(&e))?;
-        let (goals, goal_qs) = reachable_goals(&object, &set, scene, &gripper, &robot, &ik)?;
-        let mut notes = Vec::new();
-        let anchors = goals.len() / 2;
-        if anchors < scene.anchors {
-            notes.push(format!(
-                "only {anchors} of the {} anchors asked for: of {} grasps, no more have both \
-                 the grasp and its flip free and within the arm's reach",
-                scene.anchors,
-                set.grasps.len()
-            ));
-        }
+        let ReachableGoals {
+            goals,
+            configurations: goal_qs,
+            shortfall,
+        } = reachable_goals(&object, &rest, &set, scene, &gripper, &robot, &ik)?;
+        let notes = shortfall.into_iter().collect();
         let goals_object: Vec<Pose> = goals.iter().map(|g| g.pose).collect();
         let goals_world = goals_object.iter().map(|g| place * g).collect();
         let goal_records = goals
@@ -182,25 +177,34 @@ impl Setup {
     }
 }
 
+/// A dataset's goals (see [`reachable_goals`]).
+pub struct ReachableGoals {
+    pub goals: Vec<nmf_grasp::Goal>,
+    /// Each goal's arm configuration.
+    pub configurations: Vec<Vec<f64>>,
+    /// Says so when fewer anchors than asked for qualify.
+    pub shortfall: Option<String>,
+}
+
 /// A dataset's goals: `scene.anchors` anchor grasps of `set` and their flips
 /// ([`nmf_grasp::anchor_grasps`]), every one free of the object and the table and
 /// reachable by `robot` (an IK solution from home, [`nmf_plan::goal_configuration`]) with
-/// the object in its stable pose at `scene.place`; and each goal's arm configuration.
-/// An error when no grasp qualifies.
+/// the object in its stable pose `rest` at `scene.place`; and each goal's arm
+/// configuration. An error when no grasp qualifies.
 pub fn reachable_goals(
     object: &nmf_core::Object,
+    rest: &Pose,
     set: &nmf_grasp::GraspSet,
     scene: &SceneConfig,
     gripper: &Gripper,
     robot: &Robot,
     ik: &IkOptions,
-) -> Result<(Vec<nmf_grasp::Goal>, Vec<Vec<f64>>)> {
-    let rest = rest_pose(object, scene)?;
-    let place = placement(&rest, scene);
+) -> Result<ReachableGoals> {
+    let place = placement(rest, scene);
     let checker = CollisionChecker::new(gripper.clone());
     // The IK solutions found while the anchors are picked, kept for the goals.
     let mut solved: Vec<(Pose, Vec<f64>)> = Vec::new();
-    let goals = nmf_grasp::anchor_grasps(set, scene.anchors, object, &rest, &checker, |p| {
+    let goals = nmf_grasp::anchor_grasps(set, scene.anchors, object, rest, &checker, |p| {
         match nmf_plan::goal_configuration(&(place * p), robot, ik) {
             Some(q) => {
                 solved.push((*p, q));
@@ -220,7 +224,7 @@ pub fn reachable_goals(
             scene.place[1]
         )));
     }
-    let qs = goals
+    let configurations = goals
         .iter()
         .map(|g| {
             solved
@@ -230,7 +234,20 @@ pub fn reachable_goals(
                 .expect("every goal was admitted with its IK solution")
         })
         .collect();
-    Ok((goals, qs))
+    let anchors = goals.len() / 2;
+    let shortfall = (anchors < scene.anchors).then(|| {
+        format!(
+            "only {anchors} of the {} anchors asked for: of {} grasps, no more have both the \
+             grasp and its flip free and within the arm's reach",
+            scene.anchors,
+            set.grasps.len()
+        )
+    });
+    Ok(ReachableGoals {
+        goals,
+        configurations,
+        shortfall,
+    })
 }
 
 /// The table top z = TABLE_HEIGHT (world) in the frame of an object at `place`: normal

@@ -56,10 +56,15 @@ pub fn anchor_grasps(
 ) -> Vec<Goal> {
     let collides =
         |p: &Pose| checker.collides_exact(object, p) || checker.hits_table_exact(&(rest * p));
+    // Each grasp is judged once: the search for the first anchor and the sampling after
+    // it may both ask about the same grasp.
+    let mut verdicts: Vec<Option<bool>> = vec![None; set.grasps.len()];
     let mut admit = |i: usize| {
-        let pose = set.grasps[i].pose;
-        let twin = flipped(&pose);
-        !collides(&pose) && !collides(&twin) && reachable(&pose) && reachable(&twin)
+        *verdicts[i].get_or_insert_with(|| {
+            let pose = set.grasps[i].pose;
+            let twin = flipped(&pose);
+            !collides(&pose) && !collides(&twin) && reachable(&pose) && reachable(&twin)
+        })
     };
     let mut by_score: Vec<usize> = (0..set.grasps.len()).collect();
     by_score.sort_by(|&a, &b| set.grasps[b].score.total_cmp(&set.grasps[a].score));

@@ -145,17 +145,19 @@ pub fn densify(
             && !robot.hits_object(world, scene.object_pose(), scene.grid(), gripper_link);
         (gripper, clear)
     };
-    let mut world = WorldSpheres::default();
+    // The arm's spheres at this waypoint and at the one before (swapped, not copied).
+    let (mut world, mut last_world) = (WorldSpheres::default(), WorldSpheres::default());
     let mut between = WorldSpheres::default();
     let mut poses = Vec::with_capacity(joints.len());
-    let mut previous: Option<(Pose, Vec<nalgebra::Point3<f64>>)> = None;
+    let mut last_gripper: Option<Pose> = None;
     for (i, q) in joints.iter().enumerate() {
         let (gripper, clear) = check(q, &mut world);
         if !clear {
             return Err(DensifyFailure::Collision(i));
         }
-        if let Some((last, centres)) = &previous {
-            let moved = sweep(last, &gripper, reach).max(largest_move(centres, &world.centers));
+        if let Some(last) = &last_gripper {
+            let moved =
+                sweep(last, &gripper, reach).max(largest_move(&last_world.centers, &world.centers));
             let steps = (moved / config.motion_resolution).ceil() as usize;
             for s in 1..steps {
                 let t = s as f64 / steps as f64;
@@ -169,7 +171,8 @@ pub fn densify(
                 }
             }
         }
-        previous = Some((gripper, world.centers.clone()));
+        last_gripper = Some(gripper);
+        std::mem::swap(&mut world, &mut last_world);
         poses.push(scene.to_object(&gripper));
     }
     let remaining = remaining_path_lengths(&poses);

@@ -190,10 +190,10 @@ struct Reach {
     settled: bool,
 }
 
-/// On the approach line the set-point moves on only while the hand is this close to it
-/// (m, degrees).
-const LINE_TRANSLATION: f64 = 0.01;
-const LINE_ROTATION_DEG: f64 = 10.0;
+/// The hand is near a way-point of the reach — the pre-grasp, then the set-point moving
+/// along the approach line — within this distance (m) and angle (degrees).
+const NEAR_TRANSLATION: f64 = 0.01;
+const NEAR_ROTATION_DEG: f64 = 10.0;
 
 /// Arm spheres that pass this close (m) to the object's surface during a reach join the
 /// physics as kinematic balls; the rest cannot touch it.
@@ -374,8 +374,8 @@ impl Bench {
         let mut mean_r = UnitQuaternion::identity();
         let mut std_r = 0.0;
         let mut best: Option<(Pose, f64)> = None;
-        // The last iteration's elites around its cheapest one (TCP poses).
-        let mut basin: Vec<Pose> = Vec::new();
+        // The last iteration's elites (TCP poses), cheapest first.
+        let mut last_elites: Vec<Pose> = Vec::new();
         let mut costs = vec![0.0; config.samples];
         for iteration in 0..config.iterations {
             // TCP poses (world); the cost takes gripper poses.
@@ -428,14 +428,6 @@ impl Bench {
             let Some(mean) = mean_pose(&elites).filter(|_| elites.len() >= 2) else {
                 continue;
             };
-            basin = elites
-                .iter()
-                .filter(|p| {
-                    (p.translation.vector - elites[0].translation.vector).norm() < BASIN_TRANSLATION
-                        && rotation_angle(&p.rotation, &elites[0].rotation) < BASIN_ROTATION
-                })
-                .copied()
-                .collect();
             let n = elites.len() as f64;
             mean_t = mean.translation.vector - centre;
             let var = elites
@@ -452,12 +444,22 @@ impl Bench {
                 / n;
             // Per-axis standard deviation of an isotropic rotation spread.
             std_r = (spread / 3.0).sqrt().max(0.01);
+            last_elites = elites;
         }
         // The learned V̂ is flat (≈ 0) over a basin around each goal, so the best single
         // sample is anywhere in it; the centre of the last elites in the cheapest one's
         // basin is the better estimate of the goal, unless it costs more. (All elites'
         // mean could fall between two goals' basins.)
         let best = best?;
+        let basin: Vec<Pose> = last_elites
+            .iter()
+            .filter(|p| {
+                let cheapest = &last_elites[0];
+                (p.translation.vector - cheapest.translation.vector).norm() < BASIN_TRANSLATION
+                    && rotation_angle(&p.rotation, &cheapest.rotation) < BASIN_ROTATION
+            })
+            .copied()
+            .collect();
         let mut c = [0.0];
         let start = match mean_pose(&basin) {
             Some(m) => {
@@ -567,8 +569,8 @@ impl Bench {
     /// Drives the arm from home to the pre-grasp, then along the approach line to
     /// `target` with pose-reaching MPPI, until it settles at `target` or the time is up.
     /// On the line the set-point moves from the pre-grasp to the grasp at
-    /// `approach_speed` (m/s) while the hand keeps within [`LINE_TRANSLATION`] and
-    /// [`LINE_ROTATION_DEG`] of it, so the hand comes in along its approach axis, as a
+    /// `approach_speed` (m/s) while the hand keeps within [`NEAR_TRANSLATION`] and
+    /// [`NEAR_ROTATION_DEG`] of it, so the hand comes in along its approach axis, as a
     /// Cartesian approach does, and not on whatever curve a controller aimed at the grasp
     /// itself would take past the object.
     fn reach_grasp(
@@ -643,13 +645,14 @@ impl Bench {
                 // On to the line once near the pre-grasp, or when half the time is gone
                 // (a plan stalled short of the pre-grasp's orientation may still make it).
                 None => {
-                    if (t <= 0.01 && r <= 10.0) || 2 * step >= steps {
+                    let near = t <= NEAR_TRANSLATION && r <= NEAR_ROTATION_DEG;
+                    if near || 2 * step >= steps {
                         along = Some(0.0);
                         pregrasp_seconds = Some((step + 1) as f64 * dt);
                     }
                 }
                 Some(s) if s < 1.0 => {
-                    if t <= LINE_TRANSLATION && r <= LINE_ROTATION_DEG {
+                    if t <= NEAR_TRANSLATION && r <= NEAR_ROTATION_DEG {
                         along = Some((s + advance).min(1.0));
                     }
                 }
@@ -931,7 +934,7 @@ mod tests {
             })
             .fold(0.0, f64::max);
         assert!(
-            off_line < LINE_TRANSLATION,
+            off_line < NEAR_TRANSLATION,
             "{off_line} m off the line; turned at {turned} s of {seconds} s"
         );
     }

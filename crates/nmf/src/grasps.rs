@@ -86,21 +86,20 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         anchors: k,
     };
     let robot = crate::robot::load(config, None, None)?;
-    let (goals, _) = nmf_data::reachable_goals(
+    let reachable = nmf_data::reachable_goals(
         &object,
+        &rest.pose,
         &set,
         &scene,
         &gripper,
         &robot,
         &config.ik.options(seed),
     )?;
-    let anchors = goals.len() / 2;
-    if anchors < k {
-        log::warn!(
-            "only {anchors} of the {k} anchors asked for: of {} grasps, no more have both the grasp and its flip free and within the arm's reach",
-            set.grasps.len()
-        );
+    if let Some(s) = &reachable.shortfall {
+        log::warn!("{s}");
     }
+    let goals = reachable.goals;
+    let anchors = goals.len() / 2;
     let seconds = started.elapsed().as_secs_f64();
     let stable_list: Vec<_> = poses
         .iter()
