@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::physics::{Approach, ArmSphere, Outcome, PhysicsConfig, PhysicsObject, TrialResult};
-use crate::reach::uniform;
+use crate::reach::{Mode, uniform};
 use crate::{Bench, Error, Result};
 
 /// How grasp trials choose, reach and test a grasp.
@@ -51,6 +51,16 @@ pub struct GraspTrialConfig {
     /// many steps, the first `refine_step` long (m; the step adapts); 0 steps: off.
     pub refine_steps: usize,
     pub refine_step: f64,
+    /// A moving-object trial (`Mode::Dynamic`): the object rides a conveyor belt at a
+    /// speed in `reach.speed`, in a direction that keeps it inside the placement area for
+    /// `moving_seconds`, the time the arm gets before the fingers close regardless.
+    pub moving_seconds: f64,
+    /// The close rule of a moving-object trial: the fingers close once the cost of the
+    /// hand's pose — the learned V̂ + w_c·[p̂ ≥ τ], or for the oracle the mean keypoint
+    /// distance to its grasp, both a path length (m) — is at most `close_cost` and the
+    /// TCP moves at most `close_speed` (m/s) relative to the object.
+    pub close_cost: f64,
+    pub close_speed: f64,
 }
 
 impl Default for GraspTrialConfig {
@@ -69,6 +79,9 @@ impl Default for GraspTrialConfig {
             perturb_rotation_deg: 3.0,
             refine_steps: 100,
             refine_step: 0.002,
+            moving_seconds: 20.0,
+            close_cost: 0.005,
+            close_speed: 0.01,
         }
     }
 }
@@ -103,6 +116,9 @@ impl GraspTrialConfig {
             ("perturb_translation", self.perturb_translation, 0.1),
             ("perturb_rotation_deg", self.perturb_rotation_deg, 90.0),
             ("refine_step", self.refine_step, 0.1),
+            ("moving_seconds", self.moving_seconds, 600.0),
+            ("close_cost", self.close_cost, 1.0),
+            ("close_speed", self.close_speed, 1.0),
         ] {
             if !(v.is_finite() && v >= 0.0 && v <= hi) {
                 return bad(format!("trial.{name} = {v} must be in [0, {hi}]"));
@@ -120,8 +136,11 @@ impl GraspTrialConfig {
                 self.perturbations
             ));
         }
-        if self.search_radius == 0.0 || self.reach_seconds == 0.0 {
-            return bad("trial.search_radius and trial.reach_seconds must be positive".into());
+        if self.search_radius == 0.0 || self.reach_seconds == 0.0 || self.moving_seconds == 0.0 {
+            return bad(
+                "trial.search_radius, trial.reach_seconds and trial.moving_seconds must be positive"
+                    .into(),
+            );
         }
         Ok(())
     }
@@ -139,21 +158,47 @@ pub enum GraspSource<'a> {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GraspTrial {
     pub index: usize,
-    /// The object's world pose.
+    /// The object's world pose (at the start, for a moving object).
     #[serde(serialize_with = "nmf_core::se3::serialize_pose")]
     pub object_pose: Pose,
+    /// The belt's velocity (m/s, world): zero for a static trial.
+    pub velocity: [f64; 3],
+    /// Why no grasp was tried: no grasp pose the arm can settle at was found. A failed
+    /// trial.
+    pub error: Option<String>,
+    /// The grasp tried, its reach and its physics; none with an error.
+    #[serde(flatten)]
+    pub attempt: Option<GraspAttempt>,
+}
+
+impl GraspTrial {
+    /// Held in physics.
+    pub fn success(&self) -> bool {
+        self.attempt.as_ref().is_some_and(|a| a.physics.success)
+    }
+
+    /// The physics outcome; none when no grasp was tried.
+    pub fn outcome(&self) -> Option<Outcome> {
+        self.attempt.as_ref().map(|a| a.physics.outcome)
+    }
+}
+
+/// A tried grasp: the pose, the reach to it and the physics trial.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GraspAttempt {
     /// The chosen grasp (gripper frame, world) and its cost (learned: C = V̂ + w_c·[p̂ ≥
     /// τ]; oracle: the grasp's antipodal score).
     #[serde(serialize_with = "nmf_core::se3::serialize_pose")]
     pub target: Pose,
     pub target_cost: f64,
     /// The chosen pose's errors to the closest ground-truth grasp (TCP distance, m;
-    /// rotation, degrees): how good the learned optimum is.
+    /// rotation, degrees): how good the learned optimum is. In a moving-object trial the
+    /// chosen pose is where the hand closes (learned) or the oracle's grasp then.
     pub target_translation_error: f64,
     pub target_rotation_error_deg: f64,
     /// Reaching: simulated seconds used, when the arm turned from the pre-grasp to the
-    /// grasp, whether the settle thresholds were met, the pose reached (gripper frame,
-    /// world) and its errors to the target.
+    /// grasp, whether the settle thresholds (moving object: the close rule) were met, the
+    /// pose reached (gripper frame, world) and its errors to the target.
     pub reach_seconds: f64,
     pub pregrasp_seconds: Option<f64>,
     pub settled: bool,
@@ -573,11 +618,15 @@ impl Bench {
     /// [`NEAR_ROTATION_DEG`] of it, so the hand comes in along its approach axis, as a
     /// Cartesian approach does, and not on whatever curve a controller aimed at the grasp
     /// itself would take past the object.
+    ///
+    /// A moving object (`motion`) carries the target, the pre-grasp and the line with
+    /// it; the reach then ends by the close rule, within `trial.moving_seconds`.
     fn reach_grasp(
         &self,
         mpc: &mut Mppi,
         target: &Pose,
         object_pose: &Pose,
+        motion: &Motion,
         config: &GraspTrialConfig,
         approach_speed: f64,
     ) -> Reach {
@@ -587,18 +636,7 @@ impl Bench {
             q: self.robot.home().to_vec(),
             qd: vec![0.0; self.robot.dof()],
         };
-        // Until the pre-grasp the hand's spheres count against the object like the arm's,
-        // so the reach goes around it; from there on the hand must come close, and only
-        // the arm's count.
-        let clear_of_object = World {
-            robot: &self.robot,
-            object: Some((&self.grid, *object_pose)),
-            gripper_link: None,
-        };
-        let into_grasp = World {
-            gripper_link: self.gripper_link,
-            ..clear_of_object
-        };
+        let predicted = motion.predicted(mpc);
         let pre = target * Translation3::new(0.0, 0.0, -config.pregrasp);
         // Progress along the approach line (0: the pre-grasp, 1: the grasp); none before.
         let mut along = (config.pregrasp == 0.0).then_some(1.0);
@@ -608,32 +646,41 @@ impl Bench {
             1.0
         };
         let mut pregrasp_seconds = along.map(|_| 0.0);
-        let steps = (config.reach_seconds / dt).ceil() as usize;
+        let steps = (motion.seconds(config) / dt).ceil() as usize;
         let mut path = vec![state.q.clone()];
         let gripper = |q: &[f64]| self.robot.tcp(q) * Gripper::tcp().inverse();
+        let set_point = |along: Option<f64>, t: f64| {
+            motion.at(t)
+                * match along {
+                    None => pre,
+                    Some(s) => nmf_core::se3::interpolate(&pre, target, s),
+                }
+        };
+        let mut before = gripper(&state.q);
         for step in 0..steps {
-            let goal = match along {
-                None => pre,
-                Some(s) => nmf_core::se3::interpolate(&pre, target, s),
-            };
+            let t = step as f64 * dt;
             let task = PoseReaching {
-                goals: vec![goal],
-                velocity: Vector3::zeros(),
+                goals: vec![set_point(along, t)],
+                velocity: predicted,
                 rotation_weight: mpc.costs().reach_rotation,
             };
-            let world = if along.is_some() {
-                &into_grasp
-            } else {
-                &clear_of_object
+            // Until the pre-grasp the hand's spheres count against the object like the
+            // arm's, so the reach goes around it; from there on the hand must come close,
+            // and only the arm's count.
+            let world = World {
+                robot: &self.robot,
+                object: Some((&self.grid, motion.at(t) * object_pose)),
+                gripper_link: along.and(self.gripper_link),
             };
-            let report = mpc.step(world, &task as &dyn TaskCost, &state);
+            let report = mpc.step(&world, &task as &dyn TaskCost, &state);
             self.integrate(&mut state, &report.action, dt);
             path.push(state.q.clone());
             let now = gripper(&state.q);
-            let (t, r) = tcp_errors(&now, &goal);
+            let goal = set_point(along, t + dt);
+            let (e, r) = tcp_errors(&now, &goal);
             if step % 100 == 0 {
                 log::debug!(
-                    "reach step {step}: {} {t:.4} m {r:.1} deg, best cost {:.3}",
+                    "reach step {step}: {} {e:.4} m {r:.1} deg, best cost {:.3}",
                     match along {
                         None => "pre-grasp".to_string(),
                         Some(s) => format!("approach {s:.2}"),
@@ -641,23 +688,30 @@ impl Bench {
                     report.best_cost
                 );
             }
+            let speed = motion.relative_speed(&before, &now, dt);
+            before = now;
             match along {
                 // On to the line once near the pre-grasp, or when half the time is gone
                 // (a plan stalled short of the pre-grasp's orientation may still make it).
                 None => {
-                    let near = t <= NEAR_TRANSLATION && r <= NEAR_ROTATION_DEG;
+                    let near = e <= NEAR_TRANSLATION && r <= NEAR_ROTATION_DEG;
                     if near || 2 * step >= steps {
                         along = Some(0.0);
                         pregrasp_seconds = Some((step + 1) as f64 * dt);
                     }
                 }
                 Some(s) if s < 1.0 => {
-                    if t <= NEAR_TRANSLATION && r <= NEAR_ROTATION_DEG {
+                    if e <= NEAR_TRANSLATION && r <= NEAR_ROTATION_DEG {
                         along = Some((s + advance).min(1.0));
                     }
                 }
                 Some(_) => {
-                    if t <= config.settle_translation && r <= config.settle_rotation_deg {
+                    let done = if motion.moving {
+                        config.closes(nmf_core::step_length(&now, &goal), speed)
+                    } else {
+                        e <= config.settle_translation && r <= config.settle_rotation_deg
+                    };
+                    if done {
                         return Reach {
                             path,
                             dt,
@@ -676,10 +730,87 @@ impl Bench {
         }
     }
 
+    /// Drives the arm from home by MPPI on the learned grasp cost of the moving object
+    /// itself (no target pose, no pre-grasp), until the close rule holds or
+    /// `trial.moving_seconds` are up; the reach and the cost where it ended.
+    fn reach_learned(
+        &self,
+        mpc: &mut Mppi,
+        field: &Embedded,
+        object_pose: &Pose,
+        motion: &Motion,
+        config: &GraspTrialConfig,
+    ) -> (Reach, f64) {
+        let dt = mpc.config().dt;
+        mpc.reset();
+        let mut state = State {
+            q: self.robot.home().to_vec(),
+            qd: vec![0.0; self.robot.dof()],
+        };
+        let (collision_weight, threshold) =
+            (mpc.costs().grasp_collision, mpc.costs().grasp_threshold);
+        let task = |t: f64, velocity: Vector3<f64>| GraspCost {
+            field,
+            object_pose: motion.at(t) * object_pose,
+            velocity,
+            collision_weight,
+            threshold,
+        };
+        let predicted = motion.predicted(mpc);
+        let steps = (motion.seconds(config) / dt).ceil() as usize;
+        let mut path = vec![state.q.clone()];
+        let gripper = |q: &[f64]| self.robot.tcp(q) * Gripper::tcp().inverse();
+        let mut before = gripper(&state.q);
+        let mut cost = [f64::INFINITY];
+        for step in 0..steps {
+            let t = step as f64 * dt;
+            // The hand's closeness to the object is the collision field's to judge; the
+            // arm's spheres count against it.
+            let world = World {
+                robot: &self.robot,
+                object: Some((&self.grid, motion.at(t) * object_pose)),
+                gripper_link: self.gripper_link,
+            };
+            let report = mpc.step(&world, &task(t, predicted) as &dyn TaskCost, &state);
+            self.integrate(&mut state, &report.action, dt);
+            path.push(state.q.clone());
+            let now = gripper(&state.q);
+            task(t + dt, Vector3::zeros()).evaluate(std::slice::from_ref(&now), &[0.0], &mut cost);
+            let speed = motion.relative_speed(&before, &now, dt);
+            before = now;
+            if step % 100 == 0 {
+                log::debug!(
+                    "learned reach step {step}: cost {:.4}, relative speed {speed:.4} m/s",
+                    cost[0]
+                );
+            }
+            if config.closes(cost[0], speed) {
+                return (
+                    Reach {
+                        path,
+                        dt,
+                        pregrasp_seconds: None,
+                        settled: true,
+                    },
+                    cost[0],
+                );
+            }
+        }
+        (
+            Reach {
+                path,
+                dt,
+                pregrasp_seconds: None,
+                settled: false,
+            },
+            cost[0],
+        )
+    }
+
     /// A reach as the approach of a physics trial: the hand at every control step, and
-    /// the arm's spheres that come within [`ARM_MARGIN`] of the object on the way (the
-    /// gripper's own spheres left out: the hand's boxes stand for them).
-    fn approach(&self, reach: &Reach, object_pose: &Pose) -> Result<Approach> {
+    /// the arm's spheres that come within [`ARM_MARGIN`] of the object (where it is then)
+    /// on the way (the gripper's own spheres left out: the hand's boxes stand for them).
+    fn approach(&self, reach: &Reach, object_pose: &Pose, motion: &Motion) -> Result<Approach> {
         let mut spheres = WorldSpheres::default();
         let centres: Vec<Vec<Point3<f64>>> = reach
             .path
@@ -691,14 +822,16 @@ impl Bench {
             .collect();
         let model = self.robot.spheres();
         let skip = self.gripper_link.map_or(0..0, |l| model.range(l));
-        let to_object = object_pose.inverse();
+        let to_object: Vec<Pose> = (0..reach.path.len())
+            .map(|k| (motion.at(k as f64 * reach.dt) * object_pose).inverse())
+            .collect();
         let arm = (0..model.len())
             .filter(|i| !skip.contains(i))
             .filter(|&i| {
-                centres.iter().any(|c| {
+                centres.iter().zip(&to_object).any(|(c, to)| {
                     !self
                         .grid
-                        .is_clear(&(to_object * c[i]), model.radius(i) + ARM_MARGIN)
+                        .is_clear(&(to * c[i]), model.radius(i) + ARM_MARGIN)
                 })
             })
             .map(|i| ArmSphere {
@@ -715,13 +848,54 @@ impl Bench {
         Approach::new(times, hand, arm)
     }
 
+    /// The object's start pose and its motion: at rest at a random place (the reach
+    /// area) and yaw, or for a moving-object trial riding a belt at a speed in
+    /// `area.speed` in a direction that keeps it in the area for `trial.moving_seconds`.
+    fn draw_motion(
+        &self,
+        mode: Mode,
+        area: &crate::ReachConfig,
+        config: &GraspTrialConfig,
+        rng: &mut ChaCha8Rng,
+        index: usize,
+    ) -> Result<(Pose, Motion)> {
+        if mode == Mode::Static {
+            return Ok((self.draw_placement(area, rng), Motion::at_rest()));
+        }
+        for _ in 0..1000 {
+            let pose = self.draw_placement(area, rng);
+            let speed = uniform(rng, area.speed);
+            let a = rng.random_range(0.0..std::f64::consts::TAU);
+            let velocity = Vector3::new(speed * a.cos(), speed * a.sin(), 0.0);
+            let end = pose.translation.vector + velocity * config.moving_seconds;
+            let inside = |v: f64, r: [f64; 2]| v >= r[0] - 1e-9 && v <= r[1] + 1e-9;
+            if inside(end.x, area.place_x) && inside(end.y, area.place_y) {
+                return Ok((
+                    pose,
+                    Motion {
+                        velocity,
+                        moving: true,
+                    },
+                ));
+            }
+        }
+        Err(Error::Episode(format!(
+            "trial {index}: no belt direction keeps the object in reach.place_x/place_y for \
+             trial.moving_seconds = {} s at reach.speed = {:?} (1000 draws)",
+            config.moving_seconds, area.speed
+        )))
+    }
+
     /// Runs grasp trial `index` (its own seeded stream): the object placed in `area`'s
-    /// ranges, the grasp from `source`, the reach by `mpc`, the `physics` trial.
+    /// ranges (at rest, or on a belt: `mode`), the grasp from `source`, the reach by
+    /// `mpc`, the `physics` trial. A trial in which no grasp could be chosen is a failed
+    /// record with its reason, not an error.
     #[allow(clippy::too_many_arguments)]
     pub fn grasp_trial(
         &self,
         physics_object: &PhysicsObject,
         source: &GraspSource,
+        mode: Mode,
         mpc: &mut Mppi,
         config: &GraspTrialConfig,
         area: &crate::ReachConfig,
@@ -732,43 +906,88 @@ impl Bench {
         let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
             seed ^ nmf_core::seed::mix(0x6772_6173_7000 + index as u64),
         ));
-        let object_pose = self.draw_placement(area, &mut rng);
-        let (target, target_cost) = match source {
-            GraspSource::Learned(field) => {
-                let (g, cost) = self
-                    .search_grasp(field, &object_pose, mpc, config, &mut rng)
-                    .ok_or_else(|| {
-                        Error::Episode(format!(
-                            "trial {index}: the grasp search found no pose of finite cost \
-                             within the arm's reach ({} iterations of {} poses)",
-                            config.iterations, config.samples
-                        ))
-                    })?;
-                (toward(&g, &self.home_gripper()), cost)
-            }
-            GraspSource::Oracle => self
-                .oracle_grasp(&object_pose, config.pregrasp, physics_object, physics)
-                .ok_or_else(|| {
-                    Error::Episode(format!(
-                        "trial {index}: the arm reaches none of the {} grasps that hold in physics",
-                        self.grasps.len()
-                    ))
-                })?,
+        let (object_pose, motion) = self.draw_motion(mode, area, config, &mut rng, index)?;
+        let record = |error: Option<String>, attempt: Option<GraspAttempt>| GraspTrial {
+            index,
+            object_pose,
+            velocity: motion.velocity.into(),
+            error,
+            attempt,
         };
-        // The closest ground-truth grasp, either twin of it.
+        // The grasp aimed at (none for the learned cost on a moving object: the field
+        // itself is the target) and the reach.
+        let target = match source {
+            GraspSource::Learned(_) if motion.moving => None,
+            GraspSource::Learned(field) => {
+                match self.search_grasp(field, &object_pose, mpc, config, &mut rng) {
+                    Some((g, cost)) => Some((toward(&g, &self.home_gripper()), cost)),
+                    None => {
+                        return Ok(record(
+                            Some(format!(
+                                "the grasp search found no pose of finite cost the arm can \
+                                 settle at ({} iterations of {} poses)",
+                                config.iterations, config.samples
+                            )),
+                            None,
+                        ));
+                    }
+                }
+            }
+            GraspSource::Oracle => {
+                match self.oracle_grasp(&object_pose, config.pregrasp, physics_object, physics) {
+                    Some(t) => Some(t),
+                    None => {
+                        return Ok(record(
+                            Some(format!(
+                                "the arm reaches none of the {} grasps that hold in physics",
+                                self.grasps.len()
+                            )),
+                            None,
+                        ));
+                    }
+                }
+            }
+        };
+        let (reach, target, target_cost) = match (target, source) {
+            (Some((target, cost)), _) => {
+                let reach = self.reach_grasp(
+                    mpc,
+                    &target,
+                    &object_pose,
+                    &motion,
+                    config,
+                    physics.approach_speed,
+                );
+                (reach, target, cost)
+            }
+            (None, GraspSource::Learned(field)) => {
+                let (reach, cost) = self.reach_learned(mpc, field, &object_pose, &motion, config);
+                let end = reach.path.last().expect("a reach has a start");
+                let closed = self.robot.tcp(end) * Gripper::tcp().inverse();
+                // Where the hand closes is the learned cost's choice.
+                let shift = motion.at(-reach.seconds());
+                (reach, shift * closed, cost)
+            }
+            (None, GraspSource::Oracle) => unreachable!("the oracle always has a target"),
+        };
+        let closes_at = motion.at(reach.seconds());
+        // The object where the fingers close, the target there, and the closest
+        // ground-truth grasp to it (either twin).
+        let object_then = closes_at * object_pose;
+        let target_then = closes_at * target;
         let truth = self
             .grasps
             .iter()
-            .map(|g| toward(&(object_pose * g), &target))
+            .map(|g| toward(&(object_then * g), &target_then))
             .min_by(|a, b| {
-                nmf_core::step_length(&target, a).total_cmp(&nmf_core::step_length(&target, b))
+                nmf_core::step_length(&target_then, a)
+                    .total_cmp(&nmf_core::step_length(&target_then, b))
             })
             .expect("a bench has grasps");
-        let (tt, tr) = tcp_errors(&target, &truth);
-        let reach = self.reach_grasp(mpc, &target, &object_pose, config, physics.approach_speed);
-        let approach = self.approach(&reach, &object_pose)?;
+        let (tt, tr) = tcp_errors(&target_then, &truth);
+        let approach = self.approach(&reach, &object_pose, &motion)?;
         let reached = *approach.grasp();
-        let (rt, rr) = tcp_errors(&reached, &target);
+        let (rt, rr) = tcp_errors(&reached, &target_then);
         // The perturbations draw from their own stream: their count leaves the trial's
         // placement, search and reach as they are.
         let mut prng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
@@ -794,7 +1013,7 @@ impl Bench {
         }
         let mut results: Vec<TrialResult> = runs
             .par_iter()
-            .map(|a| physics_object.trial(a, &object_pose, physics))
+            .map(|a| physics_object.trial_on_belt(a, &object_pose, &motion.velocity, physics))
             .collect();
         let physics = results.remove(0);
         let perturbations: Vec<Perturbation> = deltas
@@ -807,23 +1026,83 @@ impl Bench {
                 outcome: r.outcome,
             })
             .collect();
-        Ok(GraspTrial {
-            index,
-            object_pose,
-            target,
-            target_cost,
-            target_translation_error: tt,
-            target_rotation_error_deg: tr,
-            reach_seconds: (reach.path.len() - 1) as f64 * reach.dt,
-            pregrasp_seconds: reach.pregrasp_seconds,
-            settled: reach.settled,
-            reached,
-            reach_translation_error: rt,
-            reach_rotation_error_deg: rr,
-            perturbations_held: results.iter().filter(|r| r.success).count(),
-            physics,
-            perturbations,
-        })
+        Ok(record(
+            None,
+            Some(GraspAttempt {
+                target: target_then,
+                target_cost,
+                target_translation_error: tt,
+                target_rotation_error_deg: tr,
+                reach_seconds: reach.seconds(),
+                pregrasp_seconds: reach.pregrasp_seconds,
+                settled: reach.settled,
+                reached,
+                reach_translation_error: rt,
+                reach_rotation_error_deg: rr,
+                perturbations_held: results.iter().filter(|r| r.success).count(),
+                physics,
+                perturbations,
+            }),
+        ))
+    }
+}
+
+/// How the object moves in a trial: at rest, or with a belt at `velocity`.
+struct Motion {
+    velocity: Vector3<f64>,
+    moving: bool,
+}
+
+impl Motion {
+    fn at_rest() -> Motion {
+        Motion {
+            velocity: Vector3::zeros(),
+            moving: false,
+        }
+    }
+
+    /// The object's displacement `t` seconds on (exactly the identity at rest).
+    fn at(&self, t: f64) -> Translation3<f64> {
+        Translation3::from(self.velocity * t)
+    }
+
+    /// The velocity the controller carries the object along its horizon with: the
+    /// belt's, unless the costs do not predict motion.
+    fn predicted(&self, mpc: &Mppi) -> Vector3<f64> {
+        if mpc.costs().predict_motion {
+            self.velocity
+        } else {
+            Vector3::zeros()
+        }
+    }
+
+    /// The TCP's speed (m/s) relative to the object between two hand poses `dt` apart.
+    fn relative_speed(&self, before: &Pose, now: &Pose, dt: f64) -> f64 {
+        let (a, b) = (before * Gripper::tcp(), now * Gripper::tcp());
+        ((b.translation.vector - a.translation.vector) / dt - self.velocity).norm()
+    }
+
+    /// The time a reach gets.
+    fn seconds(&self, config: &GraspTrialConfig) -> f64 {
+        if self.moving {
+            config.moving_seconds
+        } else {
+            config.reach_seconds
+        }
+    }
+}
+
+impl GraspTrialConfig {
+    /// The close rule of a moving-object trial (see [`GraspTrialConfig::close_cost`]).
+    fn closes(&self, cost: f64, relative_speed: f64) -> bool {
+        cost <= self.close_cost && relative_speed <= self.close_speed
+    }
+}
+
+impl Reach {
+    /// Simulated seconds from home to the last step.
+    fn seconds(&self) -> f64 {
+        (self.path.len() - 1) as f64 * self.dt
     }
 }
 
@@ -835,6 +1114,8 @@ pub struct GraspSummary {
     pub success_rate: f64,
     /// Wilson score interval of the success rate at 95 %.
     pub success_interval: [f64; 2],
+    /// Trials in which no grasp was tried (see [`GraspTrial::error`]).
+    pub no_grasp: usize,
     /// Trials by outcome (held, knocked, missed, dropped, slipped).
     pub held: usize,
     pub knocked: usize,
@@ -855,7 +1136,8 @@ pub struct GraspSummary {
 }
 
 pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
-    let count = |f: &dyn Fn(&GraspTrial) -> bool| trials.iter().filter(|t| f(t)).count();
+    let attempts: Vec<&GraspAttempt> = trials.iter().filter_map(|t| t.attempt.as_ref()).collect();
+    let count = |f: &dyn Fn(&GraspAttempt) -> bool| attempts.iter().filter(|t| f(t)).count();
     let outcome = |o: Outcome| count(&|t| t.physics.outcome == o);
     let successes = count(&|t| t.physics.success);
     GraspSummary {
@@ -863,6 +1145,7 @@ pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
         successes,
         success_rate: successes as f64 / trials.len().max(1) as f64,
         success_interval: crate::summary::wilson_interval(successes, trials.len()),
+        no_grasp: trials.len() - attempts.len(),
         held: outcome(Outcome::Held),
         knocked: outcome(Outcome::Knocked),
         missed: outcome(Outcome::Missed),
@@ -870,8 +1153,8 @@ pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
         slipped: outcome(Outcome::Slipped),
         held_after_knock: count(&|t| t.physics.carried && t.physics.knocked),
         robust: count(&|t| t.physics.success && t.perturbations_held == t.perturbations.len()),
-        perturbations_held: trials.iter().map(|t| t.perturbations_held).sum(),
-        perturbations: trials.iter().map(|t| t.perturbations.len()).sum(),
+        perturbations_held: attempts.iter().map(|t| t.perturbations_held).sum(),
+        perturbations: attempts.iter().map(|t| t.perturbations.len()).sum(),
         settled: count(&|t| t.settled),
         grasp_collisions: count(&|t| t.physics.grasp_collision),
     }
@@ -884,16 +1167,7 @@ mod tests {
     #[test]
     fn the_hand_comes_in_along_its_approach_axis() {
         let bench = Bench::panda(nmf_core::Object::builtin("box_a").unwrap()).unwrap();
-        let mut mpc = Mppi::new(
-            &bench.robot,
-            &bench.acceleration_limits,
-            nmf_mpc::MppiConfig {
-                seed: 5,
-                ..Default::default()
-            },
-            nmf_mpc::CostConfig::default(),
-        )
-        .unwrap();
+        let mut mpc = mppi(&bench);
         let config = GraspTrialConfig::default();
         let object_pose = Pose::translation(0.5, 0.1, 0.0) * bench.rest;
         let home = bench.home_gripper();
@@ -910,7 +1184,14 @@ mod tests {
             })
             .unwrap();
         let speed = 0.05;
-        let reach = bench.reach_grasp(&mut mpc, &target, &object_pose, &config, speed);
+        let reach = bench.reach_grasp(
+            &mut mpc,
+            &target,
+            &object_pose,
+            &Motion::at_rest(),
+            &config,
+            speed,
+        );
         assert!(reach.settled);
         let turned = reach.pregrasp_seconds.unwrap();
         // The set-point needs pregrasp / speed to travel the line.
@@ -937,6 +1218,123 @@ mod tests {
             off_line < NEAR_TRANSLATION,
             "{off_line} m off the line; turned at {turned} s of {seconds} s"
         );
+    }
+
+    fn mppi(bench: &Bench) -> Mppi {
+        Mppi::new(
+            &bench.robot,
+            &bench.acceleration_limits,
+            nmf_mpc::MppiConfig {
+                seed: 5,
+                ..Default::default()
+            },
+            nmf_mpc::CostConfig::default(),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_trial_without_a_grasp_in_reach_is_a_failed_record() {
+        let object = nmf_core::Object::builtin("box_a").unwrap();
+        let mut bench = Bench::panda(object.clone()).unwrap();
+        // A few grasps: the oracle tries every one it cannot reach.
+        bench.grasps.truncate(20);
+        bench.grasp_scores.truncate(20);
+        let physics = PhysicsObject::new(&object).unwrap();
+        let field = nmf_model::ValueField::untrained(&nmf_model::ModelConfig::default(), 3)
+            .embed_object(&object, 0)
+            .unwrap();
+        // The object placed 1.5 m out: beyond the arm's reach.
+        let area = crate::ReachConfig {
+            place_x: [1.5, 1.5],
+            place_y: [0.0, 0.0],
+            ..Default::default()
+        };
+        let config = GraspTrialConfig {
+            samples: 50,
+            iterations: 2,
+            elites: 5,
+            ..Default::default()
+        };
+        let mut mpc = mppi(&bench);
+        let trials: Vec<GraspTrial> = [GraspSource::Learned(&field), GraspSource::Oracle]
+            .iter()
+            .map(|source| {
+                bench
+                    .grasp_trial(
+                        &physics,
+                        source,
+                        Mode::Static,
+                        &mut mpc,
+                        &config,
+                        &area,
+                        &PhysicsConfig::default(),
+                        1,
+                        0,
+                    )
+                    .unwrap()
+            })
+            .collect();
+        for t in &trials {
+            assert!(t.attempt.is_none() && !t.success() && t.outcome().is_none());
+            assert!(t.error.as_deref().is_some_and(|e| !e.is_empty()), "{t:?}");
+        }
+        let s = summarise_grasps(&trials);
+        assert_eq!((s.trials, s.successes, s.no_grasp, s.held), (2, 0, 2, 0));
+        let json = serde_json::to_value(&trials[0]).unwrap();
+        assert!(
+            json.get("target").is_none() && json["error"].is_string(),
+            "{json}"
+        );
+    }
+
+    #[test]
+    fn the_oracle_grasps_an_object_on_a_belt_closing_by_the_rule() {
+        let object = nmf_core::Object::builtin("box_a").unwrap();
+        let bench = Bench::panda(object.clone()).unwrap();
+        let physics = PhysicsObject::new(&object).unwrap();
+        let config = GraspTrialConfig {
+            perturbations: 0,
+            ..Default::default()
+        };
+        let area = crate::ReachConfig::default();
+        let t = bench
+            .grasp_trial(
+                &physics,
+                &GraspSource::Oracle,
+                Mode::Dynamic,
+                &mut mppi(&bench),
+                &config,
+                &area,
+                &PhysicsConfig::default(),
+                1,
+                0,
+            )
+            .unwrap();
+        let speed = Vector3::from(t.velocity).norm();
+        assert!(
+            t.velocity[2] == 0.0 && (area.speed[0]..=area.speed[1]).contains(&speed),
+            "{t:?}"
+        );
+        let a = t.attempt.as_ref().unwrap();
+        // The close rule ended the reach, not the time limit; the hand closed within
+        // the rule's distance of the grasp as it moved.
+        assert!(
+            a.settled && a.reach_seconds < config.moving_seconds,
+            "{a:?}"
+        );
+        assert!(a.reach_translation_error < 0.01, "{a:?}");
+        // The object was carried on (the target is the grasp where it is then), and the
+        // belt's motion is not a knock.
+        let (start, then) = (
+            t.object_pose.translation.vector,
+            a.target.translation.vector,
+        );
+        assert!(
+            (then - start).norm() > speed * a.reach_seconds * 0.5,
+            "{start} {then}"
+        );
+        assert_eq!(a.physics.outcome, Outcome::Held, "{a:?}");
     }
 
     #[test]

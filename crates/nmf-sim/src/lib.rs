@@ -11,7 +11,8 @@ mod reach;
 mod summary;
 
 pub use grasp::{
-    GraspSource, GraspSummary, GraspTrial, GraspTrialConfig, Perturbation, summarise_grasps,
+    GraspAttempt, GraspSource, GraspSummary, GraspTrial, GraspTrialConfig, Perturbation,
+    summarise_grasps,
 };
 pub use physics::{
     Approach, ArmSphere, Contact, Outcome, Part, PhysicsConfig, PhysicsObject, TrialResult,

@@ -463,7 +463,13 @@ impl PhysicsObject {
             .fold(f64::INFINITY, f64::min)
     }
 
-    fn scene(&self, approach: &Approach, object_pose: &Pose, config: &PhysicsConfig) -> Scene {
+    fn scene(
+        &self,
+        approach: &Approach,
+        object_pose: &Pose,
+        belt: &Vector3<f64>,
+        config: &PhysicsConfig,
+    ) -> Scene {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = config.dt;
@@ -475,13 +481,23 @@ impl PhysicsObject {
         world.integration_parameters.contact_softness = SpringCoefficients::new(1000.0, 1.0);
         world.integration_parameters.static_contact_softness = SpringCoefficients::new(2000.0, 1.0);
 
+        // The table, or a conveyor belt moving with it: its top carries the object by
+        // friction at the belt's velocity (the object starts at that velocity too).
         let table = ColliderBuilder::cuboid(2.0, 2.0, 0.05)
             .translation(Vector::new(0.0, 0.0, TABLE_HEIGHT - 0.05))
             .friction(config.friction);
-        world.insert_collider(table, None);
+        if *belt == Vector3::zeros() {
+            world.insert_collider(table, None);
+        } else {
+            let body = world.insert_body(
+                RigidBodyBuilder::kinematic_velocity_based().linvel(bridge::vector(belt)),
+            );
+            world.insert_collider(table, Some(body));
+        }
 
         let body = RigidBodyBuilder::dynamic()
             .pose(bridge::pose(object_pose))
+            .linvel(bridge::vector(belt))
             .can_sleep(false);
         let collider = ColliderBuilder::new(self.shape.clone())
             .density(config.density)
@@ -555,12 +571,30 @@ impl PhysicsObject {
         object_pose: &Pose,
         config: &PhysicsConfig,
     ) -> TrialResult {
+        self.trial_on_belt(approach, object_pose, &Vector3::zeros(), config)
+    }
+
+    /// [`PhysicsObject::trial`] with the object on a conveyor belt moving at `belt` (m/s,
+    /// world, in the table's plane; zero: the table): the object starts at `object_pose`
+    /// moving with the belt; knocked means moved against the belt's motion. From the
+    /// moment the fingers start to close the hand (and the arm with it) keeps the belt's
+    /// velocity — closing, lifting and holding as a controller tracking the object would —,
+    /// so a hold is judged in the moving hand.
+    pub fn trial_on_belt(
+        &self,
+        approach: &Approach,
+        object_pose: &Pose,
+        belt: &Vector3<f64>,
+        config: &PhysicsConfig,
+    ) -> TrialResult {
         let grasp = *approach.grasp();
+        // Where the object is, carried by the belt, when the fingers start to close.
+        let carried_to = Translation3::from(belt * approach.duration()) * object_pose;
         let grasp_collision = self
             .checker
-            .collides_exact(&self.object, &(object_pose.inverse() * grasp))
+            .collides_exact(&self.object, &(carried_to.inverse() * grasp))
             || self.checker.hits_table_exact(&grasp);
-        let mut scene = self.scene(approach, object_pose, config);
+        let mut scene = self.scene(approach, object_pose, belt, config);
         let steps = |seconds: f64| (seconds / config.dt).round().max(1.0) as usize;
         // The fingers are held open through the approach: the Franka hand's spindle drive
         // is not backdriven by a push on a finger.
@@ -589,19 +623,42 @@ impl PhysicsObject {
             }
         }
         let before_close = scene.object_pose();
+        let expected = Translation3::from(belt * approach.duration()) * start;
         let moved_before_close =
-            (before_close.translation.vector - start.translation.vector).norm();
+            (before_close.translation.vector - expected.translation.vector).norm();
         let turned_before_close_deg =
             rotation_angle(&before_close.rotation, &start.rotation).to_degrees();
         let knocked = moved_before_close > config.tolerance_translation
             || turned_before_close_deg > config.tolerance_rotation_deg;
 
-        scene.drive_fingers(true, config.finger_speed, config.grip_force);
-        for _ in 0..steps(config.close_seconds) {
-            scene.couple_fingers(&grasp);
+        // The hand and the arm from the close on: carried `belt · s` from where they were
+        // after `s` seconds, and `up` higher.
+        let arm_rest: Vec<Point3<f64>> = approach
+            .arm
+            .iter()
+            .map(|a| *a.centres.last().expect("one centre a waypoint"))
+            .collect();
+        let mut since_close = 0.0;
+        let move_hand = |scene: &mut Scene, up: f64, since_close: f64| {
+            let shift = belt * since_close + Vector3::new(0.0, 0.0, up);
+            let hand = Translation3::from(shift) * grasp;
+            scene.world.bodies[scene.palm].set_next_kinematic_position(bridge::pose(&hand));
+            for (j, &b) in scene.arm.iter().enumerate() {
+                scene.world.bodies[b].set_next_kinematic_position(Pose3::from_translation(
+                    bridge::vec(&(arm_rest[j] + shift)),
+                ));
+            }
+            scene.couple_fingers(&hand);
             scene.world.step();
+            hand
+        };
+        scene.drive_fingers(true, config.finger_speed, config.grip_force);
+        let mut hand = grasp;
+        for _ in 0..steps(config.close_seconds) {
+            since_close += config.dt;
+            hand = move_hand(&mut scene, 0.0, since_close);
         }
-        let palm_pose = bridge::pose(&grasp);
+        let palm_pose = bridge::pose(&hand);
         let xs: Vec<f64> = scene
             .fingers
             .iter()
@@ -615,36 +672,19 @@ impl PhysicsObject {
         let closed_opening = (xs[0] - xs[1] - finger_width).max(0.0);
         let grasped = scene.grasping();
         let in_hand = |scene: &Scene, hand: &Pose| hand.inverse() * scene.object_pose();
-        let held_at = in_hand(&scene, &grasp);
+        let held_at = in_hand(&scene, &hand);
 
-        let mut hand = grasp;
         if grasped {
-            let arm_rest: Vec<Point3<f64>> = (0..scene.arm.len())
-                .map(|j| {
-                    *approach.arm[j]
-                        .centres
-                        .last()
-                        .expect("one centre a waypoint")
-                })
-                .collect();
             let lift_steps = steps(config.lift_seconds);
             for i in 1..=lift_steps {
                 // A smooth (cosine) profile: no jerk at the start and the end of the lift.
                 let s = 0.5 - 0.5 * (std::f64::consts::PI * i as f64 / lift_steps as f64).cos();
-                let up = Vector3::new(0.0, 0.0, config.lift * s);
-                hand = Translation3::from(up) * grasp;
-                scene.world.bodies[scene.palm].set_next_kinematic_position(bridge::pose(&hand));
-                for (j, &b) in scene.arm.iter().enumerate() {
-                    scene.world.bodies[b].set_next_kinematic_position(Pose3::from_translation(
-                        bridge::vec(&(arm_rest[j] + up)),
-                    ));
-                }
-                scene.couple_fingers(&hand);
-                scene.world.step();
+                since_close += config.dt;
+                hand = move_hand(&mut scene, config.lift * s, since_close);
             }
             for _ in 0..steps(config.hold_seconds) {
-                scene.couple_fingers(&hand);
-                scene.world.step();
+                since_close += config.dt;
+                hand = move_hand(&mut scene, config.lift, since_close);
             }
         }
         let end = scene.object_pose();

@@ -156,3 +156,47 @@ fn an_arm_sphere_sweeping_the_box_knocks_it() {
     assert_eq!(r.outcome, Outcome::Knocked, "{r:?}");
     assert_eq!(r.first_contact.map(|c| c.part), Some(Part::Arm), "{r:?}");
 }
+
+#[test]
+fn on_a_belt_a_hand_that_moves_with_the_box_holds_it_and_a_still_one_knocks_it() {
+    let (p, rest) = upright();
+    // Along the fingers' closing axis: a hand left behind meets the box with a finger.
+    let belt = Vector3::new(0.015, 0.0, 0.0);
+    let config = PhysicsConfig::default();
+    // The same centred descent as above, carried along with the box: the hand's poses at
+    // 0, 0.8 and 1.6 s shifted by the belt's travel then.
+    let grasp = top_down(Vector3::new(0.5, 0.0, 0.09), 0.0);
+    let times = vec![0.0, 0.8, 1.6];
+    let tracking: Vec<Pose> = times
+        .iter()
+        .map(|&t| {
+            Translation3::from(belt * t) * grasp * Translation3::new(0.0, 0.0, -0.05 * (1.6 - t))
+        })
+        .collect();
+    let r = p.trial_on_belt(
+        &Approach::new(times.clone(), tracking, Vec::new()).unwrap(),
+        &rest,
+        &belt,
+        &config,
+    );
+    assert_eq!(r.outcome, Outcome::Held, "{r:?}");
+    // The box rode the belt: its motion against the belt's is what counts as a knock.
+    assert!(r.moved_before_close < 2e-3, "{r:?}");
+    // A hand that comes down where the box was, not where it is: the belt carries the box
+    // 24 mm on, into a finger 15 mm away, before it closes.
+    let still: Vec<Pose> = times
+        .iter()
+        .map(|&t| grasp * Translation3::new(0.0, 0.0, -0.05 * (1.6 - t)))
+        .collect();
+    let r = p.trial_on_belt(
+        &Approach::new(times, still, Vec::new()).unwrap(),
+        &rest,
+        &belt,
+        &config,
+    );
+    assert!(
+        matches!(r.outcome, Outcome::Knocked | Outcome::Missed),
+        "{r:?}"
+    );
+    assert!(r.first_contact.is_some(), "{r:?}");
+}

@@ -365,6 +365,16 @@ refine_steps = 100
 # ... the first this long (m of hand motion; longer after a step that helps, halved
 # after one that does not). 0 steps: the search's result as it is.
 refine_step = 0.002
+# `nmf eval grasp --mode dynamic`: the object rides a conveyor belt (at a speed in
+# reach.speed, in a direction that keeps it in the placement area this long); the arm
+# gets this many seconds before the fingers close regardless ...
+moving_seconds = 20.0
+# ... and closes them once the cost of the hand's pose (the learned V̂ + w_c·[p̂ ≥ τ];
+# the oracle: the mean keypoint distance to its grasp; both a path length, m) is at most
+# this ...
+close_cost = 0.005
+# ... and the TCP moves at most this fast (m/s) relative to the object.
+close_speed = 0.01
 
 [physics]
 # The physics grasp trial (rapier3d; also `nmf grasps --physics`): the object resting on

@@ -47,6 +47,12 @@ pub struct DemoArgs {
     seed: Option<u64>,
 }
 
+/// The grasp-trial runs: directory, `--mode`, and the setting as the report names it.
+const GRASP_RUNS: [(&str, &str, &str); 2] = [
+    ("grasp", "static", "static"),
+    ("grasp-moving", "dynamic", "moving"),
+];
+
 pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
     let started = Instant::now();
     let dir = &args.out;
@@ -139,23 +145,33 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
     )?;
     step(
         5,
-        "grasp trials in physics (learned, oracle)",
-        exists("grasp/table.json"),
+        "grasp trials in physics (static, moving; learned, oracle)",
+        GRASP_RUNS
+            .iter()
+            .all(|(name, _, _)| exists(&format!("{name}/table.json"))),
         &mut || {
-            report::stage(
-                &config_path,
-                quiet,
-                &[
-                    "eval",
-                    "grasp",
-                    "--model",
-                    model_arg,
-                    "--trials",
-                    &trials,
-                    "--out",
-                    &p("grasp")?,
-                ],
-            )
+            for (name, mode, _) in GRASP_RUNS {
+                if exists(&format!("{name}/table.json")) {
+                    continue;
+                }
+                report::stage(
+                    &config_path,
+                    quiet,
+                    &[
+                        "eval",
+                        "grasp",
+                        "--model",
+                        model_arg,
+                        "--mode",
+                        mode,
+                        "--trials",
+                        &trials,
+                        "--out",
+                        &p(name)?,
+                    ],
+                )?;
+            }
+            Ok(())
         },
     )?;
     step(6, "cost map", exists("costmap.png"), &mut || {
@@ -383,48 +399,46 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoArgs) -> Result<Vec<Blo
     )));
 
     b.push(Block::Heading("Grasp success".into()));
-    let path = dir.join("grasp/table.json");
-    let doc: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?,
-    )
-    .with_context(|| format!("parsing {}", path.display()))?;
-    let cell = |row: &serde_json::Value, source: &str| -> Result<String> {
-        Ok(match row.get(source) {
-            Some(v) if !v.is_null() => crate::eval::rate_cell(
-                &serde_json::from_value(v.clone())
-                    .with_context(|| format!("{}: the {source} summary", path.display()))?,
-            ),
-            _ => "—".into(),
-        })
-    };
     let mut rows = Vec::new();
     let mut outcomes = Vec::new();
-    for row in doc["table"].as_array().into_iter().flatten() {
-        let object = row["object"].as_str().unwrap_or("?").to_string();
-        rows.push(vec![
-            object.clone(),
-            cell(row, "oracle")?,
-            cell(row, "learned")?,
-        ]);
-        for source in ["oracle", "learned"] {
-            if let Some(v) = row.get(source).filter(|v| !v.is_null()) {
-                let s: nmf_sim::GraspSummary = serde_json::from_value(v.clone())?;
+    for (name, _, setting) in GRASP_RUNS {
+        let path = dir.join(name).join("table.json");
+        let doc: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(&path)
+                .with_context(|| format!("reading {}", path.display()))?,
+        )
+        .with_context(|| format!("parsing {}", path.display()))?;
+        for row in doc["table"].as_array().into_iter().flatten() {
+            let object = row["object"].as_str().unwrap_or("?").to_string();
+            let mut cells = vec![object.clone(), setting.to_string()];
+            for source in ["oracle", "learned"] {
+                let Some(v) = row.get(source).filter(|v| !v.is_null()) else {
+                    cells.push("—".into());
+                    continue;
+                };
+                let s: nmf_sim::GraspSummary = serde_json::from_value(v.clone())
+                    .with_context(|| format!("{}: the {source} summary", path.display()))?;
+                cells.push(crate::eval::rate_cell(&s));
                 outcomes.push(vec![
                     object.clone(),
+                    setting.to_string(),
                     source.to_string(),
                     s.held.to_string(),
                     s.knocked.to_string(),
                     s.missed.to_string(),
                     s.dropped.to_string(),
                     s.slipped.to_string(),
+                    s.no_grasp.to_string(),
                     format!("{}/{}", s.perturbations_held, s.perturbations),
                 ]);
             }
+            rows.push(cells);
         }
     }
     b.push(Block::Table(
         vec![
             "object".into(),
+            "object at rest or moving".into(),
             "oracle (95 % interval)".into(),
             "learned (95 % interval)".into(),
         ],
@@ -433,12 +447,14 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoArgs) -> Result<Vec<Blo
     b.push(Block::Table(
         [
             "object",
+            "setting",
             "source",
             "held",
             "knocked",
             "missed",
             "dropped",
             "slipped",
+            "no grasp",
             "perturbations held",
         ]
         .map(String::from)
@@ -446,7 +462,7 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoArgs) -> Result<Vec<Blo
         outcomes,
     ));
     b.push(Block::Text(format!(
-        "Each trial: the object at a random place and yaw; the grasp from the learned cost (cross-entropy search over SE(3)) or the best reachable ground-truth grasp; pose-reaching MPC from home through a pre-grasp; then physics (rapier3d) replays that reach with the object resting on the table — a finger or the arm that meets the object pushes it —, the fingers close with at most {} N each, the hand lifts {} m and holds {} s. Held: the object rose with the hand and moved less than {} m and {}° in it; knocked: moved beyond that before the fingers closed; the same again at {} perturbations of the reached pose (±{} m, ±{}°). The paper's Table I (Isaac Gym, 10 trials an object) has the oracle at 40 % (bowl), 100 % (box A), 40 %, 30 %, 50 % (boxes B–D) and its learned cost at 30 %, 80 %, 40 %, 40 %, 30 %, failing mostly where the fingertips hit the object; BENCHMARKS.md sets nmf's 20-trial table beside it.",
+        "Each trial: the object at a random place and yaw; the grasp from the learned cost (cross-entropy search over SE(3)) or the best reachable ground-truth grasp; pose-reaching MPC from home through a pre-grasp; then physics (rapier3d) replays that reach with the object resting on the table — a finger or the arm that meets the object pushes it —, the fingers close with at most {} N each, the hand lifts {} m and holds {} s. Held: the object rose with the hand and moved less than {} m and {}° in it; knocked: moved beyond that before the fingers closed; the same again at {} perturbations of the reached pose (±{} m, ±{}°). Moving: the object rides a conveyor belt at {}–{} m/s; the learned cost drives the arm itself (no search, no pre-grasp), the oracle reaches its grasp as it moves, and the fingers close once the cost (V̂, or the oracle's distance to its grasp) is at most {} m and the hand moves less than {} m/s relative to the object; the hand then moves with the belt while it closes and lifts. The paper's Table I (Isaac Gym, 10 trials an object) has the oracle at 40 % (bowl), 100 % (box A), 40 %, 30 %, 50 % (boxes B–D) and its learned cost at 30 %, 80 %, 40 %, 40 %, 30 %, failing mostly where the fingertips hit the object; BENCHMARKS.md sets nmf's 20-trial table beside it.",
         config.physics.grip_force,
         config.physics.lift,
         config.physics.hold_seconds,
@@ -454,7 +470,11 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoArgs) -> Result<Vec<Blo
         config.physics.tolerance_rotation_deg,
         config.trial.perturbations,
         config.trial.perturb_translation,
-        config.trial.perturb_rotation_deg
+        config.trial.perturb_rotation_deg,
+        config.reach.speed[0],
+        config.reach.speed[1],
+        config.trial.close_cost,
+        config.trial.close_speed
     )));
 
     b.push(Block::Heading("Cost map".into()));

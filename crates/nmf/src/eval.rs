@@ -60,12 +60,27 @@ pub struct GraspArgs {
     /// Only the oracle's trials (no model needed).
     #[arg(long)]
     oracle: bool,
+    /// Static: the object at rest, a grasp searched on the learned cost, reached through
+    /// a pre-grasp. Dynamic: the object on a conveyor belt (reach.speed), the arm driven
+    /// by MPPI on the learned cost itself (the oracle: reaching its grasp as it moves),
+    /// the fingers closing by the close rule (trial.close_cost, trial.close_speed).
+    #[arg(long, value_enum, default_value = "static")]
+    mode: ModeArg,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
 enum ModeArg {
     Static,
     Dynamic,
+}
+
+impl From<ModeArg> for Mode {
+    fn from(m: ModeArg) -> Mode {
+        match m {
+            ModeArg::Static => Mode::Static,
+            ModeArg::Dynamic => Mode::Dynamic,
+        }
+    }
 }
 
 #[derive(Args)]
@@ -229,10 +244,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         _ => None,
     };
     let (bench, mut mpc) = make_bench(config, object, seed)?;
-    let mode = match args.mode {
-        ModeArg::Static => Mode::Static,
-        ModeArg::Dynamic => Mode::Dynamic,
-    };
+    let mode = Mode::from(args.mode);
     let controller = match &embedded {
         Some(e) => Controller::Learned(e),
         None => Controller::Oracle,
@@ -368,6 +380,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
         bail!("--model is needed (or --oracle)");
     }
     let seed = args.seed.unwrap_or(config.seed);
+    let mode = Mode::from(args.mode);
     let fields = if args.oracle {
         Vec::new()
     } else {
@@ -440,6 +453,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
                 let t = bench.grasp_trial(
                     &physics,
                     source,
+                    mode,
                     &mut mpc,
                     &config.trial,
                     &config.reach,
@@ -447,15 +461,18 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
                     seed,
                     i,
                 )?;
-                log::info!(
-                    "{name} {label} trial {i}: target {:.4} m / {:.1} deg from a grasp, reached to {:.4} m / {:.1} deg in {:.1} s, {:?}",
-                    t.target_translation_error,
-                    t.target_rotation_error_deg,
-                    t.reach_translation_error,
-                    t.reach_rotation_error_deg,
-                    t.reach_seconds,
-                    t.physics.outcome
-                );
+                match (&t.attempt, &t.error) {
+                    (Some(a), _) => log::info!(
+                        "{name} {label} trial {i}: target {:.4} m / {:.1} deg from a grasp, reached to {:.4} m / {:.1} deg in {:.1} s, {:?}",
+                        a.target_translation_error,
+                        a.target_rotation_error_deg,
+                        a.reach_translation_error,
+                        a.reach_rotation_error_deg,
+                        a.reach_seconds,
+                        a.physics.outcome
+                    ),
+                    (None, e) => log::info!("{name} {label} trial {i}: no grasp tried: {e:?}"),
+                }
                 trials.push(t);
                 bar.inc(1);
             }
@@ -500,6 +517,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
     let doc = json!({
         "models": args.model,
         "seed": seed,
+        "mode": mode,
         "trial": config.trial,
         "physics": config.physics,
         "place_x": config.reach.place_x,
@@ -512,7 +530,8 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
     })?;
     out.emit(&doc, || {
         format!(
-            "grasp success ({} trials per cell; success = carried up {} m and held {} s, moving less than {} m and {} deg in the hand):\n{table}wrote trials.json, table.md and table.json to {}",
+            "grasp success, {} object ({} trials per cell; success = carried up {} m and held {} s, moving less than {} m and {} deg in the hand):\n{table}wrote trials.json, table.md and table.json to {}",
+            mode.describe(),
             args.trials,
             config.physics.lift,
             config.physics.hold_seconds,
@@ -561,16 +580,17 @@ pub fn grasp_table(runs: &[(String, &str, &GraspSummary)]) -> String {
         ));
     }
     t.push_str(
-        "\n| object | source | held | knocked | missed | dropped | slipped | held after a knock | robust | perturbations held |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "\n| object | source | held | knocked | missed | dropped | slipped | no grasp | held after a knock | robust | perturbations held |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for (o, src, s) in runs {
         t.push_str(&format!(
-            "| {o} | {src} | {} | {} | {} | {} | {} | {} | {} | {}/{} |\n",
+            "| {o} | {src} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} |\n",
             s.held,
             s.knocked,
             s.missed,
             s.dropped,
             s.slipped,
+            s.no_grasp,
             s.held_after_knock,
             s.robust,
             s.perturbations_held,
