@@ -762,6 +762,7 @@ impl Bench {
         let gripper = |q: &[f64]| self.robot.tcp(q) * Gripper::tcp().inverse();
         let mut before = gripper(&state.q);
         let mut cost = [f64::INFINITY];
+        let mut settled = false;
         for step in 0..steps {
             let t = step as f64 * dt;
             // The hand's closeness to the object is the collision field's to judge; the
@@ -785,15 +786,8 @@ impl Bench {
                 );
             }
             if config.closes(cost[0], speed) {
-                return (
-                    Reach {
-                        path,
-                        dt,
-                        pregrasp_seconds: None,
-                        settled: true,
-                    },
-                    cost[0],
-                );
+                settled = true;
+                break;
             }
         }
         (
@@ -801,7 +795,7 @@ impl Bench {
                 path,
                 dt,
                 pregrasp_seconds: None,
-                settled: false,
+                settled,
             },
             cost[0],
         )
@@ -864,12 +858,8 @@ impl Bench {
         }
         for _ in 0..1000 {
             let pose = self.draw_placement(area, rng);
-            let speed = uniform(rng, area.speed);
-            let a = rng.random_range(0.0..std::f64::consts::TAU);
-            let velocity = Vector3::new(speed * a.cos(), speed * a.sin(), 0.0);
-            let end = pose.translation.vector + velocity * config.moving_seconds;
-            let inside = |v: f64, r: [f64; 2]| v >= r[0] - 1e-9 && v <= r[1] + 1e-9;
-            if inside(end.x, area.place_x) && inside(end.y, area.place_y) {
+            let velocity = area.draw_velocity(rng);
+            if area.keeps_inside(&pose.translation.vector, &velocity, config.moving_seconds) {
                 return Ok((
                     pose,
                     Motion {
@@ -914,67 +904,61 @@ impl Bench {
             error,
             attempt,
         };
-        // The grasp aimed at (none for the learned cost on a moving object: the field
-        // itself is the target) and the reach.
-        let target = match source {
-            GraspSource::Learned(_) if motion.moving => None,
+        let reach_to = |mpc: &mut Mppi, target: &Pose| {
+            self.reach_grasp(
+                mpc,
+                target,
+                &object_pose,
+                &motion,
+                config,
+                physics.approach_speed,
+            )
+        };
+        // The reach, the grasp it aimed at (at the start) and that grasp's cost; on a
+        // moving object the learned cost has no target: the field itself drives the arm,
+        // and where the hand closes is its choice.
+        let (reach, target, target_cost) = match source {
+            GraspSource::Learned(field) if motion.moving => {
+                let (reach, cost) = self.reach_learned(mpc, field, &object_pose, &motion, config);
+                (reach, None, cost)
+            }
             GraspSource::Learned(field) => {
-                match self.search_grasp(field, &object_pose, mpc, config, &mut rng) {
-                    Some((g, cost)) => Some((toward(&g, &self.home_gripper()), cost)),
-                    None => {
-                        return Ok(record(
-                            Some(format!(
-                                "the grasp search found no pose of finite cost the arm can \
-                                 settle at ({} iterations of {} poses)",
-                                config.iterations, config.samples
-                            )),
-                            None,
-                        ));
-                    }
-                }
+                let Some((g, cost)) = self.search_grasp(field, &object_pose, mpc, config, &mut rng)
+                else {
+                    return Ok(record(
+                        Some(format!(
+                            "the grasp search found no pose of finite cost the arm can settle \
+                             at ({} iterations of {} poses)",
+                            config.iterations, config.samples
+                        )),
+                        None,
+                    ));
+                };
+                let target = toward(&g, &self.home_gripper());
+                (reach_to(mpc, &target), Some(target), cost)
             }
             GraspSource::Oracle => {
-                match self.oracle_grasp(&object_pose, config.pregrasp, physics_object, physics) {
-                    Some(t) => Some(t),
-                    None => {
-                        return Ok(record(
-                            Some(format!(
-                                "the arm reaches none of the {} grasps that hold in physics",
-                                self.grasps.len()
-                            )),
-                            None,
-                        ));
-                    }
-                }
+                let Some((target, score)) =
+                    self.oracle_grasp(&object_pose, config.pregrasp, physics_object, physics)
+                else {
+                    return Ok(record(
+                        Some(format!(
+                            "the arm reaches none of the {} grasps that hold in physics",
+                            self.grasps.len()
+                        )),
+                        None,
+                    ));
+                };
+                (reach_to(mpc, &target), Some(target), score)
             }
         };
-        let (reach, target, target_cost) = match (target, source) {
-            (Some((target, cost)), _) => {
-                let reach = self.reach_grasp(
-                    mpc,
-                    &target,
-                    &object_pose,
-                    &motion,
-                    config,
-                    physics.approach_speed,
-                );
-                (reach, target, cost)
-            }
-            (None, GraspSource::Learned(field)) => {
-                let (reach, cost) = self.reach_learned(mpc, field, &object_pose, &motion, config);
-                let end = reach.path.last().expect("a reach has a start");
-                let closed = self.robot.tcp(end) * Gripper::tcp().inverse();
-                // Where the hand closes is the learned cost's choice.
-                let shift = motion.at(-reach.seconds());
-                (reach, shift * closed, cost)
-            }
-            (None, GraspSource::Oracle) => unreachable!("the oracle always has a target"),
-        };
+        let approach = self.approach(&reach, &object_pose, &motion)?;
+        let reached = *approach.grasp();
         let closes_at = motion.at(reach.seconds());
         // The object where the fingers close, the target there, and the closest
         // ground-truth grasp to it (either twin).
         let object_then = closes_at * object_pose;
-        let target_then = closes_at * target;
+        let target_then = target.map_or(reached, |t| closes_at * t);
         let truth = self
             .grasps
             .iter()
@@ -985,8 +969,6 @@ impl Bench {
             })
             .expect("a bench has grasps");
         let (tt, tr) = tcp_errors(&target_then, &truth);
-        let approach = self.approach(&reach, &object_pose, &motion)?;
-        let reached = *approach.grasp();
         let (rt, rr) = tcp_errors(&reached, &target_then);
         // The perturbations draw from their own stream: their count leaves the trial's
         // placement, search and reach as they are.

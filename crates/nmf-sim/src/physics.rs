@@ -588,11 +588,11 @@ impl PhysicsObject {
         config: &PhysicsConfig,
     ) -> TrialResult {
         let grasp = *approach.grasp();
-        // Where the object is, carried by the belt, when the fingers start to close.
-        let carried_to = Translation3::from(belt * approach.duration()) * object_pose;
+        // The belt's carry from the start to the moment the fingers start to close.
+        let carried = Translation3::from(belt * approach.duration());
         let grasp_collision = self
             .checker
-            .collides_exact(&self.object, &(carried_to.inverse() * grasp))
+            .collides_exact(&self.object, &((carried * object_pose).inverse() * grasp))
             || self.checker.hits_table_exact(&grasp);
         let mut scene = self.scene(approach, object_pose, belt, config);
         let steps = |seconds: f64| (seconds / config.dt).round().max(1.0) as usize;
@@ -623,7 +623,7 @@ impl PhysicsObject {
             }
         }
         let before_close = scene.object_pose();
-        let expected = Translation3::from(belt * approach.duration()) * start;
+        let expected = carried * start;
         let moved_before_close =
             (before_close.translation.vector - expected.translation.vector).norm();
         let turned_before_close_deg =

@@ -87,6 +87,29 @@ impl ReachConfig {
     }
 }
 
+impl ReachConfig {
+    /// A moving object's velocity: a speed in `speed`, in a random direction in the table
+    /// plane.
+    pub(crate) fn draw_velocity(&self, rng: &mut ChaCha8Rng) -> Vector3<f64> {
+        let speed = uniform(rng, self.speed);
+        let a = rng.random_range(0.0..std::f64::consts::TAU);
+        Vector3::new(speed * a.cos(), speed * a.sin(), 0.0)
+    }
+
+    /// Whether an object placed at `start` (world; its x and y in the placement area)
+    /// and moving at `velocity` is still in the area after `seconds`.
+    pub(crate) fn keeps_inside(
+        &self,
+        start: &Vector3<f64>,
+        velocity: &Vector3<f64>,
+        seconds: f64,
+    ) -> bool {
+        let end = start + velocity * seconds;
+        let inside = |v: f64, r: [f64; 2]| v >= r[0] - 1e-9 && v <= r[1] + 1e-9;
+        inside(end.x, self.place_x) && inside(end.y, self.place_y)
+    }
+}
+
 /// Static or moving object.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -231,18 +254,13 @@ impl Bench {
             let y = uniform(&mut rng, config.place_y);
             let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
             let velocity = match mode {
-                Mode::Static => [0.0; 3],
-                Mode::Dynamic => {
-                    let speed = uniform(&mut rng, config.speed);
-                    let a = rng.random_range(0.0..std::f64::consts::TAU);
-                    [speed * a.cos(), speed * a.sin(), 0.0]
-                }
+                Mode::Static => Vector3::zeros(),
+                Mode::Dynamic => config.draw_velocity(&mut rng),
             };
-            let (ex, ey) = (x + velocity[0] * duration, y + velocity[1] * duration);
-            let inside = |v: f64, r: [f64; 2]| v >= r[0] - 1e-9 && v <= r[1] + 1e-9;
-            if !(inside(ex, config.place_x) && inside(ey, config.place_y)) {
+            if !config.keeps_inside(&Vector3::new(x, y, 0.0), &velocity, duration) {
                 continue;
             }
+            let velocity = velocity.into();
             let object_pose = Translation3::new(x, y, 0.0)
                 * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
                 * self.rest;
