@@ -5,7 +5,7 @@
 //!
 //! | column | type | meaning |
 //! |---|---|---|
-//! | `trajectory` | INT64 | trajectory id (its slot in the dataset) |
+//! | `trajectory` | INT64 | trajectory id: its slot in the dataset, or from `trajectories` on a near-goal trajectory (`trajectories + k · per_trajectory + j`, see [`crate::NearGoalConfig`]) |
 //! | `waypoint` | INT32 | index along the trajectory, 0 = start |
 //! | `goal` | INT32 | index of the goal pose (manifest `goals`) its label leads to (its trajectory's, unless the roadmap found a shorter way) |
 //! | `r11 r21 r31 r12 r22 r32` | FLOAT | first two columns of the gripper rotation, object frame |

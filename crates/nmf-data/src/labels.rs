@@ -131,12 +131,60 @@ pub(crate) fn collision_samples(
     out
 }
 
+/// Settings of the near-goal samples: short trajectories from poses drawn around the
+/// goals to the goal, so that the path-length field has labels all around each grasp
+/// and not only along the trajectories that converge on it. Within a few centimetres of
+/// a goal those arrive from few directions, and the field, fitted to them alone, stays
+/// near zero over a basin wider than a grasp's tolerance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NearGoalConfig {
+    /// Near-goal trajectories per trajectory slot; the goals take turns (slot k's j-th
+    /// goes to goal (k · per_trajectory + j) mod goals), so every goal has its share
+    /// whichever goals the planned trajectories end at. 0: none (the paper's data).
+    pub per_trajectory: usize,
+    /// Standard deviations of the start's offset from the goal: translation of the TCP
+    /// (m) and rotation about it (rad).
+    pub translation_sigma: f64,
+    pub rotation_sigma: f64,
+    /// Draws before a near-goal trajectory is given up (a start that collides or does
+    /// not densify is drawn again).
+    pub attempts: usize,
+}
+
+impl Default for NearGoalConfig {
+    fn default() -> Self {
+        NearGoalConfig {
+            per_trajectory: 4,
+            translation_sigma: 0.01,
+            rotation_sigma: 0.1,
+            attempts: 10,
+        }
+    }
+}
+
+impl NearGoalConfig {
+    /// No near-goal samples: what datasets made before them read as.
+    pub fn off() -> NearGoalConfig {
+        NearGoalConfig {
+            per_trajectory: 0,
+            ..NearGoalConfig::default()
+        }
+    }
+}
+
 /// `pose` moved by Gaussian noise, turned about its TCP by a Gaussian angle about a
 /// uniformly random axis.
 fn perturb(pose: &Pose, c: &CollisionLabelConfig, rng: &mut ChaCha8Rng) -> Pose {
-    let t = Vector3::new(normal(rng), normal(rng), normal(rng)) * c.translation_sigma;
+    perturb_tcp(pose, c.translation_sigma, c.rotation_sigma, rng)
+}
+
+/// `pose` with its TCP moved by Gaussian noise of `sigma_t` per axis and turned by a
+/// Gaussian angle of `sigma_r` about a uniformly random axis through the TCP.
+pub(crate) fn perturb_tcp(pose: &Pose, sigma_t: f64, sigma_r: f64, rng: &mut ChaCha8Rng) -> Pose {
+    let t = Vector3::new(normal(rng), normal(rng), normal(rng)) * sigma_t;
     let axis = nalgebra::Unit::new_normalize(random_rotation(rng) * Vector3::z());
-    let turn = UnitQuaternion::from_axis_angle(&axis, normal(rng) * c.rotation_sigma);
+    let turn = UnitQuaternion::from_axis_angle(&axis, normal(rng) * sigma_r);
     let tcp = pose * Gripper::tcp();
     Translation3::from(t) * tcp * turn * Gripper::tcp().inverse()
 }

@@ -6,7 +6,8 @@
 //! trajectory slots (columns in [`files`]). Slot `k` draws from its own seeded stream:
 //! up to `retries` attempts (a random goal, a start near it, plans to the goals nearest
 //! the start, densification of the shortest plan that densifies)
-//! until one is accepted, then its collision samples. Once every chunk is written, the
+//! until one is accepted, then its collision samples and its near-goal trajectories
+//! ([`NearGoalConfig`], from a stream of their own). Once every chunk is written, the
 //! roadmap labels (module `roadmap`) join all trajectories and rewrite the labels. So
 //! the output is the same for a seed whatever the number of threads; a shard (`chunk % N == I`) writes exactly the
 //! chunks of the whole run, and [`merge`] joins shard manifests into the manifest the
@@ -30,7 +31,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use labels::{CollisionLabelConfig, Source};
+pub use labels::{CollisionLabelConfig, NearGoalConfig, Source};
 pub use roadmap::{RoadmapConfig, RoadmapStats};
 
 use files::{CollisionColumns, TrajectoryColumns};
@@ -70,6 +71,9 @@ pub struct DatasetSpec {
     /// Roadmap labels; datasets made before them read as off.
     #[serde(default = "RoadmapConfig::off")]
     pub roadmap: RoadmapConfig,
+    /// Near-goal trajectories; datasets made before them read as none.
+    #[serde(default = "NearGoalConfig::off")]
+    pub near_goal: NearGoalConfig,
     /// The full configuration the dataset was made with (for the record).
     pub config: serde_json::Value,
 }
@@ -148,7 +152,17 @@ impl Setup {
             goals,
             configurations: goal_qs,
             shortfall,
-        } = reachable_goals(&object, &rest, &set, scene, &gripper, &robot, &ik)?;
+            scene,
+        } = reachable_goals(
+            &object,
+            &rest,
+            &set,
+            scene,
+            &gripper,
+            &grasps.sdf,
+            &robot,
+            &ik,
+        )?;
         let notes = shortfall.into_iter().collect();
         let goals_object: Vec<Pose> = goals.iter().map(|g| g.pose).collect();
         let goals_world = goals_object.iter().map(|g| place * g).collect();
@@ -160,8 +174,6 @@ impl Setup {
                 grasp: g.grasp,
             })
             .collect();
-        let scene = Scene::new(object, place, gripper, &grasps.sdf, scene.bounds)
-            .map_err(|e| invalid(&e))?;
         Ok((
             Setup {
                 scene,
@@ -184,28 +196,37 @@ pub struct ReachableGoals {
     pub configurations: Vec<Vec<f64>>,
     /// Says so when fewer anchors than asked for qualify.
     pub shortfall: Option<String>,
+    /// The planning scene they were checked in: the object at its place.
+    pub scene: Scene,
 }
 
 /// A dataset's goals: `scene.anchors` anchor grasps of `set` and their flips
 /// ([`nmf_grasp::anchor_grasps`]), every one free of the object and the table and
-/// reachable by `robot` (an IK solution from home, [`nmf_plan::goal_configuration`]) with
-/// the object in its stable pose `rest` at `scene.place`; and each goal's arm
+/// reachable by `robot` (an IK solution from home with the arm clear of itself, the table
+/// and the object, [`nmf_plan::goal_configuration`]) with the object in its stable pose
+/// `rest` at `scene.place` (its distance field on `sdf`'s grid); and each goal's arm
 /// configuration. An error when no grasp qualifies.
+#[allow(clippy::too_many_arguments)]
 pub fn reachable_goals(
     object: &nmf_core::Object,
     rest: &Pose,
     set: &nmf_grasp::GraspSet,
     scene: &SceneConfig,
     gripper: &Gripper,
+    sdf: &nmf_core::distance::GridSpec,
     robot: &Robot,
     ik: &IkOptions,
 ) -> Result<ReachableGoals> {
     let place = placement(rest, scene);
+    let bounds = scene.bounds;
+    let invalid = |e: &dyn std::fmt::Display| Error::Invalid(e.to_string());
+    let planning =
+        Scene::new(object.clone(), place, gripper.clone(), sdf, bounds).map_err(|e| invalid(&e))?;
     let checker = CollisionChecker::new(gripper.clone());
     // The IK solutions found while the anchors are picked, kept for the goals.
     let mut solved: Vec<(Pose, Vec<f64>)> = Vec::new();
     let goals = nmf_grasp::anchor_grasps(set, scene.anchors, object, rest, &checker, |p| {
-        match nmf_plan::goal_configuration(&(place * p), robot, ik) {
+        match nmf_plan::goal_configuration(&(place * p), &planning, robot, ik) {
             Some(q) => {
                 solved.push((*p, q));
                 true
@@ -247,6 +268,7 @@ pub fn reachable_goals(
         goals,
         configurations,
         shortfall,
+        scene: planning,
     })
 }
 
@@ -351,6 +373,14 @@ pub struct Counts {
     /// Accepted trajectories ending at each goal, by goal index.
     #[serde(default)]
     pub per_goal: Vec<u64>,
+    /// Near-goal trajectories written, their waypoints, and those given up after
+    /// `near_goal.attempts` draws (not counted in `accepted` or `waypoints`).
+    #[serde(default)]
+    pub near_goal: u64,
+    #[serde(default)]
+    pub near_goal_waypoints: u64,
+    #[serde(default)]
+    pub near_goal_failed: u64,
 }
 
 impl Counts {
@@ -371,6 +401,9 @@ impl Counts {
             collision_samples,
             collision_positive,
             per_goal,
+            near_goal,
+            near_goal_waypoints,
+            near_goal_failed,
         } = o;
         self.slots += slots;
         self.accepted += accepted;
@@ -386,6 +419,9 @@ impl Counts {
         self.waypoints += waypoints;
         self.collision_samples += collision_samples;
         self.collision_positive += collision_positive;
+        self.near_goal += near_goal;
+        self.near_goal_waypoints += near_goal_waypoints;
+        self.near_goal_failed += near_goal_failed;
         if self.per_goal.len() < per_goal.len() {
             self.per_goal.resize(per_goal.len(), 0);
         }
@@ -439,6 +475,8 @@ fn fingerprint(spec: &DatasetSpec, goals: &[[[f64; 4]; 4]]) -> String {
 
 struct Slot {
     trajectory: Option<(usize, nmf_plan::Trajectory)>,
+    /// Near-goal trajectories: id, goal, trajectory.
+    near_goal: Vec<(u64, usize, nmf_plan::Trajectory)>,
     samples: Vec<(Pose, bool, Source)>,
     counts: Counts,
 }
@@ -527,11 +565,62 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
     );
     counts.collision_samples += samples.len() as u64;
     counts.collision_positive += samples.iter().filter(|s| s.1).count() as u64;
+    let near_goal = near_goal_trajectories(k, setup, spec, &mut counts);
     Slot {
         trajectory,
+        near_goal,
         samples,
         counts,
     }
+}
+
+/// Salt of the near-goal draws' stream, so that adding them leaves a seed's planned
+/// trajectories and collision samples as they were.
+const NEAR_GOAL_SALT: u64 = 0x6e65_6172_5f67_6f61;
+
+/// Slot `k`'s near-goal trajectories (see [`NearGoalConfig`]): from a pose drawn around
+/// the goal whose turn it is, densified straight to it (IK from the goal's arm
+/// configuration, every dense waypoint and the motion between them checked as for any
+/// trajectory). Their ids follow the slots': `trajectories + k · per_trajectory + j`.
+fn near_goal_trajectories(
+    k: u64,
+    setup: &Setup,
+    spec: &DatasetSpec,
+    counts: &mut Counts,
+) -> Vec<(u64, usize, nmf_plan::Trajectory)> {
+    let c = &spec.near_goal;
+    let per = c.per_trajectory as u64;
+    let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
+        spec.seed ^ nmf_core::seed::mix(k) ^ NEAR_GOAL_SALT,
+    ));
+    let mut out = Vec::new();
+    for j in 0..per {
+        let turn = k * per + j;
+        let goal = (turn % setup.goals_world.len() as u64) as usize;
+        let target = &setup.goals_world[goal];
+        let found = (0..c.attempts).find_map(|_| {
+            let start =
+                labels::perturb_tcp(target, c.translation_sigma, c.rotation_sigma, &mut rng);
+            densify(
+                &[start, *target],
+                &setup.goal_qs[goal],
+                &setup.scene,
+                &setup.robot,
+                &setup.ik,
+                &spec.densify,
+            )
+            .ok()
+        });
+        match found {
+            Some(t) => {
+                counts.near_goal += 1;
+                counts.near_goal_waypoints += t.poses.len() as u64;
+                out.push((spec.trajectories + turn, goal, t));
+            }
+            None => counts.near_goal_failed += 1,
+        }
+    }
+    out
 }
 
 /// Indices of the `n` goals nearest `start` by mean keypoint distance, nearest first
@@ -561,18 +650,29 @@ fn write_chunk(
     let mut t = TrajectoryColumns::default();
     let mut col = CollisionColumns::default();
     let mut counts = Counts::default();
-    for (i, s) in slots.iter().enumerate() {
-        counts.add(&s.counts);
-        if let Some((g, traj)) = &s.trajectory {
-            for (w, (p, v)) in traj.poses.iter().zip(&traj.remaining).enumerate() {
-                t.trajectory.push((first + i as u64) as i64);
-                t.waypoint.push(w as i32);
-                t.goal.push(*g as i32);
-                push_pose(&mut t.pose, p);
-                t.path_length.push(*v as f32);
-                t.trajectory_length.push(*v as f32);
-            }
+    let mut push = |id: u64, g: usize, traj: &nmf_plan::Trajectory| {
+        for (w, (p, v)) in traj.poses.iter().zip(&traj.remaining).enumerate() {
+            t.trajectory.push(id as i64);
+            t.waypoint.push(w as i32);
+            t.goal.push(g as i32);
+            push_pose(&mut t.pose, p);
+            t.path_length.push(*v as f32);
+            t.trajectory_length.push(*v as f32);
         }
+    };
+    // The planned trajectories first, then the near-goal ones, each in id order.
+    for (i, s) in slots.iter().enumerate() {
+        if let Some((g, traj)) = &s.trajectory {
+            push(first + i as u64, *g, traj);
+        }
+    }
+    for s in slots {
+        for (id, g, traj) in &s.near_goal {
+            push(*id, *g, traj);
+        }
+    }
+    for s in slots {
+        counts.add(&s.counts);
         for (p, label, source) in &s.samples {
             push_pose(&mut col.pose, p);
             col.collides.push(*label);

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use nmf_core::se3::pose_from_vec9;
 use nmf_core::{Gripper, Object, remaining_path_lengths};
-use nmf_data::files::{read_f32_column, read_i32_column};
+use nmf_data::files::{read_f32_column, read_i32_column, read_i64_column};
 use nmf_data::{DatasetSpec, SceneConfig, Setup, Shard, generate, inspect, merge, read_manifest};
 use nmf_robot::{IkOptions, Robot};
 
@@ -50,6 +50,7 @@ fn spec() -> DatasetSpec {
             ..Default::default()
         },
         roadmap: Default::default(),
+        near_goal: Default::default(),
         config: serde_json::json!({ "test": true }),
     }
 }
@@ -204,6 +205,7 @@ fn labels_are_the_path_length_of_the_stored_poses() {
     let dir = tempfile::tempdir().unwrap();
     let m = run(dir.path(), &setup, 2, Shard::WHOLE, false);
     let mut checked = 0;
+    let mut near_goal = vec![0u64; m.goals.len()];
     for name in m.files.keys().filter(|n| n.starts_with("trajectories-")) {
         let p = dir.path().join(name);
         let cols: Vec<Vec<f32>> = ["r11", "r21", "r31", "r12", "r22", "r32", "tx", "ty", "tz"]
@@ -213,6 +215,8 @@ fn labels_are_the_path_length_of_the_stored_poses() {
         let own = read_f32_column(&p, "trajectory_length").unwrap();
         let labels = read_f32_column(&p, "path_length").unwrap();
         let waypoint = read_i32_column(&p, "waypoint").unwrap();
+        let id = read_i64_column(&p, "trajectory").unwrap();
+        let goal = read_i32_column(&p, "goal").unwrap();
         let mut start = 0;
         for end in 1..=labels.len() {
             if end == labels.len() || waypoint[end] == 0 {
@@ -236,19 +240,33 @@ fn labels_are_the_path_length_of_the_stored_poses() {
                     assert!(labels[r] as f64 <= labels[r + 1] as f64 + step + 1e-5);
                 }
                 assert_eq!(labels[end - 1], 0.0);
+                // A near-goal trajectory: from a pose drawn around its goal (σ 1 cm,
+                // 0.1 rad), the goals taking turns.
+                if id[start] as u64 >= spec().trajectories {
+                    let turn = id[start] as u64 - spec().trajectories;
+                    assert_eq!(goal[end - 1] as u64, turn % m.goals.len() as u64);
+                    assert!(own[start] < 0.25, "{}", own[start]);
+                    near_goal[goal[end - 1] as usize] += 1;
+                }
                 checked += 1;
                 start = end;
             }
         }
     }
-    assert_eq!(checked as u64, m.counts.accepted);
+    assert_eq!(checked as u64, m.counts.accepted + m.counts.near_goal);
+    // 4 near-goal trajectories a slot, every goal with its share of the 48.
+    let per = nmf_data::NearGoalConfig::default().per_trajectory as u64;
+    assert_eq!(m.counts.near_goal + m.counts.near_goal_failed, 12 * per);
+    assert_eq!(near_goal.iter().sum::<u64>(), m.counts.near_goal);
+    assert!(near_goal.iter().all(|&n| n >= 3), "{near_goal:?}");
+    let rows = m.counts.waypoints + m.counts.near_goal_waypoints;
     let roadmap = m.roadmap.expect("the roadmap ran");
-    assert_eq!(roadmap.waypoints, m.counts.waypoints);
+    assert_eq!(roadmap.waypoints, rows);
     assert!(roadmap.edges > 0 && roadmap.mean_after <= roadmap.mean_before);
     let info = inspect(dir.path(), 10).unwrap();
     assert!(info.corrupted.is_empty());
     assert_eq!(info.histogram.iter().sum::<u64>(), info.trajectory_rows);
-    assert_eq!(info.trajectory_rows, m.counts.waypoints);
+    assert_eq!(info.trajectory_rows, rows);
     assert_eq!(info.collision_rows, m.counts.collision_samples);
     assert!(
         m.counts.collision_positive * 3 >= m.counts.collision_samples,

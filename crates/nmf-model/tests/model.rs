@@ -50,6 +50,7 @@ fn dataset() -> &'static Path {
                 ..Default::default()
             },
             roadmap: Default::default(),
+            near_goal: Default::default(),
             config: serde_json::json!({ "test": true }),
         };
         generate(&dir, &setup, &spec, Shard::WHOLE, false, &|_| {}).unwrap();

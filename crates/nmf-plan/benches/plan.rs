@@ -55,7 +55,7 @@ fn trajectories(c: &mut Criterion) {
         let (scene, goals) = setup(name);
         let (goals, goal_qs): (Vec<Pose>, Vec<Vec<f64>>) = goals
             .into_iter()
-            .filter_map(|g| goal_configuration(&g, &robot, &ik).map(|q| (g, q)))
+            .filter_map(|g| goal_configuration(&g, &scene, &robot, &ik).map(|q| (g, q)))
             .unzip();
         let densify_path = |i: usize, path: &[Pose]| {
             let goal_q = &goal_qs[i % goal_qs.len()];

@@ -65,12 +65,41 @@ pub enum DensifyFailure {
     TooLong(f64),
 }
 
-/// The arm configuration at a goal: IK from the robot's home with `ik`'s restarts. Solve
-/// it once per goal and pass it to [`densify`] for every trajectory to that goal, so all
-/// of them end in the same arm configuration.
-pub fn goal_configuration(goal: &Pose, robot: &Robot, ik: &IkOptions) -> Option<Vec<f64>> {
+/// The arm configuration at a goal (world frame): IK from the robot's home with `ik`'s
+/// restarts, and the arm there clear of itself, the table and the object as [`densify`]
+/// checks every waypoint (else no trajectory could end at the goal). Solve it once per
+/// goal and pass it to [`densify`] for every trajectory to that goal, so all of them end
+/// in the same arm configuration.
+pub fn goal_configuration(
+    goal: &Pose,
+    scene: &Scene,
+    robot: &Robot,
+    ik: &IkOptions,
+) -> Option<Vec<f64>> {
     let r = robot.ik(&(goal * Gripper::tcp()), robot.home(), ik);
-    r.success.then_some(r.q)
+    let mut world = WorldSpheres::default();
+    let gripper_link = robot.link_index("nmf_gripper");
+    (r.success && is_clear(&r.q, scene, robot, gripper_link, &mut world).1).then_some(r.q)
+}
+
+/// The gripper pose (world) at arm configuration `q`, and whether it is clear: the
+/// gripper exactly, via the scene; the rest of the arm as spheres against itself, the
+/// table and the object, but for `gripper_link`'s (`world` is the spheres' scratch
+/// space).
+fn is_clear(
+    q: &[f64],
+    scene: &Scene,
+    robot: &Robot,
+    gripper_link: Option<usize>,
+    world: &mut WorldSpheres,
+) -> (Pose, bool) {
+    let gripper = robot.tcp(q) * Gripper::tcp().inverse();
+    robot.world_spheres(q, world);
+    let clear = scene.is_clear(&gripper)
+        && !robot.self_collides(world)
+        && !robot.hits_table(world, nmf_core::TABLE_HEIGHT, gripper_link)
+        && !robot.hits_object(world, scene.object_pose(), scene.grid(), gripper_link);
+    (gripper, clear)
 }
 
 /// IK along `path` (world frame, start first) from the goal backwards — the goal's
@@ -130,21 +159,13 @@ pub fn densify(
             );
         }
     }
-    let gripper_link = robot.link_index("nmf_gripper");
     let reach = {
         let b = scene.checker().gripper().bounding_sphere();
         (b.center, b.radius)
     };
-    // The gripper pose (world) and the arm's spheres at `q`, and whether all are clear.
-    let check = |q: &[f64], world: &mut WorldSpheres| {
-        let gripper = robot.tcp(q) * tcp.inverse();
-        robot.world_spheres(q, world);
-        let clear = scene.is_clear(&gripper)
-            && !robot.self_collides(world)
-            && !robot.hits_table(world, nmf_core::TABLE_HEIGHT, gripper_link)
-            && !robot.hits_object(world, scene.object_pose(), scene.grid(), gripper_link);
-        (gripper, clear)
-    };
+    let gripper_link = robot.link_index("nmf_gripper");
+    let check =
+        |q: &[f64], world: &mut WorldSpheres| is_clear(q, scene, robot, gripper_link, world);
     // The arm's spheres at this waypoint and at the one before (swapped, not copied).
     let (mut world, mut last_world) = (WorldSpheres::default(), WorldSpheres::default());
     let mut between = WorldSpheres::default();

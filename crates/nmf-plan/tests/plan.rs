@@ -107,9 +107,9 @@ fn densified_trajectories_reach_the_grasp_with_correct_labels() {
     let ik = IkOptions::default();
     let (goals, goal_qs): (Vec<Pose>, Vec<Vec<f64>>) = goals
         .into_iter()
-        .filter_map(|g| goal_configuration(&g, &robot, &ik).map(|q| (g, q)))
+        .filter_map(|g| goal_configuration(&g, &scene, &robot, &ik).map(|q| (g, q)))
         .unzip();
-    for i in 0..20 {
+    for i in 0..40 {
         let goal = &goals[i % goals.len()];
         let Some(start) = sample_start(goal, &scene, &StartConfig::default(), &mut rng) else {
             continue;
@@ -150,8 +150,8 @@ fn densified_trajectories_reach_the_grasp_with_correct_labels() {
         }
     }
     assert!(
-        accepted >= 10,
-        "only {accepted} of 20 trajectories accepted"
+        accepted >= 15,
+        "only {accepted} of 40 trajectories accepted"
     );
 }
 
@@ -171,7 +171,7 @@ fn the_motion_between_waypoints_is_checked() {
     };
     let path = [at(-0.15), at(0.15)];
     assert!(exact_free(&scene, &path[0]) && exact_free(&scene, &path[1]));
-    let goal_q = goal_configuration(&path[1], &robot, &ik).unwrap();
+    let goal_q = goal_configuration(&path[1], &scene, &robot, &ik).unwrap();
     // One edge, one joint-space step: without the motion check (a resolution longer
     // than the sweep) the two clear waypoints pass.
     let coarse = DensifyConfig {
@@ -210,4 +210,33 @@ fn planning_is_deterministic_for_a_seed() {
         .poses
     };
     assert_eq!(run(5), run(5));
+}
+
+#[test]
+fn a_goal_whose_arm_meets_the_table_has_no_configuration() {
+    let (scene, _) = setup("box_a");
+    let robot = Robot::panda();
+    let ik = IkOptions::default();
+    // The hand pointing straight up, its flange 4 cm above the table and 25 cm from the
+    // box: the hand is clear, the wrist below it is not.
+    let up = Isometry3::from_parts(
+        Translation3::new(0.5, 0.25, 0.04),
+        UnitQuaternion::identity(),
+    );
+    let solved = robot.ik(&(up * Gripper::tcp()), robot.home(), &ik);
+    assert!(solved.success, "the pose is within the arm's reach");
+    assert!(exact_free(&scene, &up) && scene.is_clear(&up));
+    let mut world = nmf_robot::WorldSpheres::default();
+    robot.world_spheres(&solved.q, &mut world);
+    let gripper_link = robot.link_index("nmf_gripper");
+    assert!(robot.hits_table(&world, nmf_core::TABLE_HEIGHT, gripper_link));
+    assert_eq!(goal_configuration(&up, &scene, &robot, &ik), None);
+    // The same hand pointing down over the box's side is a goal.
+    let down = Isometry3::from_parts(
+        Translation3::new(0.5, 0.25, 0.25),
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::new(
+            0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0,
+        ))),
+    );
+    assert!(goal_configuration(&down, &scene, &robot, &ik).is_some());
 }

@@ -290,13 +290,15 @@ fn mean_pose(poses: &[Pose]) -> Option<Pose> {
 /// world), `config.refine_steps` steps at most: each along −∇V̂ (a twist about the
 /// gripper's origin, rotation scaled by a 0.1 m lever so both parts move the hand
 /// alike), its length adapted — longer after a step that lowers C, halved (and not
-/// taken) after one that does not; so the collision indicator is never stepped into.
+/// taken) after one that does not, or that leaves the poses `clear` allows (gripper,
+/// world: the hand off the table); so the collision indicator is never stepped into.
 /// `collision` is (w_c, τ). The pose reached and its cost.
 fn refine(
     field: &Embedded,
     object_pose: &Pose,
     start: &Pose,
     collision: (f64, f64),
+    clear: &dyn Fn(&Pose) -> bool,
     config: &GraspTrialConfig,
 ) -> (Pose, f64) {
     const LEVER: f64 = 0.1;
@@ -325,15 +327,114 @@ fn refine(
             Translation3::from(pose.translation.vector + dt),
             UnitQuaternion::from_scaled_axis(dw) * pose.rotation,
         );
-        let (c, g) = cost_at(&next);
-        if c < cost {
-            (pose, cost, grad) = (next, c, g);
-            step = (step * 1.5).min(4.0 * config.refine_step);
-        } else {
-            step *= 0.5;
+        let lower = clear(&(object_pose * next))
+            .then(|| cost_at(&next))
+            .filter(|(c, _)| *c < cost);
+        match lower {
+            Some((c, g)) => {
+                (pose, cost, grad) = (next, c, g);
+                step = (step * 1.5).min(4.0 * config.refine_step);
+            }
+            None => step *= 0.5,
         }
     }
     (object_pose * pose, cost)
+}
+
+/// Where local search on the learned grasp cost ends when it starts near a goal.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GoalBasin {
+    /// The goal's index (the dataset manifest's `goals`).
+    pub goal: usize,
+    /// The cost C = V̂ + w_c·[p̂ ≥ τ] at the goal itself.
+    pub goal_cost: f64,
+    /// For each start: the local minimum's TCP distance (m) and rotation (degrees) to
+    /// the goal (a grasp and its half-turned twin being one), and its cost.
+    pub translation: Vec<f64>,
+    pub rotation_deg: Vec<f64>,
+    pub cost: Vec<f64>,
+    /// The local minimum's TCP offset from the goal's, in the goal's gripper frame (m;
+    /// +z: further along the approach, deeper into the grasp).
+    pub offset: Vec<[f64; 3]>,
+}
+
+/// How far a start near a goal is put: its TCP moved this far (m) in a random
+/// direction and turned this much (degrees) about a random axis through it.
+pub const BASIN_START_TRANSLATION: f64 = 0.005;
+pub const BASIN_START_ROTATION_DEG: f64 = 5.0;
+
+/// The learned field's precision at its goals (issue [B2/7]): from `starts` poses about
+/// each goal (object frame; see [`BASIN_START_TRANSLATION`]) that keep the open hand
+/// clear of `object` and of the table (exact checks, the object at `object_pose` on the
+/// table; one that does not is drawn again, at most 100 times), the local search of the
+/// grasp trials ([`GraspTrialConfig::refine_steps`] steps of descent on C, `collision` =
+/// (w_c, τ), the hand kept off the table) to a local minimum, and its distance to the
+/// goal. A field sharp at its goals brings every start back onto them; a flat
+/// basin leaves them where they began, a shifted one moves them away. Seeded, and the
+/// same whatever the thread count.
+#[allow(clippy::too_many_arguments)]
+pub fn goal_basins(
+    field: &Embedded,
+    object: &nmf_core::Object,
+    checker: &nmf_core::CollisionChecker,
+    object_pose: &Pose,
+    goals: &[Pose],
+    collision: (f64, f64),
+    config: &GraspTrialConfig,
+    starts: usize,
+    seed: u64,
+) -> Vec<GoalBasin> {
+    let off_table = |g: &Pose| !checker.hits_table_fast(g);
+    let cost_at = |g: &Pose| {
+        let p = nmf_model::infer::pose9(g);
+        let c = field.grasp_cost(&[p], collision.0 as f32, collision.1 as f32)[0];
+        f64::from(c.cost)
+    };
+    goals
+        .par_iter()
+        .enumerate()
+        .map(|(i, goal)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
+                seed ^ nmf_core::seed::mix(i as u64),
+            ));
+            let mut basin = GoalBasin {
+                goal: i,
+                goal_cost: cost_at(goal),
+                translation: Vec::with_capacity(starts),
+                rotation_deg: Vec::with_capacity(starts),
+                cost: Vec::with_capacity(starts),
+                offset: Vec::with_capacity(starts),
+            };
+            let tcp = goal * Gripper::tcp();
+            let mut draw = || {
+                let shift = random_rotation(&mut rng) * Vector3::x() * BASIN_START_TRANSLATION;
+                let axis = nalgebra::Unit::new_normalize(random_rotation(&mut rng) * Vector3::z());
+                let turn =
+                    UnitQuaternion::from_axis_angle(&axis, BASIN_START_ROTATION_DEG.to_radians());
+                Translation3::from(shift) * tcp * turn * Gripper::tcp().inverse()
+            };
+            for _ in 0..starts {
+                let Some(start) = (0..100).map(|_| draw()).find(|p| {
+                    !checker.collides_exact(object, p)
+                        && !checker.hits_table_exact(&(object_pose * p))
+                }) else {
+                    continue;
+                };
+                let world = object_pose * start;
+                let (reached, cost) =
+                    refine(field, object_pose, &world, collision, &off_table, config);
+                let minimum = object_pose.inverse() * reached;
+                let (t, r) = tcp_errors(&toward(goal, &minimum), &minimum);
+                let local =
+                    tcp.inverse() * Point3::from((minimum * Gripper::tcp()).translation.vector);
+                basin.offset.push([local.x, local.y, local.z]);
+                basin.translation.push(t);
+                basin.rotation_deg.push(r);
+                basin.cost.push(cost);
+            }
+            basin
+        })
+        .collect()
 }
 
 /// Errors between two gripper poses' TCPs: (translation m, rotation degrees).
@@ -528,12 +629,10 @@ impl Bench {
             object_pose,
             &start.0,
             (task.collision_weight, task.threshold),
+            &|g| !checker.hits_table_fast(g),
             config,
         );
-        if cost < start.1
-            && !checker.hits_table_fast(&refined)
-            && self.reachable(&refined, object_pose)
-        {
+        if cost < start.1 && self.reachable(&refined, object_pose) {
             Some((refined, cost))
         } else {
             Some(start)
@@ -1332,7 +1431,15 @@ mod tests {
             f64::from(field.grasp_cost(&[p], 1.0, 0.25)[0].cost)
         };
         let config = GraspTrialConfig::default();
-        let (refined, c) = refine(&field, &object_pose, &start, (1.0, 0.25), &config);
+        let anywhere = |_: &Pose| true;
+        let (refined, c) = refine(
+            &field,
+            &object_pose,
+            &start,
+            (1.0, 0.25),
+            &anywhere,
+            &config,
+        );
         assert!(
             (c - cost(&refined)).abs() < 1e-9,
             "{c} vs {}",
@@ -1343,8 +1450,55 @@ mod tests {
             refine_steps: 0,
             ..config
         };
-        let (same, c0) = refine(&field, &object_pose, &start, (1.0, 0.25), &off);
+        let (same, c0) = refine(&field, &object_pose, &start, (1.0, 0.25), &anywhere, &off);
         assert!((same.translation.vector - start.translation.vector).norm() < 1e-12);
         assert!((c0 - cost(&start)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn basin_starts_are_5_mm_and_5_degrees_off_and_the_search_only_lowers_the_cost() {
+        let object = nmf_core::Object::builtin("box_a").unwrap();
+        let field = nmf_model::ValueField::untrained(&nmf_model::ModelConfig::default(), 3)
+            .embed_object(&object, 0)
+            .unwrap();
+        // A pose clear of the box and its half-turned twin (measured against the pose
+        // too).
+        let goal = Pose::translation(0.0, -0.3, 0.0);
+        let goals = [goal, nmf_grasp::flipped(&goal)];
+        let off = GraspTrialConfig {
+            refine_steps: 0,
+            ..GraspTrialConfig::default()
+        };
+        let checker = nmf_core::CollisionChecker::new(Gripper::default());
+        let basins = |config: &GraspTrialConfig| {
+            let lifted = Pose::translation(0.0, 0.0, 1.0);
+            goal_basins(
+                &field,
+                &object,
+                &checker,
+                &lifted,
+                &goals,
+                (1.0, 0.25),
+                config,
+                5,
+                7,
+            )
+        };
+        let still = basins(&off);
+        assert_eq!(still.len(), 2);
+        for b in &still {
+            assert_eq!(b.translation.len(), 5);
+            for (t, r) in b.translation.iter().zip(&b.rotation_deg) {
+                assert!((t - BASIN_START_TRANSLATION).abs() < 1e-9, "{t}");
+                assert!((r - BASIN_START_ROTATION_DEG).abs() < 1e-6, "{r}");
+            }
+        }
+        let searched = basins(&GraspTrialConfig::default());
+        assert_eq!(searched, basins(&GraspTrialConfig::default()));
+        for (s, b) in searched.iter().zip(&still) {
+            for (after, before) in s.cost.iter().zip(&b.cost) {
+                assert!(after <= before, "{after} > {before}");
+            }
+        }
     }
 }

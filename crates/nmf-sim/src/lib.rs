@@ -11,8 +11,8 @@ mod reach;
 mod summary;
 
 pub use grasp::{
-    GraspAttempt, GraspSource, GraspSummary, GraspTrial, GraspTrialConfig, Perturbation,
-    summarise_grasps,
+    BASIN_START_ROTATION_DEG, BASIN_START_TRANSLATION, GoalBasin, GraspAttempt, GraspSource,
+    GraspSummary, GraspTrial, GraspTrialConfig, Perturbation, goal_basins, summarise_grasps,
 };
 pub use physics::{
     Approach, ArmSphere, Contact, Outcome, Part, PhysicsConfig, PhysicsObject, TrialResult,

@@ -149,6 +149,21 @@ check_spacing = 0.01
 # BENCHMARKS.md for what 4 gives).
 stride = 1
 
+[near_goal]
+# Near-goal trajectories: per trajectory slot, this many short trajectories from a pose
+# drawn around a goal straight to it (densified and checked as any trajectory; the goals
+# take turns, so each has its share whichever goals the planned trajectories end at).
+# They give the path-length field labels all around each grasp: the planned
+# trajectories reach a goal from few directions, and a field fitted to them alone stays
+# near zero over a basin wider than a grasp's tolerance. 0 keeps the paper's data.
+per_trajectory = 4
+# Standard deviation of the start's TCP offset from the goal's (m).
+translation_sigma = 0.01
+# Standard deviation of its rotation about the TCP (rad).
+rotation_sigma = 0.1
+# Draws before one is given up (a start that collides or does not densify is redrawn).
+attempts = 10
+
 [robot]
 # URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
 # empty for the built-in Franka Panda with the Franka hand.
@@ -450,6 +465,7 @@ pub struct Config {
     pub densify: nmf_plan::DensifyConfig,
     pub collision_labels: nmf_data::CollisionLabelConfig,
     pub roadmap: nmf_data::RoadmapConfig,
+    pub near_goal: nmf_data::NearGoalConfig,
     pub robot: RobotConfig,
     pub ik: IkConfig,
     pub model: nmf_model::ModelConfig,
@@ -880,6 +896,26 @@ impl Config {
             rm.check_spacing,
             |v| v > 0.0 && v <= 1.0,
             "(0, 1]",
+        )?;
+        let ng = &self.near_goal;
+        if ng.per_trajectory > 1000 || ng.attempts == 0 || ng.attempts > 1000 {
+            bail!(
+                "near_goal.per_trajectory = {} must be in 0 ..= 1000 and near_goal.attempts = {} in 1 ..= 1000",
+                ng.per_trajectory,
+                ng.attempts
+            );
+        }
+        check(
+            "near_goal.translation_sigma",
+            ng.translation_sigma,
+            |v| v > 0.0 && v <= 0.1,
+            "(0, 0.1] (m)",
+        )?;
+        check(
+            "near_goal.rotation_sigma",
+            ng.rotation_sigma,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1] (rad)",
         )?;
         let b = &self.robot.base;
         if !b.iter().all(|v| v.is_finite()) || b[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12 {

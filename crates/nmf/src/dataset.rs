@@ -109,6 +109,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
         densify: config.densify.clone(),
         collision: config.collision_labels.clone(),
         roadmap: config.roadmap.clone(),
+        near_goal: config.near_goal.clone(),
         config: serde_json::to_value(config)?,
     };
     if spec.trajectories == 0 {
@@ -179,7 +180,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
     });
     out.emit(&doc, || {
         format!(
-            "{}: {} of {} slots accepted ({} attempts: {} without a start, {} unplanned, {} IK failures, {} IK jumps, {} collisions at waypoints, {} between them, {} longer than phi), {} waypoints, {} collision labels ({} colliding); {} of {} goals end a trajectory (the fewest {}, the most {})\n{:.1} s, {:.0} accepted trajectories/s; wrote {} files and the manifest to {}",
+            "{}: {} of {} slots accepted ({} attempts: {} without a start, {} unplanned, {} IK failures, {} IK jumps, {} collisions at waypoints, {} between them, {} longer than phi), {} waypoints, {} collision labels ({} colliding); {} of {} goals end a trajectory (the fewest {}, the most {}); {} near-goal trajectories ({} waypoints, {} given up)\n{:.1} s, {:.0} accepted trajectories/s; wrote {} files and the manifest to {}",
             spec.object,
             c.accepted,
             c.slots,
@@ -198,6 +199,9 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
             manifest.goals.len(),
             c.per_goal.iter().min().copied().unwrap_or(0),
             c.per_goal.iter().max().copied().unwrap_or(0),
+            c.near_goal,
+            c.near_goal_waypoints,
+            c.near_goal_failed,
             seconds,
             c.accepted as f64 / seconds,
             manifest.files.len(),
@@ -217,8 +221,8 @@ pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
             out.emit(&info, || {
                 let c = &info.counts;
                 let mut s = format!(
-                    "{}: {} trajectories ({} slots, {} attempts), {} waypoint rows, {} collision rows ({} colliding), {} files\n",
-                    info.object, c.accepted, c.slots, c.attempts, info.trajectory_rows, info.collision_rows, c.collision_positive, info.files
+                    "{}: {} trajectories ({} slots, {} attempts) and {} near-goal ones, {} waypoint rows, {} collision rows ({} colliding), {} files\n",
+                    info.object, c.accepted, c.slots, c.attempts, c.near_goal, info.trajectory_rows, info.collision_rows, c.collision_positive, info.files
                 );
                 s += "path length (m)   waypoints\n";
                 let most = info.histogram.iter().copied().max().unwrap_or(1).max(1);

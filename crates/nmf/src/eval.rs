@@ -1,5 +1,6 @@
 //! `nmf eval reach`: reaching episodes with the learned cost or the oracle; `nmf eval
-//! grasp`: grasp trials in physics.
+//! grasp`: grasp trials in physics; `nmf eval basins`: the learned cost's precision at
+//! its goals.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -32,6 +33,30 @@ pub enum EvalCommand {
     /// from home to it, then a physics trial (close, lift 0.15 m, hold 2 s). trials.json,
     /// table.md and table.json in --out.
     Grasp(GraspArgs),
+    /// The learned grasp cost's precision at its goals: from poses 5 mm and 5° off each
+    /// of the dataset's goals, the grasp trials' local search (descent on V̂ + w_c·[p̂ ≥
+    /// τ]) to a local minimum, and that minimum's distance to the goal. basins.json in
+    /// --out, when given.
+    Basins(BasinArgs),
+}
+
+#[derive(Args)]
+pub struct BasinArgs {
+    /// Model directory written by `nmf train`.
+    #[arg(long, value_name = "MODEL_DIR")]
+    model: PathBuf,
+    /// The dataset whose goals are measured (default: the model's first dataset).
+    #[arg(long, value_name = "DATASET_DIR")]
+    data: Option<PathBuf>,
+    /// Starts per goal.
+    #[arg(long, default_value_t = 8)]
+    starts: usize,
+    /// Random seed of the starts and the object's cloud (default: the config's seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output directory for basins.json (created; an existing one is not overwritten).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -173,7 +198,125 @@ pub fn run(out: &Output, config: &Config, command: &EvalCommand) -> Result<()> {
     match command {
         EvalCommand::Reach(args) => run_reach(out, config, args),
         EvalCommand::Grasp(args) => run_grasp(out, config, args),
+        EvalCommand::Basins(args) => run_basins(out, config, args),
     }
+}
+
+/// The q-quantile (nearest rank) of `v`; NaN for none.
+fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n => v[((q * (n - 1) as f64).round() as usize).min(n - 1)],
+    }
+}
+
+fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
+    if args.starts == 0 {
+        bail!("--starts must be at least 1");
+    }
+    let target = args
+        .out
+        .as_ref()
+        .map(|d| unfinished(d, "basins.json"))
+        .transpose()?;
+    let field = ValueField::load(&args.model)?;
+    let data = match &args.data {
+        Some(d) => d.clone(),
+        None => match field.description.datasets.first() {
+            Some(d) => d.dir.clone(),
+            None => bail!(
+                "{}: the model names no dataset; give --data",
+                args.model.display()
+            ),
+        },
+    };
+    let manifest = nmf_data::read_manifest(&data.join("manifest.json"))?;
+    let object = nmf_core::Object::resolve(&manifest.spec.object, manifest.spec.scale)?;
+    let goals = manifest
+        .goals
+        .iter()
+        .map(nmf_core::se3::pose_from_matrix)
+        .collect::<Result<Vec<_>, _>>()
+        .with_context(|| format!("{}: goals", data.display()))?;
+    let seed = args.seed.unwrap_or(config.seed);
+    let embedded = field.embed_object(&object, seed)?;
+    let collision = (config.cost.grasp_collision, config.cost.grasp_threshold);
+    let checker = nmf_core::CollisionChecker::new(Gripper::franka(config.gripper.opening)?);
+    // The object on the table (z = 0) as the dataset had it: its table plane n·x = d
+    // (object frame) turned to z = 0.
+    let Some([nx, ny, nz, d]) = manifest.table_plane else {
+        bail!(
+            "{}: the manifest records no table plane (made before them); generate the dataset again",
+            data.display()
+        );
+    };
+    let up = nalgebra::UnitQuaternion::rotation_between(
+        &nalgebra::Vector3::new(nx, ny, nz),
+        &nalgebra::Vector3::z(),
+    )
+    .unwrap_or_else(|| {
+        nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::x_axis(),
+            std::f64::consts::PI,
+        )
+    });
+    let object_pose = nalgebra::Translation3::new(0.0, 0.0, nmf_core::TABLE_HEIGHT - d) * up;
+    let basins = nmf_sim::goal_basins(
+        &embedded,
+        &object,
+        &checker,
+        &object_pose,
+        &goals,
+        collision,
+        &config.trial,
+        args.starts,
+        seed,
+    );
+    let all = |f: &dyn Fn(&nmf_sim::GoalBasin) -> &Vec<f64>| -> Vec<f64> {
+        basins.iter().flat_map(|b| f(b).iter().copied()).collect()
+    };
+    let (t, r) = (all(&|b| &b.translation), all(&|b| &b.rotation_deg));
+    let goal_costs: Vec<f64> = basins.iter().map(|b| b.goal_cost).collect();
+    let summary = json!({
+        "model": args.model.display().to_string(),
+        "data": data.display().to_string(),
+        "goals": goals.len(),
+        "starts_per_goal": args.starts,
+        "start_translation": nmf_sim::BASIN_START_TRANSLATION,
+        "start_rotation_deg": nmf_sim::BASIN_START_ROTATION_DEG,
+        "translation_median": quantile(&t, 0.5),
+        "translation_p90": quantile(&t, 0.9),
+        "rotation_deg_median": quantile(&r, 0.5),
+        "rotation_deg_p90": quantile(&r, 0.9),
+        "goal_cost_median": quantile(&goal_costs, 0.5),
+        "goal_cost_max": quantile(&goal_costs, 1.0),
+    });
+    if let Some(path) = &target {
+        let doc = json!({ "summary": summary, "basins": basins });
+        std::fs::create_dir_all(path.parent().expect("a file in --out"))?;
+        write_file(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &doc)?;
+            Ok(())
+        })?;
+    }
+    out.emit(&summary, || {
+        format!(
+            "{}: {} goals x {} starts {:.0} mm / {:.0} deg off each; the local minimum to its goal: median {:.1} mm / {:.1} deg, 90th percentile {:.1} mm / {:.1} deg; the cost at the goals: median {:.4}, largest {:.4}",
+            manifest.spec.object,
+            goals.len(),
+            args.starts,
+            nmf_sim::BASIN_START_TRANSLATION * 1e3,
+            nmf_sim::BASIN_START_ROTATION_DEG,
+            quantile(&t, 0.5) * 1e3,
+            quantile(&r, 0.5),
+            quantile(&t, 0.9) * 1e3,
+            quantile(&r, 0.9),
+            quantile(&goal_costs, 0.5),
+            quantile(&goal_costs, 1.0),
+        )
+    })
 }
 
 /// The path of a run's completion marker (the file it writes last) in `dir`; an error if

@@ -92,6 +92,7 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         &set,
         &scene,
         &gripper,
+        &config.sdf,
         &robot,
         &config.ik.options(seed),
     )?;

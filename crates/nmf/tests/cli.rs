@@ -386,7 +386,11 @@ fn generate_and_inspect_a_small_dataset() {
     assert!(summary["counts"]["accepted"].as_u64().unwrap() >= 3);
     let info = json(&["dataset", "info", o]);
     assert!(info["corrupted"].as_array().unwrap().is_empty());
-    assert_eq!(info["trajectory_rows"], summary["counts"]["waypoints"]);
+    let counts = &summary["counts"];
+    let rows =
+        counts["waypoints"].as_u64().unwrap() + counts["near_goal_waypoints"].as_u64().unwrap();
+    assert_eq!(info["trajectory_rows"].as_u64().unwrap(), rows);
+    assert!(counts["near_goal"].as_u64().unwrap() > 0);
     // Running again into the finished dataset is refused; nothing is overwritten.
     assert!(
         fails(&[
