@@ -56,6 +56,8 @@ pub enum Source {
     Uniform = 2,
     /// One of the trajectory's last waypoints, as it is.
     Approach = 3,
+    /// The start of a near-goal trajectory ([`NearGoalConfig::collision_labels`]).
+    NearGoal = 4,
 }
 
 /// Draws labelled poses (object frame) around `waypoints` (a trajectory, may be empty)
@@ -150,6 +152,13 @@ pub struct NearGoalConfig {
     /// Draws before a near-goal trajectory is given up (a start that collides or does
     /// not densify is drawn again).
     pub attempts: usize,
+    /// Whether each near-goal trajectory's start is also a collision label (free, by
+    /// the collision labels' check): free poses around every goal, so the collision
+    /// field does not mark the goals' neighbourhood — where the grasp is — as colliding
+    /// and wall the learned optimum off from it. Added to `collision_labels`'
+    /// per-trajectory ones.
+    #[serde(default)]
+    pub collision_labels: bool,
 }
 
 impl Default for NearGoalConfig {
@@ -159,6 +168,7 @@ impl Default for NearGoalConfig {
             translation_sigma: 0.01,
             rotation_sigma: 0.1,
             attempts: 10,
+            collision_labels: true,
         }
     }
 }
@@ -168,6 +178,7 @@ impl NearGoalConfig {
     pub fn off() -> NearGoalConfig {
         NearGoalConfig {
             per_trajectory: 0,
+            collision_labels: false,
             ..NearGoalConfig::default()
         }
     }

@@ -554,7 +554,7 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
         Some((g, t)) => (t.poses.as_slice(), *g),
         None => (&[][..], last_goal),
     };
-    let samples = labels::collision_samples(
+    let mut samples = labels::collision_samples(
         setup.scene.object(),
         setup.scene.grid(),
         checker,
@@ -563,9 +563,16 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
         &spec.collision,
         &mut rng,
     );
+    let near_goal = near_goal_trajectories(k, setup, spec, &mut counts);
+    if spec.near_goal.collision_labels {
+        for (_, _, t) in &near_goal {
+            let start = t.poses[0];
+            let collides = checker.collides(setup.scene.object(), setup.scene.grid(), &start);
+            samples.push((start, collides, Source::NearGoal));
+        }
+    }
     counts.collision_samples += samples.len() as u64;
     counts.collision_positive += samples.iter().filter(|s| s.1).count() as u64;
-    let near_goal = near_goal_trajectories(k, setup, spec, &mut counts);
     Slot {
         trajectory,
         near_goal,

@@ -268,13 +268,14 @@ fn labels_are_the_path_length_of_the_stored_poses() {
     assert_eq!(info.histogram.iter().sum::<u64>(), info.trajectory_rows);
     assert_eq!(info.trajectory_rows, rows);
     assert_eq!(info.collision_rows, m.counts.collision_samples);
+    // The drawn labels are balanced; the near-goal trajectories' free starts come on top.
     assert!(
-        m.counts.collision_positive * 3 >= m.counts.collision_samples,
+        m.counts.collision_positive * 3 >= m.counts.collision_samples - m.counts.near_goal,
         "collision labels are unbalanced: {:?}",
         m.counts
     );
     // Each accepted trajectory gives one of its last waypoints, free, as a label.
-    let mut approach = 0;
+    let (mut approach, mut near_goal_free) = (0, 0);
     for name in m.files.keys().filter(|n| n.starts_with("collisions-")) {
         let p = dir.path().join(name);
         let source = read_i32_column(&p, "source").unwrap();
@@ -284,9 +285,15 @@ fn labels_are_the_path_length_of_the_stored_poses() {
                 assert!(!c, "a trajectory's own waypoint labelled colliding");
                 approach += 1;
             }
+            if *s == nmf_data::Source::NearGoal as i32 && !c {
+                near_goal_free += 1;
+            }
         }
     }
     assert_eq!(approach as u64, m.counts.accepted);
+    // And each near-goal trajectory its start, free (densification checked it the same
+    // way).
+    assert_eq!(near_goal_free as u64, m.counts.near_goal);
 }
 
 #[test]

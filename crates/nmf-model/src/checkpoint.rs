@@ -28,6 +28,8 @@ pub const OPTIMIZER: &str = "optimizer.bin";
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Description {
     pub format: String,
+    /// Checkpoints without `path_output` predate it and used softplus.
+    #[serde(deserialize_with = "crate::config::checkpoint_model")]
     pub model: ModelConfig,
     pub train: TrainConfig,
     pub seed: u64,

@@ -27,17 +27,28 @@ pub struct ModelConfig {
     pub hidden: usize,
     /// Negative slope of the encoder's LeakyReLU (DGCNN's 0.2).
     pub leaky_slope: f64,
-    /// What turns the path-length head's output into V̂ (checkpoints without the key
-    /// predate it and used softplus).
-    #[serde(default = "PathOutput::softplus")]
+    /// What turns the path-length head's output into V̂.
     pub path_output: PathOutput,
 }
 
-/// The path-length head's output function. Softplus (the default) keeps V̂ positive;
-/// trained by L1 on the many label-0 poses at the goals it can settle into its flat tail
-/// there, so V̂ ≈ 0 over a small basin. Linear (V̂ = s·z) keeps a slope down to the goal
-/// (near it V̂ may dip a few millimetres below zero); on box_a it held goals no better
-/// (BENCHMARKS.md), so it is the option, not the default.
+/// A checkpoint's `model` section: one written before `path_output` existed used
+/// softplus.
+pub(crate) fn checkpoint_model<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<ModelConfig, D::Error> {
+    let mut v = serde_json::Value::deserialize(d)?;
+    if let Some(m) = v.as_object_mut() {
+        m.entry("path_output").or_insert("softplus".into());
+    }
+    serde_json::from_value(v).map_err(serde::de::Error::custom)
+}
+
+/// The path-length head's output function. Linear (V̂ = s·z, the default) keeps a slope
+/// down to the goal, which a ReLU head can make a sharp minimum (near it V̂ may dip a
+/// fraction of a millimetre below zero). Softplus keeps V̂ positive, but V̂ → 0 needs
+/// z → −∞, so a head fitting the many label-0 poses at the goals settles into the flat
+/// tail and leaves V̂ ≈ 0 over a basin around each goal (BENCHMARKS.md: box_a's local
+/// minima 5.9 against 4.0 mm from the goals, validation L1 4.0 against 3.6 mm).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PathOutput {
@@ -46,10 +57,6 @@ pub enum PathOutput {
 }
 
 impl PathOutput {
-    fn softplus() -> PathOutput {
-        PathOutput::Softplus
-    }
-
     /// V̂ / s of the head's output `z`.
     pub fn apply(self, z: f32) -> f32 {
         match self {
@@ -77,7 +84,7 @@ impl Default for ModelConfig {
             layers: 8,
             hidden: 128,
             leaky_slope: 0.2,
-            path_output: PathOutput::Softplus,
+            path_output: PathOutput::Linear,
         }
     }
 }
@@ -220,11 +227,20 @@ mod tests {
 
     #[test]
     fn checkpoints_without_path_output_read_as_softplus() {
-        // A model description as written before the key existed.
-        let old: ModelConfig = serde_json::from_str(r#"{"layers": 20, "hidden": 256}"#).unwrap();
-        assert_eq!(old.path_output, PathOutput::Softplus);
-        let old: ModelConfig = serde_json::from_str(r#"{"path_output": "linear"}"#).unwrap();
-        assert_eq!(old.path_output, PathOutput::Linear);
+        // A checkpoint's model section as written before the key existed; a configuration
+        // without it takes the default.
+        let read =
+            |text: &str| checkpoint_model(&mut serde_json::Deserializer::from_str(text)).unwrap();
+        assert_eq!(
+            read(r#"{"layers": 20, "hidden": 256}"#).path_output,
+            PathOutput::Softplus
+        );
+        assert_eq!(
+            read(r#"{"path_output": "linear"}"#).path_output,
+            PathOutput::Linear
+        );
+        let config: ModelConfig = serde_json::from_str(r#"{"layers": 20}"#).unwrap();
+        assert_eq!(config.path_output, PathOutput::Linear);
         let round: ModelConfig =
             serde_json::from_str(&serde_json::to_string(&ModelConfig::default()).unwrap()).unwrap();
         assert_eq!(round, ModelConfig::default());

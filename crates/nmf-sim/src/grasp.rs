@@ -292,7 +292,7 @@ fn mean_pose(poses: &[Pose]) -> Option<Pose> {
 /// alike), its length adapted — longer after a step that lowers C, halved (and not
 /// taken) after one that does not, or that leaves the poses `clear` allows (gripper,
 /// world: the hand off the table); so the collision indicator is never stepped into.
-/// `collision` is (w_c, τ). The pose reached and its cost.
+/// `collision` is (w_c, τ). The pose reached, its cost and the steps taken.
 fn refine(
     field: &Embedded,
     object_pose: &Pose,
@@ -300,7 +300,7 @@ fn refine(
     collision: (f64, f64),
     clear: &dyn Fn(&Pose) -> bool,
     config: &GraspTrialConfig,
-) -> (Pose, f64) {
+) -> (Pose, f64, usize) {
     const LEVER: f64 = 0.1;
     let (weight, threshold) = (collision.0 as f32, collision.1 as f32);
     let cost_at = |g: &Pose| {
@@ -314,6 +314,7 @@ fn refine(
     let mut pose = object_pose.inverse() * start;
     let (mut cost, mut grad) = cost_at(&pose);
     let mut step = config.refine_step;
+    let mut taken = 0;
     for _ in 0..config.refine_steps {
         let t = Vector3::new(grad[0], grad[1], grad[2]).cast::<f64>();
         let w = Vector3::new(grad[3], grad[4], grad[5]).cast::<f64>() / LEVER;
@@ -333,12 +334,13 @@ fn refine(
         match lower {
             Some((c, g)) => {
                 (pose, cost, grad) = (next, c, g);
+                taken += 1;
                 step = (step * 1.5).min(4.0 * config.refine_step);
             }
             None => step *= 0.5,
         }
     }
-    (object_pose * pose, cost)
+    (object_pose * pose, cost, taken)
 }
 
 /// Where local search on the learned grasp cost ends when it starts near a goal.
@@ -356,6 +358,9 @@ pub struct GoalBasin {
     /// The local minimum's TCP offset from the goal's, in the goal's gripper frame (m;
     /// +z: further along the approach, deeper into the grasp).
     pub offset: Vec<[f64; 3]>,
+    /// Descent steps taken; 0: no step from the start lowered the cost within the hand's
+    /// allowed poses (the collision term or a flat field walls it in).
+    pub steps: Vec<usize>,
 }
 
 /// How far a start near a goal is put: its TCP moved this far (m) in a random
@@ -384,7 +389,7 @@ pub fn goal_basins(
     starts: usize,
     seed: u64,
 ) -> Vec<GoalBasin> {
-    let off_table = |g: &Pose| !checker.hits_table_fast(g);
+    let off_table = |g: &Pose| !checker.hits_table_exact(g);
     let cost_at = |g: &Pose| {
         let p = nmf_model::infer::pose9(g);
         let c = field.grasp_cost(&[p], collision.0 as f32, collision.1 as f32)[0];
@@ -404,6 +409,7 @@ pub fn goal_basins(
                 rotation_deg: Vec::with_capacity(starts),
                 cost: Vec::with_capacity(starts),
                 offset: Vec::with_capacity(starts),
+                steps: Vec::with_capacity(starts),
             };
             let tcp = goal * Gripper::tcp();
             let mut draw = || {
@@ -421,8 +427,9 @@ pub fn goal_basins(
                     continue;
                 };
                 let world = object_pose * start;
-                let (reached, cost) =
+                let (reached, cost, steps) =
                     refine(field, object_pose, &world, collision, &off_table, config);
+                basin.steps.push(steps);
                 let minimum = object_pose.inverse() * reached;
                 let (t, r) = tcp_errors(&toward(goal, &minimum), &minimum);
                 let local =
@@ -624,7 +631,7 @@ impl Bench {
             None => best,
         };
         // Sampling ends near a minimum, not at it: descend the field from there.
-        let (refined, cost) = refine(
+        let (refined, cost, _) = refine(
             field,
             object_pose,
             &start.0,
@@ -1432,7 +1439,7 @@ mod tests {
         };
         let config = GraspTrialConfig::default();
         let anywhere = |_: &Pose| true;
-        let (refined, c) = refine(
+        let (refined, c, steps) = refine(
             &field,
             &object_pose,
             &start,
@@ -1450,7 +1457,9 @@ mod tests {
             refine_steps: 0,
             ..config
         };
-        let (same, c0) = refine(&field, &object_pose, &start, (1.0, 0.25), &anywhere, &off);
+        assert!(steps > 0);
+        let (same, c0, none) = refine(&field, &object_pose, &start, (1.0, 0.25), &anywhere, &off);
+        assert_eq!(none, 0);
         assert!((same.translation.vector - start.translation.vector).norm() < 1e-12);
         assert!((c0 - cost(&start)).abs() < 1e-9);
     }

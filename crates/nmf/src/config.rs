@@ -163,6 +163,10 @@ translation_sigma = 0.01
 rotation_sigma = 0.1
 # Draws before one is given up (a start that collides or does not densify is redrawn).
 attempts = 10
+# Each one's start is also a collision label (free): free poses around every goal, so
+# the collision field does not mark the grasp's neighbourhood as colliding and wall the
+# learned optimum off from it. Added to collision_labels.per_trajectory.
+collision_labels = true
 
 [robot]
 # URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
@@ -212,9 +216,10 @@ layers = 8
 hidden = 128
 # Negative slope of the encoders' LeakyReLU (DGCNN: 0.2).
 leaky_slope = 0.2
-# V-hat from the path-length head's output z: "softplus" (positive), or "linear"
-# (V = s z: keeps a slope right down to each goal, where softplus can flatten).
-path_output = "softplus"
+# V-hat from the path-length head's output z: "linear" (V = s z: keeps a slope right
+# down to each goal, where a ReLU head can make a sharp minimum), or "softplus"
+# (positive, but flat over a basin around each goal: V -> 0 needs z -> -inf).
+path_output = "linear"
 
 [train]
 # Epochs of `nmf train` (--epochs overrides); a checkpoint is written after each.

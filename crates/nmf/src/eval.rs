@@ -279,11 +279,24 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
     };
     let (t, r) = (all(&|b| &b.translation), all(&|b| &b.rotation_deg));
     let goal_costs: Vec<f64> = basins.iter().map(|b| b.goal_cost).collect();
+    let starts: usize = basins.iter().map(|b| b.steps.len()).sum();
+    let stuck = basins
+        .iter()
+        .flat_map(|b| &b.steps)
+        .filter(|&&s| s == 0)
+        .count();
+    let walled = basins
+        .iter()
+        .filter(|b| b.goal_cost >= 0.5 * config.cost.grasp_collision)
+        .count();
     let summary = json!({
         "model": args.model.display().to_string(),
         "data": data.display().to_string(),
         "goals": goals.len(),
         "starts_per_goal": args.starts,
+        "starts": starts,
+        "starts_without_a_step": stuck,
+        "goals_marked_colliding": walled,
         "start_translation": nmf_sim::BASIN_START_TRANSLATION,
         "start_rotation_deg": nmf_sim::BASIN_START_ROTATION_DEG,
         "translation_median": quantile(&t, 0.5),
@@ -303,18 +316,21 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
     }
     out.emit(&summary, || {
         format!(
-            "{}: {} goals x {} starts {:.0} mm / {:.0} deg off each; the local minimum to its goal: median {:.1} mm / {:.1} deg, 90th percentile {:.1} mm / {:.1} deg; the cost at the goals: median {:.4}, largest {:.4}",
+            "{}: {} goals x {} starts {:.0} mm / {:.0} deg off each ({} clear of object and table); the local minimum to its goal: median {:.1} mm / {:.1} deg, 90th percentile {:.1} mm / {:.1} deg; {} starts took no step; the cost at the goals: median {:.4}, largest {:.4} ({} goals with p >= tau)",
             manifest.spec.object,
             goals.len(),
             args.starts,
             nmf_sim::BASIN_START_TRANSLATION * 1e3,
             nmf_sim::BASIN_START_ROTATION_DEG,
+            starts,
             quantile(&t, 0.5) * 1e3,
             quantile(&r, 0.5),
             quantile(&t, 0.9) * 1e3,
             quantile(&r, 0.9),
+            stuck,
             quantile(&goal_costs, 0.5),
             quantile(&goal_costs, 1.0),
+            walled,
         )
     })
 }
