@@ -218,10 +218,8 @@ pub fn reachable_goals(
     ik: &IkOptions,
 ) -> Result<ReachableGoals> {
     let place = placement(rest, scene);
-    let bounds = scene.bounds;
-    let invalid = |e: &dyn std::fmt::Display| Error::Invalid(e.to_string());
-    let planning =
-        Scene::new(object.clone(), place, gripper.clone(), sdf, bounds).map_err(|e| invalid(&e))?;
+    let planning = Scene::new(object.clone(), place, gripper.clone(), sdf, scene.bounds)
+        .map_err(|e| Error::Invalid(e.to_string()))?;
     let checker = CollisionChecker::new(gripper.clone());
     // The IK solutions found while the anchors are picked, kept for the goals.
     let mut solved: Vec<(Pose, Vec<f64>)> = Vec::new();
@@ -464,6 +462,27 @@ pub struct Manifest {
     /// What the roadmap did to the labels (a whole dataset with the roadmap on).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub roadmap: Option<RoadmapStats>,
+}
+
+impl Manifest {
+    /// An object pose in the world that puts the table where the dataset had it (the
+    /// plane z = TABLE_HEIGHT), from `table_plane`: the dataset's placement up to a turn
+    /// about the vertical and a shift along the table. None for datasets made before
+    /// table planes were recorded.
+    pub fn pose_on_table(&self) -> Option<Pose> {
+        let [nx, ny, nz, d] = self.table_plane?;
+        let up = nalgebra::UnitQuaternion::rotation_between(
+            &nalgebra::Vector3::new(nx, ny, nz),
+            &nalgebra::Vector3::z(),
+        )
+        .unwrap_or_else(|| {
+            nalgebra::UnitQuaternion::from_axis_angle(
+                &nalgebra::Vector3::x_axis(),
+                std::f64::consts::PI,
+            )
+        });
+        Some(nalgebra::Translation3::new(0.0, 0.0, nmf_core::TABLE_HEIGHT - d) * up)
+    }
 }
 
 const FORMAT: &str = "nmf-dataset/1";

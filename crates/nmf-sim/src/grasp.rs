@@ -87,6 +87,11 @@ impl Default for GraspTrialConfig {
 }
 
 impl GraspTrialConfig {
+    /// The close rule of a moving-object trial (see [`GraspTrialConfig::close_cost`]).
+    fn closes(&self, cost: f64, relative_speed: f64) -> bool {
+        cost <= self.close_cost && relative_speed <= self.close_speed
+    }
+
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::Config(m));
         if self.samples < 2 || self.samples > 1_000_000 {
@@ -302,15 +307,7 @@ fn refine(
     config: &GraspTrialConfig,
 ) -> (Pose, f64, usize) {
     const LEVER: f64 = 0.1;
-    let (weight, threshold) = (collision.0 as f32, collision.1 as f32);
-    let cost_at = |g: &Pose| {
-        let p = nmf_model::infer::pose9(g);
-        let c = field.grasp_cost(&[p], weight, threshold)[0];
-        (
-            f64::from(c.cost),
-            nmf_model::infer::twist_gradient(&p, &c.gradient),
-        )
-    };
+    let cost_at = |g: &Pose| learned_cost(field, g, collision);
     let mut pose = object_pose.inverse() * start;
     let (mut cost, mut grad) = cost_at(&pose);
     let mut step = config.refine_step;
@@ -341,6 +338,17 @@ fn refine(
         }
     }
     (object_pose * pose, cost, taken)
+}
+
+/// The learned grasp cost C = V̂ + w_c·[p̂ ≥ τ] of gripper pose `g` (object frame;
+/// `collision` = (w_c, τ)) and its gradient as a twist about the gripper's origin.
+fn learned_cost(field: &Embedded, g: &Pose, collision: (f64, f64)) -> (f64, [f32; 6]) {
+    let p = nmf_model::infer::pose9(g);
+    let c = field.grasp_cost(&[p], collision.0 as f32, collision.1 as f32)[0];
+    (
+        f64::from(c.cost),
+        nmf_model::infer::twist_gradient(&p, &c.gradient),
+    )
 }
 
 /// Where local search on the learned grasp cost ends when it starts near a goal.
@@ -390,11 +398,6 @@ pub fn goal_basins(
     seed: u64,
 ) -> Vec<GoalBasin> {
     let off_table = |g: &Pose| !checker.hits_table_exact(g);
-    let cost_at = |g: &Pose| {
-        let p = nmf_model::infer::pose9(g);
-        let c = field.grasp_cost(&[p], collision.0 as f32, collision.1 as f32)[0];
-        f64::from(c.cost)
-    };
     goals
         .par_iter()
         .enumerate()
@@ -404,7 +407,7 @@ pub fn goal_basins(
             ));
             let mut basin = GoalBasin {
                 goal: i,
-                goal_cost: cost_at(goal),
+                goal_cost: learned_cost(field, goal, collision).0,
                 translation: Vec::with_capacity(starts),
                 rotation_deg: Vec::with_capacity(starts),
                 cost: Vec::with_capacity(starts),
@@ -1180,13 +1183,6 @@ impl Motion {
     }
 }
 
-impl GraspTrialConfig {
-    /// The close rule of a moving-object trial (see [`GraspTrialConfig::close_cost`]).
-    fn closes(&self, cost: f64, relative_speed: f64) -> bool {
-        cost <= self.close_cost && relative_speed <= self.close_speed
-    }
-}
-
 impl Reach {
     /// Simulated seconds from home to the last step.
     fn seconds(&self) -> f64 {
@@ -1308,6 +1304,15 @@ mod tests {
         );
     }
 
+    /// box_a and an untrained field embedded on it.
+    fn untrained_box_a() -> (nmf_core::Object, Embedded) {
+        let object = nmf_core::Object::builtin("box_a").unwrap();
+        let field = nmf_model::ValueField::untrained(&nmf_model::ModelConfig::default(), 3)
+            .embed_object(&object, 0)
+            .unwrap();
+        (object, field)
+    }
+
     fn mppi(bench: &Bench) -> Mppi {
         Mppi::new(
             &bench.robot,
@@ -1329,9 +1334,7 @@ mod tests {
         bench.grasps.truncate(20);
         bench.grasp_scores.truncate(20);
         let physics = PhysicsObject::new(&object).unwrap();
-        let field = nmf_model::ValueField::untrained(&nmf_model::ModelConfig::default(), 3)
-            .embed_object(&object, 0)
-            .unwrap();
+        let field = untrained_box_a().1;
         // The object placed 1.5 m out: beyond the arm's reach.
         let area = crate::ReachConfig {
             place_x: [1.5, 1.5],
@@ -1427,10 +1430,7 @@ mod tests {
 
     #[test]
     fn refinement_descends_the_field_and_stays_put_when_off() {
-        let object = nmf_core::Object::builtin("box_a").unwrap();
-        let field = nmf_model::ValueField::untrained(&nmf_model::ModelConfig::default(), 3)
-            .embed_object(&object, 0)
-            .unwrap();
+        let field = untrained_box_a().1;
         let object_pose = Pose::translation(0.5, 0.0, 0.06);
         let start = object_pose * Pose::translation(0.03, -0.02, 0.12);
         let cost = |g: &Pose| {
@@ -1466,10 +1466,7 @@ mod tests {
 
     #[test]
     fn basin_starts_are_5_mm_and_5_degrees_off_and_the_search_only_lowers_the_cost() {
-        let object = nmf_core::Object::builtin("box_a").unwrap();
-        let field = nmf_model::ValueField::untrained(&nmf_model::ModelConfig::default(), 3)
-            .embed_object(&object, 0)
-            .unwrap();
+        let (object, field) = untrained_box_a();
         // A pose clear of the box and its half-turned twin (measured against the pose
         // too).
         let goal = Pose::translation(0.0, -0.3, 0.0);

@@ -85,9 +85,7 @@ impl ReachConfig {
         positive("reach_translation", self.reach_translation, 1.0)?;
         positive("reach_rotation_deg", self.reach_rotation_deg, 180.0)
     }
-}
 
-impl ReachConfig {
     /// A moving object's velocity: a speed in `speed`, in a random direction in the table
     /// plane.
     pub(crate) fn draw_velocity(&self, rng: &mut ChaCha8Rng) -> Vector3<f64> {

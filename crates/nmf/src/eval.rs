@@ -10,6 +10,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use nmf_core::Gripper;
 use nmf_core::object::BUILTIN_OBJECTS;
 use nmf_model::ValueField;
+use nmf_model::metrics::quantile;
 use nmf_mpc::Mppi;
 use nmf_sim::{
     Bench, Controller, EpisodeResult, GraspSource, GraspSummary, GraspTrial, Mode, PhysicsObject,
@@ -202,16 +203,6 @@ pub fn run(out: &Output, config: &Config, command: &EvalCommand) -> Result<()> {
     }
 }
 
-/// The q-quantile (nearest rank) of `v`; NaN for none.
-fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n => v[((q * (n - 1) as f64).round() as usize).min(n - 1)],
-    }
-}
-
 fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
     if args.starts == 0 {
         bail!("--starts must be at least 1");
@@ -244,25 +235,12 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
     let embedded = field.embed_object(&object, seed)?;
     let collision = (config.cost.grasp_collision, config.cost.grasp_threshold);
     let checker = nmf_core::CollisionChecker::new(Gripper::franka(config.gripper.opening)?);
-    // The object on the table (z = 0) as the dataset had it: its table plane n·x = d
-    // (object frame) turned to z = 0.
-    let Some([nx, ny, nz, d]) = manifest.table_plane else {
+    let Some(object_pose) = manifest.pose_on_table() else {
         bail!(
             "{}: the manifest records no table plane (made before them); generate the dataset again",
             data.display()
         );
     };
-    let up = nalgebra::UnitQuaternion::rotation_between(
-        &nalgebra::Vector3::new(nx, ny, nz),
-        &nalgebra::Vector3::z(),
-    )
-    .unwrap_or_else(|| {
-        nalgebra::UnitQuaternion::from_axis_angle(
-            &nalgebra::Vector3::x_axis(),
-            std::f64::consts::PI,
-        )
-    });
-    let object_pose = nalgebra::Translation3::new(0.0, 0.0, nmf_core::TABLE_HEIGHT - d) * up;
     let basins = nmf_sim::goal_basins(
         &embedded,
         &object,
@@ -277,8 +255,16 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
     let all = |f: &dyn Fn(&nmf_sim::GoalBasin) -> &Vec<f64>| -> Vec<f64> {
         basins.iter().flat_map(|b| f(b).iter().copied()).collect()
     };
-    let (t, r) = (all(&|b| &b.translation), all(&|b| &b.rotation_deg));
-    let goal_costs: Vec<f64> = basins.iter().map(|b| b.goal_cost).collect();
+    let (mut t, mut r) = (all(&|b| &b.translation), all(&|b| &b.rotation_deg));
+    let mut goal_costs: Vec<f64> = basins.iter().map(|b| b.goal_cost).collect();
+    let [t50, t90, r50, r90, c50, c100] = [
+        quantile(&mut t, 0.5),
+        quantile(&mut t, 0.9),
+        quantile(&mut r, 0.5),
+        quantile(&mut r, 0.9),
+        quantile(&mut goal_costs, 0.5),
+        quantile(&mut goal_costs, 1.0),
+    ];
     let starts: usize = basins.iter().map(|b| b.steps.len()).sum();
     let stuck = basins
         .iter()
@@ -299,12 +285,12 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
         "goals_marked_colliding": walled,
         "start_translation": nmf_sim::BASIN_START_TRANSLATION,
         "start_rotation_deg": nmf_sim::BASIN_START_ROTATION_DEG,
-        "translation_median": quantile(&t, 0.5),
-        "translation_p90": quantile(&t, 0.9),
-        "rotation_deg_median": quantile(&r, 0.5),
-        "rotation_deg_p90": quantile(&r, 0.9),
-        "goal_cost_median": quantile(&goal_costs, 0.5),
-        "goal_cost_max": quantile(&goal_costs, 1.0),
+        "translation_median": t50,
+        "translation_p90": t90,
+        "rotation_deg_median": r50,
+        "rotation_deg_p90": r90,
+        "goal_cost_median": c50,
+        "goal_cost_max": c100,
     });
     if let Some(path) = &target {
         let doc = json!({ "summary": summary, "basins": basins });
@@ -323,13 +309,13 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
             nmf_sim::BASIN_START_TRANSLATION * 1e3,
             nmf_sim::BASIN_START_ROTATION_DEG,
             starts,
-            quantile(&t, 0.5) * 1e3,
-            quantile(&r, 0.5),
-            quantile(&t, 0.9) * 1e3,
-            quantile(&r, 0.9),
+            t50 * 1e3,
+            r50,
+            t90 * 1e3,
+            r90,
             stuck,
-            quantile(&goal_costs, 0.5),
-            quantile(&goal_costs, 1.0),
+            c50,
+            c100,
             walled,
         )
     })
