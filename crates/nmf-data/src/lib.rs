@@ -134,7 +134,7 @@ impl Default for SceneConfig {
 impl Setup {
     /// The object in its stable pose at its place, grasps and the goals of
     /// [`reachable_goals`] (a shortfall of anchors is said in the returned message list;
-    /// none at all is an error).
+    /// none at all is an error); `holds` as there.
     pub fn new(
         object: nmf_core::Object,
         scene: &SceneConfig,
@@ -142,6 +142,7 @@ impl Setup {
         grasps: &nmf_grasp::GraspConfig,
         robot: Robot,
         ik: IkOptions,
+        holds: &mut dyn FnMut(&Pose, &Pose) -> bool,
     ) -> Result<(Setup, Vec<String>)> {
         let invalid = |e: &dyn std::fmt::Display| Error::Invalid(e.to_string());
         let rest = rest_pose(&object, scene)?;
@@ -162,6 +163,7 @@ impl Setup {
             &grasps.sdf,
             &robot,
             &ik,
+            holds,
         )?;
         let notes = shortfall.into_iter().collect();
         let goals_object: Vec<Pose> = goals.iter().map(|g| g.pose).collect();
@@ -204,7 +206,9 @@ pub struct ReachableGoals {
 /// ([`nmf_grasp::anchor_grasps`]), every one free of the object and the table and
 /// reachable by `robot` (an IK solution from home with the arm clear of itself, the table
 /// and the object, [`nmf_plan::goal_configuration`]) with the object in its stable pose
-/// `rest` at `scene.place` (its distance field on `sdf`'s grid); and each goal's arm
+/// `rest` at `scene.place` (its distance field on `sdf`'s grid), and whose anchor grasp
+/// `holds` accepts (its pose in the object frame, `rest`: the caller's grasp test, such
+/// as the binary's physics trial; asked last and once per grasp); and each goal's arm
 /// configuration. An error when no grasp qualifies.
 #[allow(clippy::too_many_arguments)]
 pub fn reachable_goals(
@@ -216,6 +220,7 @@ pub fn reachable_goals(
     sdf: &nmf_core::distance::GridSpec,
     robot: &Robot,
     ik: &IkOptions,
+    holds: &mut dyn FnMut(&Pose, &Pose) -> bool,
 ) -> Result<ReachableGoals> {
     let place = placement(rest, scene);
     let planning = Scene::new(object.clone(), place, gripper.clone(), sdf, scene.bounds)
@@ -223,19 +228,25 @@ pub fn reachable_goals(
     let checker = CollisionChecker::new(gripper.clone());
     // The IK solutions found while the anchors are picked, kept for the goals.
     let mut solved: Vec<(Pose, Vec<f64>)> = Vec::new();
-    let goals = nmf_grasp::anchor_grasps(set, scene.anchors, object, rest, &checker, |p| {
-        match nmf_plan::goal_configuration(&(place * p), &planning, robot, ik) {
+    let goals = nmf_grasp::anchor_grasps(
+        set,
+        scene.anchors,
+        object,
+        rest,
+        &checker,
+        |p| match nmf_plan::goal_configuration(&(place * p), &planning, robot, ik) {
             Some(q) => {
                 solved.push((*p, q));
                 true
             }
             None => false,
-        }
-    });
+        },
+        holds,
+    );
     if goals.is_empty() {
         return Err(Error::Invalid(format!(
-            "{}: none of its {} grasps in stable pose {} is free of the table with its flip \
-             and within the arm's reach at the place ({}, {})",
+            "{}: none of its {} grasps in stable pose {} is free of the table with its flip, \
+             within the arm's reach at the place ({}, {}) and accepted by the grasp test",
             object.name(),
             set.grasps.len(),
             scene.stable_pose,
@@ -257,7 +268,7 @@ pub fn reachable_goals(
     let shortfall = (anchors < scene.anchors).then(|| {
         format!(
             "only {anchors} of the {} anchors asked for: of {} grasps, no more have both the \
-             grasp and its flip free and within the arm's reach",
+             grasp and its flip free and within the arm's reach, and pass the grasp test",
             scene.anchors,
             set.grasps.len()
         )

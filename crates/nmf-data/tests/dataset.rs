@@ -25,6 +25,7 @@ fn setup() -> Setup {
         &grasps,
         Robot::panda(),
         IkOptions::default(),
+        &mut |_, _| true,
     )
     .unwrap()
     .0

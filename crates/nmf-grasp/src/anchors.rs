@@ -42,8 +42,9 @@ pub fn grasp_distance(a: &Pose, b: &Pose) -> f64 {
 /// Picks `k` anchors among `set`'s grasps and returns each followed by its flip: up to
 /// 2k goals, every one of them free of the object and the table (exact checks; `rest` is
 /// the object's pose in the world) and accepted by `reachable` (the gripper pose in the
-/// object frame; the caller's arm and placement). The first anchor is the best-scoring
-/// such grasp; the rest follow by farthest point sampling under [`grasp_distance`], a
+/// object frame; the caller's arm and placement); the anchor's grasp is also accepted by
+/// `holds` (its pose in the object frame and `rest`; asked once per grasp, last, as it may
+/// be a physics trial). The first anchor is the best-scoring such grasp; the rest follow by farthest point sampling under [`grasp_distance`], a
 /// grasp that fails a check giving way to the next farthest. Fewer than `k` anchors come
 /// back only when fewer grasps pass.
 pub fn anchor_grasps(
@@ -53,6 +54,7 @@ pub fn anchor_grasps(
     rest: &Pose,
     checker: &CollisionChecker,
     mut reachable: impl FnMut(&Pose) -> bool,
+    mut holds: impl FnMut(&Pose, &Pose) -> bool,
 ) -> Vec<Goal> {
     let collides =
         |p: &Pose| checker.collides_exact(object, p) || checker.hits_table_exact(&(rest * p));
@@ -63,7 +65,11 @@ pub fn anchor_grasps(
         *verdicts[i].get_or_insert_with(|| {
             let pose = set.grasps[i].pose;
             let twin = flipped(&pose);
-            !collides(&pose) && !collides(&twin) && reachable(&pose) && reachable(&twin)
+            !collides(&pose)
+                && !collides(&twin)
+                && reachable(&pose)
+                && reachable(&twin)
+                && holds(&pose, rest)
         })
     };
     let mut by_score: Vec<usize> = (0..set.grasps.len()).collect();

@@ -120,7 +120,7 @@ fn sampling_is_deterministic_and_thread_independent() {
 fn anchors_spread_out_and_flips_swap_the_fingers() {
     let (object, rest, checker, set) = grasps_on("box_a");
     let k = 16;
-    let goals = anchor_grasps(&set, k, &object, &rest, &checker, |_| true);
+    let goals = anchor_grasps(&set, k, &object, &rest, &checker, |_| true, |_, _| true);
     assert_eq!(goals.len(), 2 * k);
     let anchors: Vec<_> = goals
         .iter()
@@ -177,7 +177,7 @@ fn anchors_are_spread_over_grasps_up_to_the_flip() {
     // grasp lies from its nearest anchor — which fails when an anchor sits next to
     // another's flip.
     let (object, rest, checker, set) = grasps_on("box_a");
-    let goals = anchor_grasps(&set, 16, &object, &rest, &checker, |_| true);
+    let goals = anchor_grasps(&set, 16, &object, &rest, &checker, |_| true, |_, _| true);
     let anchors: Vec<_> = goals
         .iter()
         .filter(|g| g.kind == GoalKind::Anchor)
@@ -210,15 +210,56 @@ fn anchors_and_their_flips_are_all_reachable() {
     let (object, rest, checker, set) = grasps_on("box_b");
     let tcp = |p: &nmf_core::Pose| p * Point3::new(0.0, 0.0, TCP_Z);
     let mut asked = 0;
-    let goals = anchor_grasps(&set, 8, &object, &rest, &checker, |p| {
-        asked += 1;
-        tcp(p).x > 0.0
-    });
+    let goals = anchor_grasps(
+        &set,
+        8,
+        &object,
+        &rest,
+        &checker,
+        |p| {
+            asked += 1;
+            tcp(p).x > 0.0
+        },
+        |_, _| true,
+    );
     assert_eq!(goals.len(), 16);
     assert!(goals.iter().all(|g| tcp(&g.pose).x > 0.0));
     assert!(asked < set.grasps.len(), "{asked} of {}", set.grasps.len());
     // Nothing reachable: no goals.
-    assert!(anchor_grasps(&set, 8, &object, &rest, &checker, |_| false).is_empty());
+    assert!(anchor_grasps(&set, 8, &object, &rest, &checker, |_| false, |_, _| true).is_empty());
+}
+
+#[test]
+fn anchors_are_picked_among_the_grasps_that_hold() {
+    // "Holds" (a physics trial in nmf generate): only grasps whose TCP is on the object's
+    // +y side; asked once per grasp, after the grasp and its flip passed the other checks,
+    // with the rest pose the anchors are picked in.
+    let (object, rest, checker, set) = grasps_on("box_b");
+    let tcp = |p: &nmf_core::Pose| p * Point3::new(0.0, 0.0, TCP_Z);
+    let (mut reached, mut asked) = (0, Vec::new());
+    let goals = anchor_grasps(
+        &set,
+        8,
+        &object,
+        &rest,
+        &checker,
+        |_| {
+            reached += 1;
+            true
+        },
+        |p, r| {
+            assert_eq!(*r, rest);
+            asked.push(*p);
+            tcp(p).y > 0.0
+        },
+    );
+    assert_eq!(goals.len(), 16);
+    assert!(goals.iter().all(|g| tcp(&g.pose).y > 0.0));
+    assert_eq!(reached, 2 * asked.len());
+    for (i, a) in asked.iter().enumerate() {
+        assert!(!asked[..i].contains(a), "grasp {a:?} asked twice");
+    }
+    assert!(anchor_grasps(&set, 8, &object, &rest, &checker, |_| true, |_, _| false).is_empty());
 }
 
 #[test]

@@ -32,6 +32,7 @@ fn dataset() -> &'static Path {
             &grasps,
             Robot::panda(),
             IkOptions::default(),
+            &mut |_, _| true,
         )
         .unwrap();
         let spec = DatasetSpec {

@@ -31,6 +31,7 @@ fn setup(name: &str) -> (Scene, Vec<Pose>) {
         &rest,
         &CollisionChecker::new(gripper.clone()),
         |_| true,
+        |_, _| true,
     )
     .into_iter()
     .map(|g| place * g.pose)

@@ -704,13 +704,8 @@ impl Bench {
             cache.verdicts = vec![None; self.grasps.len()];
         }
         *cache.verdicts[i].get_or_insert_with(|| {
-            let g = self.rest * self.grasps[i];
             physics_object
-                .trial(
-                    &Approach::straight(&g, pregrasp, physics.approach_speed),
-                    &self.rest,
-                    physics,
-                )
+                .straight_trial(&self.grasps[i], &self.rest, pregrasp, physics)
                 .success
         })
     }

@@ -574,6 +574,21 @@ impl PhysicsObject {
         self.trial_on_belt(approach, object_pose, &Vector3::zeros(), config)
     }
 
+    /// The trial of grasp `grasp` (gripper pose in the object frame) with the object
+    /// resting at `rest`, the hand coming straight in along its approach axis from
+    /// `pregrasp` back at `config.approach_speed`: whether the grasp itself works, the
+    /// test of `nmf grasps --physics`, of the oracle's grasps and of the anchors.
+    pub fn straight_trial(
+        &self,
+        grasp: &Pose,
+        rest: &Pose,
+        pregrasp: f64,
+        config: &PhysicsConfig,
+    ) -> TrialResult {
+        let approach = Approach::straight(&(rest * grasp), pregrasp, config.approach_speed);
+        self.trial(&approach, rest, config)
+    }
+
     /// [`PhysicsObject::trial`] with the object on a conveyor belt moving at `belt` (m/s,
     /// world, in the table's plane; zero: the table): the object starts at `object_pose`
     /// moving with the belt; knocked means moved against the belt's motion. From the

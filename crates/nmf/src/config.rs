@@ -50,6 +50,11 @@ min_width = 0.001
 # Anchor grasps K, picked by farthest point sampling; the goal set has 2K poses, each
 # anchor and its 180° flip about the gripper z axis (paper: 16).
 anchors = 16
+# Anchors only among the grasps that hold in the [physics] trial with the hand straight
+# in from trial.pregrasp (the test of `nmf grasps --physics` and of the oracle's grasps):
+# an antipodal grasp may still drop or slip the object when lifted, and the learned
+# cost leads the hand to the anchors. false: any antipodal grasp (the paper's).
+anchors_hold = true
 # Stable pose the object rests in while grasps are checked against the table
 # (0: the most likely; `nmf grasps` lists them).
 stable_pose = 0
@@ -544,6 +549,7 @@ pub struct GraspsConfig {
     pub depths: Vec<f64>,
     pub min_width: f64,
     pub anchors: usize,
+    pub anchors_hold: bool,
     pub stable_pose: usize,
 }
 
@@ -557,6 +563,7 @@ impl Default for GraspsConfig {
             depths: g.depths,
             min_width: g.min_width,
             anchors: 16,
+            anchors_hold: true,
             stable_pose: 0,
         }
     }

@@ -129,6 +129,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
     let robot = crate::robot::load(config, None, None)?;
     let gripper = Gripper::franka(config.gripper.opening)?;
     let grasps = config.grasps.sampler(config.sdf, seed);
+    let mut holds = crate::grasps::anchor_test(&object, config)?;
     let (setup, notes) = pool
         .install(|| {
             Setup::new(
@@ -138,6 +139,7 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
                 &grasps,
                 robot,
                 config.ik.options(seed),
+                &mut *holds,
             )
         })
         .context("setting up the scene")?;

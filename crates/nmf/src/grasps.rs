@@ -95,6 +95,7 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         &config.sdf,
         &robot,
         &config.ik.options(seed),
+        &mut *anchor_test(&object, config)?,
     )?;
     if let Some(s) = &reachable.shortfall {
         log::warn!("{s}");
@@ -157,9 +158,14 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
             parts.join(", ")
         )
     });
+    let holding = if config.grasps.anchors_hold {
+        ", holding in physics"
+    } else {
+        ""
+    };
     out.emit(&summary, || {
         format!(
-            "{}: {} valid grasps in stable pose {index} (p = {:.2}) of {}, {} goals ({anchors} anchors + flips, each free and reachable){physics_line} in {seconds:.2} s\nwrote {}",
+            "{}: {} valid grasps in stable pose {index} (p = {:.2}) of {}, {} goals ({anchors} anchors + flips, each free and reachable{holding}){physics_line} in {seconds:.2} s\nwrote {}",
             object.name(),
             set.grasps.len(),
             rest.probability,
@@ -168,6 +174,25 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
             args.out.display()
         )
     })
+}
+
+/// A test of an anchor's grasp: its pose in the object frame, the object's rest pose.
+pub type AnchorTest = Box<dyn FnMut(&nmf_core::Pose, &nmf_core::Pose) -> bool + Send>;
+
+/// The anchors' grasp test of `[grasps] anchors_hold`: the physics trial of
+/// `nmf grasps --physics` (the hand straight in from `trial.pregrasp`); with it off, every
+/// grasp passes.
+pub fn anchor_test(object: &nmf_core::Object, config: &Config) -> Result<AnchorTest> {
+    if !config.grasps.anchors_hold {
+        return Ok(Box::new(|_, _| true));
+    }
+    let physics = nmf_sim::PhysicsObject::new(object)?;
+    let (pregrasp, settings) = (config.trial.pregrasp, config.physics.clone());
+    Ok(Box::new(move |grasp, rest| {
+        physics
+            .straight_trial(grasp, rest, pregrasp, &settings)
+            .success
+    }))
 }
 
 /// Runs the physics trial of every grasp (the object resting in `rest` at the world
@@ -190,12 +215,7 @@ fn physics_check(
     let trials: Vec<nmf_sim::TrialResult> = grasps
         .par_iter_mut()
         .map(|g| {
-            let approach = nmf_sim::Approach::straight(
-                &(rest * g.pose),
-                config.trial.pregrasp,
-                config.physics.approach_speed,
-            );
-            let r = physics.trial(&approach, rest, &config.physics);
+            let r = physics.straight_trial(&g.pose, rest, config.trial.pregrasp, &config.physics);
             g.physics = Some(r.success);
             bar.inc(1);
             r

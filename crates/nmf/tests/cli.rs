@@ -357,6 +357,15 @@ fn grasps_writes_grasps_and_goals() {
     assert!(held < n, "box_b: {held} of {n}");
     let pivoted = outcomes["dropped"].as_u64().unwrap() + outcomes["slipped"].as_u64().unwrap();
     assert!(pivoted > 0, "box_b: {outcomes:?}");
+    // The anchors are picked among the grasps that hold (grasps.anchors_hold, default).
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&checked).unwrap()).unwrap();
+    let goals = doc["goals"].as_array().unwrap();
+    assert!(!goals.is_empty());
+    for goal in goals {
+        let grasp = goal["grasp"].as_u64().unwrap() as usize;
+        assert_eq!(doc["grasps"][grasp]["physics"], true, "{goal}");
+    }
 }
 
 #[test]
