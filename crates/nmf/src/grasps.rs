@@ -86,6 +86,20 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         anchors: k,
     };
     let robot = crate::robot::load(config, None, None)?;
+    // With --physics every grasp already has its verdict: the anchors' test reads it
+    // instead of running the trial again.
+    let mut holds: AnchorTest = match trials {
+        Some(_) if config.grasps.anchors_hold => {
+            let held: Vec<nmf_core::Pose> = set
+                .grasps
+                .iter()
+                .filter(|g| g.physics == Some(true))
+                .map(|g| g.pose)
+                .collect();
+            Box::new(move |grasp, _| held.contains(grasp))
+        }
+        _ => anchor_test(&object, config)?,
+    };
     let reachable = nmf_data::reachable_goals(
         &object,
         &rest.pose,
@@ -95,7 +109,7 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
         &config.sdf,
         &robot,
         &config.ik.options(seed),
-        &mut *anchor_test(&object, config)?,
+        &mut *holds,
     )?;
     if let Some(s) = &reachable.shortfall {
         log::warn!("{s}");
