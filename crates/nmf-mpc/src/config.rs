@@ -71,6 +71,14 @@ pub struct CostConfig {
     /// Weight w_c of the collision indicator inside the grasp cost, and its threshold τ.
     pub grasp_collision: f64,
     pub grasp_threshold: f64,
+    /// Where the controller knows the object's mesh (the grasp trials and the reach
+    /// episodes do), the hand counts as in collision inside the grasp cost it drives on
+    /// also where the exact gripper–object check says so, not only where p̂ ≥ τ: near
+    /// the goals the collision field gives p̂ < τ to poses a few millimetres into the
+    /// object, and a controller on it alone pushes a moving object with the palm. The
+    /// static trials' grasp search ranks poses by the learned fields alone. Off: the
+    /// paper's cost, the learned fields alone.
+    pub grasp_geometry: bool,
     /// Weight of the stop cost: a joint faster than `stop_deceleration` × its
     /// acceleration limit could stop before the horizon ends. 1: at 10 (and more so
     /// at 100) the learned controller drifted off goals it had reached.
@@ -107,6 +115,7 @@ impl Default for CostConfig {
             task_every: 3,
             grasp_collision: 1.0,
             grasp_threshold: 0.25,
+            grasp_geometry: true,
             stop: 1.0,
             stop_deceleration: 0.5,
             joint_limits: 1000.0,

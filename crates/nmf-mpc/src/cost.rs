@@ -3,10 +3,11 @@
 //! batched; the others are per state.
 
 use nalgebra::{Matrix6, Translation3, Vector3};
-use nmf_core::{Gripper, Pose, SdfGrid};
+use nmf_core::{CollisionChecker, Gripper, Object, Pose, SdfGrid};
 use nmf_model::Embedded;
 use nmf_model::infer::pose9;
 use nmf_robot::{Robot, WorldSpheres};
+use rayon::prelude::*;
 
 use crate::CostConfig;
 
@@ -23,9 +24,21 @@ fn moved(pose: &Pose, velocity: &Vector3<f64>, t: f64) -> Pose {
     Translation3::from(velocity * t) * pose
 }
 
-/// The grasp cost of the learned fields, C = V̂ + w_c·[p̂ ≥ τ], of the gripper pose in the
-/// object frame — the object's pose as observed at this control step, carried along the
-/// horizon at its observed velocity.
+/// The object's shape, where the controller knows it (its mesh, its grid, and the
+/// gripper's collision model), for the hand–object check inside [`GraspCost`].
+#[derive(Clone, Copy)]
+pub struct ObjectGeometry<'a> {
+    pub object: &'a Object,
+    /// `object`'s signed-distance grid (object frame).
+    pub grid: &'a SdfGrid,
+    pub checker: &'a CollisionChecker,
+}
+
+/// The grasp cost of the learned fields, C = V̂ + w_c·[hand in collision], of the gripper
+/// pose in the object frame — the object's pose as observed at this control step,
+/// carried along the horizon at its observed velocity. The hand is in collision where
+/// p̂ ≥ τ, and, when the object's `geometry` is given, also where the exact check (the
+/// one that labels the collision field's data) finds the open hand touching the object.
 pub struct GraspCost<'a> {
     pub field: &'a Embedded,
     /// The object's pose in the world.
@@ -34,17 +47,33 @@ pub struct GraspCost<'a> {
     pub velocity: Vector3<f64>,
     pub collision_weight: f64,
     pub threshold: f64,
+    pub geometry: Option<ObjectGeometry<'a>>,
+}
+
+impl GraspCost<'_> {
+    /// Whether the exact check on the object's `geometry` finds the open hand at `pose`
+    /// (gripper frame in the object frame) touching the object; never without geometry.
+    pub fn touches(&self, pose: &Pose) -> bool {
+        self.geometry
+            .is_some_and(|g| g.checker.collides(g.object, g.grid, pose))
+    }
 }
 
 impl TaskCost for GraspCost<'_> {
     fn evaluate(&self, gripper_poses: &[Pose], times: &[f64], out: &mut [f64]) {
-        let poses: Vec<[f32; 9]> = gripper_poses
+        let local: Vec<Pose> = gripper_poses
             .iter()
             .zip(times)
-            .map(|(g, &t)| pose9(&(moved(&self.object_pose, &self.velocity, t).inverse() * g)))
+            .map(|(g, &t)| moved(&self.object_pose, &self.velocity, t).inverse() * g)
             .collect();
-        for (o, p) in out.iter_mut().zip(self.field.query(&poses)) {
-            let hit = if f64::from(p.collision) >= self.threshold {
+        let poses: Vec<[f32; 9]> = local.iter().map(pose9).collect();
+        let touches: Vec<bool> = if self.geometry.is_some() {
+            local.par_iter().map(|p| self.touches(p)).collect()
+        } else {
+            vec![false; local.len()]
+        };
+        for ((o, p), touch) in out.iter_mut().zip(self.field.query(&poses)).zip(touches) {
+            let hit = if touch || f64::from(p.collision) >= self.threshold {
                 self.collision_weight
             } else {
                 0.0

@@ -18,7 +18,7 @@ mod mppi;
 mod noise;
 
 pub use config::{CostConfig, MppiConfig};
-pub use cost::{GraspCost, PoseReaching, TaskCost, World};
+pub use cost::{GraspCost, ObjectGeometry, PoseReaching, TaskCost, World};
 pub use mppi::{Mppi, State, StepReport};
 
 #[derive(Debug, thiserror::Error)]

@@ -8,7 +8,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nmf_core::Object;
 use nmf_model::{ModelConfig, ValueField};
-use nmf_mpc::{CostConfig, GraspCost, Mppi, MppiConfig, State, World};
+use nmf_mpc::{CostConfig, Mppi, MppiConfig, State, World};
 use nmf_sim::{Bench, Controller, Mode, ReachConfig};
 
 fn bench(c: &mut Criterion) {
@@ -55,13 +55,12 @@ fn bench(c: &mut Criterion) {
         object: Some((&bench.grid, spec.object_pose)),
         gripper_link: bench.gripper_link,
     };
-    let task = GraspCost {
-        field: &embedded,
-        object_pose: spec.object_pose,
-        velocity: nalgebra::Vector3::zeros(),
-        collision_weight: costs.grasp_collision,
-        threshold: costs.grasp_threshold,
-    };
+    let task = bench.grasp_cost(
+        &embedded,
+        spec.object_pose,
+        nalgebra::Vector3::zeros(),
+        &costs,
+    );
     let state = State {
         q: spec.start.clone(),
         qd: vec![0.0; 7],

@@ -510,12 +510,11 @@ impl Bench {
         config: &GraspTrialConfig,
         rng: &mut ChaCha8Rng,
     ) -> Option<(Pose, f64)> {
+        // The learned optimum is the learned fields' alone: the check on the object's mesh
+        // is the controller's (`cost.grasp_geometry`).
         let task = GraspCost {
-            field,
-            object_pose: *object_pose,
-            velocity: Vector3::zeros(),
-            collision_weight: mpc.costs().grasp_collision,
-            threshold: mpc.costs().grasp_threshold,
+            geometry: None,
+            ..self.grasp_cost(field, *object_pose, Vector3::zeros(), mpc.costs())
         };
         let checker = &self.checker;
         let centre = object_pose.translation.vector;
@@ -851,14 +850,9 @@ impl Bench {
             q: self.robot.home().to_vec(),
             qd: vec![0.0; self.robot.dof()],
         };
-        let (collision_weight, threshold) =
-            (mpc.costs().grasp_collision, mpc.costs().grasp_threshold);
-        let task = |t: f64, velocity: Vector3<f64>| GraspCost {
-            field,
-            object_pose: motion.at(t) * object_pose,
-            velocity,
-            collision_weight,
-            threshold,
+        let costs = mpc.costs().clone();
+        let task = |t: f64, velocity: Vector3<f64>| {
+            self.grasp_cost(field, motion.at(t) * object_pose, velocity, &costs)
         };
         let predicted = motion.predicted(mpc);
         let steps = (motion.seconds(config) / dt).ceil() as usize;
@@ -869,8 +863,8 @@ impl Bench {
         let mut settled = false;
         for step in 0..steps {
             let t = step as f64 * dt;
-            // The hand's closeness to the object is the collision field's to judge; the
-            // arm's spheres count against it.
+            // The hand's closeness to the object is the grasp cost's to judge (the
+            // collision field's, and the mesh check's); the arm's spheres count against it.
             let world = World {
                 robot: &self.robot,
                 object: Some((&self.grid, motion.at(t) * object_pose)),
@@ -1319,6 +1313,47 @@ mod tests {
             nmf_mpc::CostConfig::default(),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn the_grasp_cost_counts_the_hand_in_the_object_where_its_mesh_is_known() {
+        let (object, field) = untrained_box_a();
+        let bench = Bench::panda(object.clone()).unwrap();
+        let checker = nmf_core::CollisionChecker::new(Gripper::default());
+        // A ground-truth grasp (free) and the hand pushed 3 cm further in along its
+        // approach axis (the palm into the box).
+        let (free, deep) = bench
+            .grasps
+            .iter()
+            .map(|g| (*g, g * Translation3::new(0.0, 0.0, 0.03)))
+            .find(|(_, d)| checker.collides_exact(&object, d))
+            .unwrap();
+        assert!(!checker.collides_exact(&object, &free));
+        // τ = 1: p̂ never reaches it, so only the mesh check can add w_c.
+        let costs = nmf_mpc::CostConfig {
+            grasp_threshold: 1.0,
+            grasp_collision: 2.0,
+            ..Default::default()
+        };
+        let extra = |costs: &nmf_mpc::CostConfig| {
+            let task = bench.grasp_cost(&field, Pose::identity(), Vector3::zeros(), costs);
+            let mut c = [0.0; 2];
+            task.evaluate(&[free, deep], &[0.0, 0.0], &mut c);
+            let v = field.query(&[
+                nmf_model::infer::pose9(&free),
+                nmf_model::infer::pose9(&deep),
+            ]);
+            [
+                c[0] - f64::from(v[0].path_length),
+                c[1] - f64::from(v[1].path_length),
+            ]
+        };
+        assert_eq!(extra(&costs), [0.0, 2.0]);
+        let learned_only = nmf_mpc::CostConfig {
+            grasp_geometry: false,
+            ..costs
+        };
+        assert_eq!(extra(&learned_only), [0.0, 0.0]);
     }
 
     #[test]

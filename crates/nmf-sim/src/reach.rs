@@ -225,6 +225,30 @@ pub struct EpisodeResult {
 }
 
 impl Bench {
+    /// The learned grasp cost of the object at `object_pose` moving at `velocity`, with
+    /// the cost terms of `costs` (the bench knows the object's mesh: see
+    /// [`nmf_mpc::CostConfig::grasp_geometry`]).
+    pub fn grasp_cost<'a>(
+        &'a self,
+        field: &'a Embedded,
+        object_pose: Pose,
+        velocity: Vector3<f64>,
+        costs: &nmf_mpc::CostConfig,
+    ) -> GraspCost<'a> {
+        GraspCost {
+            field,
+            object_pose,
+            velocity,
+            collision_weight: costs.grasp_collision,
+            threshold: costs.grasp_threshold,
+            geometry: costs.grasp_geometry.then_some(nmf_mpc::ObjectGeometry {
+                object: &self.object,
+                grid: &self.grid,
+                checker: &self.checker,
+            }),
+        }
+    }
+
     /// The object's world pose at time `t` of an episode.
     fn object_at(&self, spec: &EpisodeSpec, t: f64) -> Pose {
         let v = Vector3::from(spec.velocity) * t;
@@ -382,13 +406,7 @@ impl Bench {
             let gripper_now = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
             let report = match controller {
                 Controller::Learned(field) => {
-                    let task = GraspCost {
-                        field,
-                        object_pose,
-                        velocity,
-                        collision_weight: mpc.costs().grasp_collision,
-                        threshold: mpc.costs().grasp_threshold,
-                    };
+                    let task = self.grasp_cost(field, object_pose, velocity, mpc.costs());
                     mpc.step(&world, &task as &dyn TaskCost, &state)
                 }
                 Controller::Oracle => {

@@ -305,6 +305,11 @@ task_every = 3
 grasp_collision = 1.0
 # Threshold tau on the predicted collision probability.
 grasp_threshold = 0.25
+# In the controller, the hand also counts as in collision where the exact
+# gripper-object check on the object's mesh says so (the evaluations know the mesh;
+# the static trials' grasp search does not use it); false: the learned collision
+# field alone, as in the paper.
+grasp_geometry = true
 # Weight of the stop cost: joint speed a stop_deceleration share of the acceleration
 # limit could not bring to rest before the horizon ends (squared excess). Heavier
 # stop costs let the arm drift off a goal it reached (BENCHMARKS.md: 1 holds best).
