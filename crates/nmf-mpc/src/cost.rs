@@ -53,7 +53,7 @@ pub struct GraspCost<'a> {
 impl GraspCost<'_> {
     /// Whether the exact check on the object's `geometry` finds the open hand at `pose`
     /// (gripper frame in the object frame) touching the object; never without geometry.
-    pub fn touches(&self, pose: &Pose) -> bool {
+    fn touches(&self, pose: &Pose) -> bool {
         self.geometry
             .is_some_and(|g| g.checker.collides(g.object, g.grid, pose))
     }

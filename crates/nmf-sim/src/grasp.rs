@@ -1319,7 +1319,7 @@ mod tests {
     fn the_grasp_cost_counts_the_hand_in_the_object_where_its_mesh_is_known() {
         let (object, field) = untrained_box_a();
         let bench = Bench::panda(object.clone()).unwrap();
-        let checker = nmf_core::CollisionChecker::new(Gripper::default());
+        let checker = &bench.checker;
         // A ground-truth grasp (free) and the hand pushed 3 cm further in along its
         // approach axis (the palm into the box).
         let (free, deep) = bench
