@@ -877,10 +877,21 @@ impl Bench {
             task(t + dt, Vector3::zeros()).evaluate(std::slice::from_ref(&now), &[0.0], &mut cost);
             let speed = motion.relative_speed(&before, &now, dt);
             before = now;
-            if step % 100 == 0 {
+            if step % 25 == 0 && log::log_enabled!(log::Level::Debug) {
+                let local = (motion.at(t + dt) * object_pose).inverse() * now;
+                let p = field.query(&[nmf_model::infer::pose9(&local)])[0];
+                let tcp = (local * Gripper::tcp()).translation.vector;
+                let axis = local.rotation * Vector3::z();
                 log::debug!(
-                    "learned reach step {step}: cost {:.4}, relative speed {speed:.4} m/s",
-                    cost[0]
+                    "learned reach step {step}: cost {:.4} (V {:.4}, p {:.3}), best {:.2}, \
+                     relative speed {speed:.4} m/s, TCP in the object frame {:.3?}, \
+                     approach axis {:.2?}",
+                    cost[0],
+                    p.path_length,
+                    p.collision,
+                    report.best_cost,
+                    tcp.as_slice(),
+                    axis.as_slice()
                 );
             }
             if config.closes(cost[0], speed) {
