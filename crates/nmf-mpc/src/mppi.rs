@@ -113,10 +113,23 @@ impl Mppi {
         &self.costs
     }
 
-    /// Forgets the warm start (a new episode).
+    /// Forgets the warm start and any [`Mppi::set_covariance`] (a new episode).
     pub fn reset(&mut self) {
         self.mean.iter_mut().for_each(|v| *v = 0.0);
         self.updates = 0;
+        self.sigma.fill(self.config.covariance.sqrt());
+    }
+
+    /// The noise variance from now until the next [`Mppi::reset`], in place of
+    /// `config.covariance` (a phase of an episode that needs finer control).
+    pub fn set_covariance(&mut self, covariance: f64) -> Result<()> {
+        if !(covariance > 0.0 && covariance <= 100.0) {
+            return Err(Error::Config(format!(
+                "an MPPI noise variance of {covariance} must be in (0, 100]"
+            )));
+        }
+        self.sigma.fill(covariance.sqrt());
+        Ok(())
     }
 
     /// The planned mean accelerations, `horizon × dof`.

@@ -48,6 +48,21 @@ fn gripper_at(robot: &Robot, q: &[f64]) -> Pose {
     robot.tcp(q) * Gripper::tcp().inverse()
 }
 
+/// Pose reaching to the hand's pose with the joints moved `offsets` (rad) from home.
+fn reaching_from_home(robot: &Robot, offsets: &[f64]) -> PoseReaching {
+    let q: Vec<f64> = robot
+        .home()
+        .iter()
+        .zip(offsets)
+        .map(|(h, o)| h + o)
+        .collect();
+    PoseReaching {
+        goals: vec![gripper_at(robot, &q)],
+        velocity: Vector3::zeros(),
+        rotation_weight: 1.0,
+    }
+}
+
 #[test]
 fn mppi_drives_the_tcp_to_a_pose_goal() {
     let robot = Robot::panda();
@@ -96,14 +111,11 @@ impl TaskCost for Poisoned {
 fn nan_samples_are_discarded_and_counted() {
     let robot = Robot::panda();
     let home = robot.home().to_vec();
-    let mut target_q = home.clone();
-    target_q[0] += 0.3;
-    let goal = gripper_at(&robot, &target_q);
-    let task = Poisoned(PoseReaching {
-        goals: vec![goal],
-        velocity: Vector3::zeros(),
-        rotation_weight: 1.0,
-    });
+    let task = Poisoned(reaching_from_home(
+        &robot,
+        &[0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ));
+    let goal = task.0.goals[0];
     let config = MppiConfig {
         horizon: 10,
         ..small()
@@ -155,4 +167,38 @@ fn a_moving_goal_is_costed_where_it_will_be() {
     assert!(out[0] < 1e-9 && out[1] < 1e-9, "{out:?}");
     // Where it is now is not where it will be.
     assert!((out[2] - velocity.norm() * 2.0).abs() < 1e-9, "{out:?}");
+}
+
+#[test]
+fn a_set_covariance_holds_until_the_next_reset() {
+    let robot = Robot::panda();
+    let home = robot.home().to_vec();
+    let task = reaching_from_home(&robot, &[0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let world = World {
+        robot: &robot,
+        object: None,
+        gripper_link: None,
+    };
+    let state = State {
+        q: home.clone(),
+        qd: vec![0.0; 7],
+    };
+    let costs = CostConfig::default();
+    let mut plain = Mppi::new(&robot, &ACC, small(), costs.clone()).unwrap();
+    let mut fine = Mppi::new(&robot, &ACC, small(), costs).unwrap();
+    for bad in [0.0, -1.0, f64::NAN, 1e3] {
+        assert!(fine.set_covariance(bad).is_err(), "{bad}");
+    }
+    fine.set_covariance(0.0001).unwrap();
+    let a = plain.step(&world, &task, &state).action;
+    let b = fine.step(&world, &task, &state).action;
+    // The same samples, scaled down: a smaller first move.
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!(norm(&b) < 0.5 * norm(&a), "{b:?} vs {a:?}");
+    plain.reset();
+    fine.reset();
+    assert_eq!(
+        plain.step(&world, &task, &state).action,
+        fine.step(&world, &task, &state).action
+    );
 }

@@ -35,6 +35,10 @@ pub struct GraspTrialConfig {
     /// reaches it first (within 1 cm and 10°, or for at most half of `reach_seconds`),
     /// then the grasp.
     pub pregrasp: f64,
+    /// The MPPI noise variance ((rad/s²)²) from the pre-grasp on, in place of
+    /// `mpc.covariance`: the broad noise that brings the hand across the workspace
+    /// jitters it on the last centimetres, where a finger that strays knocks the object.
+    pub approach_covariance: f64,
     /// Simulated time the arm gets to reach the grasp (s), and the errors at which it
     /// counts as there (the trial starts then, or at the time limit).
     pub reach_seconds: f64,
@@ -71,6 +75,7 @@ impl Default for GraspTrialConfig {
             elites: 25,
             search_radius: 0.2,
             pregrasp: 0.08,
+            approach_covariance: 0.0025,
             reach_seconds: 30.0,
             settle_translation: 0.003,
             settle_rotation_deg: 3.0,
@@ -128,6 +133,12 @@ impl GraspTrialConfig {
             if !(v.is_finite() && v >= 0.0 && v <= hi) {
                 return bad(format!("trial.{name} = {v} must be in [0, {hi}]"));
             }
+        }
+        let c = self.approach_covariance;
+        if !(c > 0.0 && c <= 100.0) {
+            return bad(format!(
+                "trial.approach_covariance = {c} must be in (0, 100]"
+            ));
         }
         if self.refine_steps > 100_000 || (self.refine_steps > 0 && self.refine_step == 0.0) {
             return bad(format!(
@@ -775,6 +786,10 @@ impl Bench {
                 object: Some((&self.grid, motion.at(t) * object_pose)),
                 gripper_link: along.and(self.gripper_link),
             };
+            if along.is_some() {
+                mpc.set_covariance(config.approach_covariance)
+                    .expect("trial.approach_covariance is validated");
+            }
             let report = mpc.step(&world, &task as &dyn TaskCost, &state);
             self.integrate(&mut state, &report.action, dt);
             path.push(state.q.clone());
@@ -1002,6 +1017,7 @@ impl Bench {
         seed: u64,
         index: usize,
     ) -> Result<GraspTrial> {
+        config.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
             seed ^ nmf_core::seed::mix(0x6772_6173_7000 + index as u64),
         ));

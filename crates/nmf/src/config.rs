@@ -374,6 +374,10 @@ elites = 25
 search_radius = 0.2
 # The arm reaches a pre-grasp this far (m) back along the approach first, then the grasp.
 pregrasp = 0.08
+# The MPC's noise variance ((rad/s^2)^2) from the pre-grasp on, in place of
+# mpc.covariance: the broad noise that crosses the workspace fast jitters the hand on
+# the last centimetres, where a finger that strays knocks the object.
+approach_covariance = 0.0025
 # Simulated time (s) the pose-reaching MPC gets to bring the hand from home to the grasp.
 reach_seconds = 30.0
 # The hand is there when its TCP is within this distance (m) ...
