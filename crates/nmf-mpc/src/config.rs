@@ -132,6 +132,11 @@ impl Default for CostConfig {
     }
 }
 
+/// Whether MPPI takes `covariance` as a noise variance: in (0, 100] (rad/s²)².
+pub fn valid_covariance(covariance: f64) -> bool {
+    covariance > 0.0 && covariance <= 100.0
+}
+
 fn check(name: &str, ok: bool, want: &str, value: impl std::fmt::Debug) -> Result<()> {
     if ok {
         Ok(())
@@ -192,7 +197,7 @@ impl MppiConfig {
         )?;
         check(
             "mpc.covariance",
-            self.covariance > 0.0 && self.covariance <= 100.0,
+            valid_covariance(self.covariance),
             "in (0, 100]",
             self.covariance,
         )?;

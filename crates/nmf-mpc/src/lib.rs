@@ -17,7 +17,7 @@ mod cost;
 mod mppi;
 mod noise;
 
-pub use config::{CostConfig, MppiConfig};
+pub use config::{CostConfig, MppiConfig, valid_covariance};
 pub use cost::{GraspCost, ObjectGeometry, PoseReaching, TaskCost, World};
 pub use mppi::{Mppi, State, StepReport};
 

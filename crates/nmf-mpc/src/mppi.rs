@@ -123,7 +123,7 @@ impl Mppi {
     /// The noise variance from now until the next [`Mppi::reset`], in place of
     /// `config.covariance` (a phase of an episode that needs finer control).
     pub fn set_covariance(&mut self, covariance: f64) -> Result<()> {
-        if !(covariance > 0.0 && covariance <= 100.0) {
+        if !crate::valid_covariance(covariance) {
             return Err(Error::Config(format!(
                 "an MPPI noise variance of {covariance} must be in (0, 100]"
             )));

@@ -67,16 +67,8 @@ fn reaching_from_home(robot: &Robot, offsets: &[f64]) -> PoseReaching {
 fn mppi_drives_the_tcp_to_a_pose_goal() {
     let robot = Robot::panda();
     let home = robot.home().to_vec();
-    let mut target_q = home.clone();
-    target_q[0] += 0.3;
-    target_q[1] += 0.2;
-    target_q[3] += 0.25;
-    let goal = gripper_at(&robot, &target_q);
-    let task = PoseReaching {
-        goals: vec![goal],
-        velocity: Vector3::zeros(),
-        rotation_weight: 1.0,
-    };
+    let task = reaching_from_home(&robot, &[0.3, 0.2, 0.0, 0.25, 0.0, 0.0, 0.0]);
+    let goal = task.goals[0];
     let start_error = task.distance(&gripper_at(&robot, &home), &goal);
     let costs = CostConfig {
         task_every: 10,

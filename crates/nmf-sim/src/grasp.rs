@@ -134,10 +134,10 @@ impl GraspTrialConfig {
                 return bad(format!("trial.{name} = {v} must be in [0, {hi}]"));
             }
         }
-        let c = self.approach_covariance;
-        if !(c > 0.0 && c <= 100.0) {
+        if !nmf_mpc::valid_covariance(self.approach_covariance) {
             return bad(format!(
-                "trial.approach_covariance = {c} must be in (0, 100]"
+                "trial.approach_covariance = {} must be in (0, 100]",
+                self.approach_covariance
             ));
         }
         if self.refine_steps > 100_000 || (self.refine_steps > 0 && self.refine_step == 0.0) {
