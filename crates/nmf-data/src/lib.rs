@@ -638,15 +638,29 @@ fn near_goal_trajectories(
         let found = (0..c.attempts).find_map(|_| {
             let start =
                 labels::perturb_tcp(target, c.translation_sigma, c.rotation_sigma, &mut rng);
-            densify(
-                &[start, *target],
-                &setup.goal_qs[goal],
-                &setup.scene,
-                &setup.robot,
-                &setup.ik,
-                &spec.densify,
-            )
-            .ok()
+            let follow = |poses: &[Pose]| {
+                densify(
+                    poses,
+                    &setup.goal_qs[goal],
+                    &setup.scene,
+                    &setup.robot,
+                    &setup.ik,
+                    &spec.densify,
+                )
+            };
+            match follow(&[start, *target]) {
+                Ok(t) => Some(t),
+                // Where the straight way in cuts the object (a start beside or above
+                // it), the way around is planned: those poses are where the field
+                // must learn that the goal is further than it looks.
+                Err(DensifyFailure::MotionCollision(_) | DensifyFailure::Collision(_))
+                    if c.plan && setup.scene.is_valid(&start) =>
+                {
+                    let path = plan(&start, target, &setup.scene, &spec.planner, &mut rng).ok()?;
+                    follow(&path.poses).ok()
+                }
+                Err(_) => None,
+            }
         });
         match found {
             Some(t) => {
@@ -874,7 +888,47 @@ pub fn read_manifest(path: &Path) -> Result<Manifest> {
             m.format
         )));
     }
+    if let Some(s) = m.shard
+        && s.index >= s.count
+    {
+        return Err(Error::File(format!(
+            "{}: shard {} of {} (the index must be below the count)",
+            path.display(),
+            s.index,
+            s.count
+        )));
+    }
     Ok(m)
+}
+
+/// The files of `m` whose SHA-256 or row count does not match it, or that are gone.
+fn corrupted_files(dir: &Path, m: &Manifest) -> Vec<String> {
+    m.files
+        .iter()
+        .filter(|(name, e)| {
+            let file = dir.join(name);
+            !(files::sha256(&file).is_ok_and(|h| h == e.sha256)
+                && files::row_count(&file).is_ok_and(|r| r == e.rows))
+        })
+        .map(|(name, _)| name.clone())
+        .collect()
+}
+
+/// Checks every file `m` lists in `dir` against its SHA-256 and row count: every reader
+/// that trains on, merges or relabels a dataset calls it, so none works on a corrupted
+/// one.
+pub fn verify(dir: &Path, m: &Manifest) -> Result<()> {
+    let bad = corrupted_files(dir, m);
+    if bad.is_empty() {
+        return Ok(());
+    }
+    Err(Error::File(format!(
+        "{}: {} of {} files do not match the manifest (checksum or row count): {}",
+        dir.display(),
+        bad.len(),
+        m.files.len(),
+        bad.join(", ")
+    )))
 }
 
 /// Rewrites the trajectory files of a complete dataset with roadmap labels (see
@@ -970,6 +1024,7 @@ pub fn merge(dir: &Path, scene: impl FnOnce(&DatasetSpec) -> Result<Scene>) -> R
                 dir.display()
             )));
         }
+        verify(dir, s)?;
         seen[s.shard.expect("shard").index as usize] = true;
         merged.chunks.extend(s.chunks.clone());
         merged.files.extend(s.files.clone());
@@ -1020,16 +1075,13 @@ pub fn inspect(dir: &Path, bins: usize) -> Result<DatasetInfo> {
     let phi = m.spec.densify.phi;
     let edges: Vec<f64> = (0..=bins).map(|i| phi * i as f64 / bins as f64).collect();
     let mut histogram = vec![0u64; bins];
-    let mut corrupted = Vec::new();
+    let corrupted = corrupted_files(dir, &m);
     let (mut trajectory_rows, mut collision_rows) = (0, 0);
     for (name, e) in &m.files {
-        let file = dir.join(name);
-        let ok = files::sha256(&file).is_ok_and(|h| h == e.sha256)
-            && files::row_count(&file).is_ok_and(|r| r == e.rows);
-        if !ok {
-            corrupted.push(name.clone());
+        if corrupted.contains(name) {
             continue;
         }
+        let file = dir.join(name);
         if name.starts_with("trajectories-") {
             trajectory_rows += e.rows;
             for v in files::read_f32_column(&file, "path_length")? {

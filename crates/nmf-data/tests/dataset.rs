@@ -317,3 +317,42 @@ fn a_corrupted_file_is_reported() {
         ]
     );
 }
+
+/// `merge` checks every shard's files against its manifest before joining them (it
+/// rewrites the trajectory files under fresh checksums, so it would otherwise launder a
+/// corruption), and a shard manifest whose index is out of range is an error.
+#[test]
+fn merge_refuses_corrupted_shards() {
+    let setup = setup();
+    let dir = tempfile::tempdir().unwrap();
+    for i in 0..2 {
+        run(dir.path(), &setup, 2, Shard { index: i, count: 2 }, false);
+    }
+    let victim = dir.path().join("trajectories-00001.parquet");
+    let good = std::fs::read(&victim).unwrap();
+    let mut bytes = good.clone();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x01;
+    std::fs::write(&victim, &bytes).unwrap();
+    let err = merge(dir.path(), |_| Ok(setup.scene.clone()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("do not match the manifest") && err.contains("trajectories-00001.parquet"),
+        "{err}"
+    );
+    assert!(!dir.path().join("manifest.json").exists());
+    std::fs::write(&victim, &good).unwrap();
+    let shard = dir.path().join("manifest.shard-1-of-2.json");
+    let text = std::fs::read_to_string(&shard).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    m["shard"]["index"] = 5.into();
+    std::fs::write(&shard, serde_json::to_string(&m).unwrap()).unwrap();
+    let err = merge(dir.path(), |_| Ok(setup.scene.clone()))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("shard 5 of 2"), "{err}");
+    std::fs::write(&shard, text).unwrap();
+    merge(dir.path(), |_| Ok(setup.scene.clone())).unwrap();
+    assert!(inspect(dir.path(), 10).unwrap().corrupted.is_empty());
+}

@@ -3,8 +3,13 @@
 //! datasets, training state and metrics, the weights' SHA-256), `optimizer.bin` (burn's
 //! Adam state, for `--resume`) and `metrics.csv`.
 //!
-//! Every file is written under a temporary name and renamed; `model.json` goes last and
-//! names the checksums of the others, so a half-written checkpoint is detected on load.
+//! A save is all or nothing: the new weights and optimiser state are written in full
+//! beside the old ones (`*.next`), then `model.json`, which names their checksums (and
+//! carries its own), is renamed over the old one — the one rename that switches the
+//! checkpoint — and only then do the `.next` files take their final names. A save that
+//! fails before the switch (a full disk) leaves the previous checkpoint as it was; a
+//! process killed after it leaves `.next` files that [`load`] and [`load_optimizer`]
+//! finish moving into place.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -42,6 +47,26 @@ pub struct Description {
     pub weights_sha256: String,
     #[serde(default)]
     pub optimizer_sha256: Option<String>,
+    /// SHA-256 of this description written with `sha256` empty; descriptions saved
+    /// before it have none.
+    #[serde(default)]
+    pub sha256: Option<String>,
+}
+
+impl Description {
+    /// The checksum [`save`] records in `sha256`.
+    fn own_sha(&self) -> String {
+        let blank = Description {
+            sha256: Some(String::new()),
+            ..self.clone()
+        };
+        sha(&serde_json::to_vec(&blank).expect("serialisable"))
+    }
+}
+
+/// The name a file of the next checkpoint has until the switch.
+fn next_name(dir: &Path, name: &str) -> PathBuf {
+    dir.join(format!("{name}.next"))
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -101,7 +126,8 @@ pub fn decode_weights(bytes: &[u8], path: &Path) -> Result<Weights> {
     Ok(out)
 }
 
-/// Writes a model directory (created if needed).
+/// Writes a model directory (created if needed), all or nothing (see the module's
+/// documentation).
 pub fn save(
     dir: &Path,
     desc: &mut Description,
@@ -111,13 +137,47 @@ pub fn save(
     std::fs::create_dir_all(dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
     let bytes = encode_weights(w)?;
     desc.weights_sha256 = sha(&bytes);
-    write_atomically(&dir.join(WEIGHTS), &bytes)?;
     desc.optimizer_sha256 = optimizer.map(sha);
-    if let Some(o) = optimizer {
-        write_atomically(&dir.join(OPTIMIZER), o)?;
+    desc.sha256 = Some(desc.own_sha());
+    let mut files = vec![(WEIGHTS, bytes.as_slice())];
+    files.extend(optimizer.map(|o| (OPTIMIZER, o)));
+    let staged = (|| {
+        for (name, b) in &files {
+            write_atomically(&next_name(dir, name), b)?;
+        }
+        let json = serde_json::to_vec_pretty(desc).expect("serialisable");
+        write_atomically(&dir.join(DESCRIPTION), &json)
+    })();
+    if let Err(e) = staged {
+        for (name, _) in &files {
+            let _ = std::fs::remove_file(next_name(dir, name));
+        }
+        return Err(e);
     }
-    let json = serde_json::to_vec_pretty(desc).expect("serialisable");
-    write_atomically(&dir.join(DESCRIPTION), &json)
+    for (name, _) in &files {
+        std::fs::rename(next_name(dir, name), dir.join(name))
+            .map_err(|e| Error::Io(format!("{}: {e}", dir.join(name).display())))?;
+    }
+    if optimizer.is_none() {
+        let _ = std::fs::remove_file(dir.join(OPTIMIZER));
+    }
+    Ok(())
+}
+
+/// The bytes of `name` in `dir` that have checksum `want`: the file itself, or its
+/// `.next` copy when a save was cut off after the switch (that copy is then moved into
+/// place).
+fn read_checked(dir: &Path, name: &str, want: &str, what: &str) -> Result<Option<Vec<u8>>> {
+    let path = dir.join(name);
+    let next = next_name(dir, name);
+    if let Ok(bytes) = std::fs::read(&next)
+        && sha(&bytes) == want
+    {
+        std::fs::rename(&next, &path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+        return Ok(Some(bytes));
+    }
+    let bytes = read(&path, what)?;
+    Ok((sha(&bytes) == want).then_some(bytes))
 }
 
 fn read(path: &Path, what: &str) -> Result<Vec<u8>> {
@@ -144,10 +204,36 @@ pub fn read_description(dir: &Path) -> Result<Description> {
             d.format
         )));
     }
+    if let Some(want) = &d.sha256
+        && *want != d.own_sha()
+    {
+        return Err(Error::Checkpoint(format!(
+            "{}: its contents do not match its sha256 (altered after it was saved)",
+            path.display()
+        )));
+    }
     d.model
         .validate()
         .and_then(|_| d.normalisation.validate())
         .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
+    if d.datasets.is_empty() {
+        return Err(Error::Checkpoint(format!(
+            "{}: names no dataset (the object the model was trained on)",
+            path.display()
+        )));
+    }
+    if let Some(r) = d
+        .datasets
+        .iter()
+        .find(|r| !(r.scale.is_finite() && r.scale > 0.0))
+    {
+        return Err(Error::Checkpoint(format!(
+            "{}: dataset {} has scale {}, not a finite positive factor",
+            path.display(),
+            r.dir.display(),
+            r.scale
+        )));
+    }
     Ok(d)
 }
 
@@ -155,14 +241,13 @@ pub fn read_description(dir: &Path) -> Result<Description> {
 pub fn load(dir: &Path) -> Result<(Description, Weights)> {
     let d = read_description(dir)?;
     let path = dir.join(WEIGHTS);
-    let bytes = read(&path, "the weights")?;
-    if sha(&bytes) != d.weights_sha256 {
+    let Some(bytes) = read_checked(dir, WEIGHTS, &d.weights_sha256, "the weights")? else {
         return Err(Error::Checkpoint(format!(
             "{}: does not match {} (truncated, altered, or from another save)",
             path.display(),
             DESCRIPTION
         )));
-    }
+    };
     let w = decode_weights(&bytes, &path)?;
     weights::check(&w, &d.model)
         .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
@@ -172,12 +257,12 @@ pub fn load(dir: &Path) -> Result<(Description, Weights)> {
 /// The optimiser state of a model directory, checked against its description.
 pub fn load_optimizer(dir: &Path, d: &Description) -> Result<Vec<u8>> {
     let path: PathBuf = dir.join(OPTIMIZER);
-    let bytes = read(&path, "optimiser state, needed to resume")?;
-    if d.optimizer_sha256.as_deref() != Some(sha(&bytes).as_str()) {
-        return Err(Error::Checkpoint(format!(
+    let mismatch = || {
+        Error::Checkpoint(format!(
             "{}: does not match {DESCRIPTION} (truncated or altered)",
             path.display()
-        )));
-    }
-    Ok(bytes)
+        ))
+    };
+    let want = d.optimizer_sha256.as_deref().ok_or_else(mismatch)?;
+    read_checked(dir, OPTIMIZER, want, "optimiser state, needed to resume")?.ok_or_else(mismatch)
 }

@@ -109,6 +109,7 @@ impl ValueField {
             metrics: Vec::new(),
             weights_sha256: String::new(),
             optimizer_sha256: None,
+            sha256: None,
         };
         ValueField::new(description, crate::weights::init(model, seed))
     }

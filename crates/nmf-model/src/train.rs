@@ -170,6 +170,7 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
             metrics: Vec::new(),
             weights_sha256: String::new(),
             optimizer_sha256: None,
+            sha256: None,
         };
         (desc, weights::init(cfg, opts.seed), None)
     };

@@ -298,10 +298,30 @@ fn bad_checkpoints_are_clear_errors() {
     let j = copy.path().join("model.json");
     let mut desc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    // An edit its own checksum catches; without the checksum (a description saved
+    // before it), the weights' shapes still do.
+    let original = desc.clone();
     desc["model"]["hidden"] = 48.into();
     std::fs::write(&j, serde_json::to_string(&desc).unwrap()).unwrap();
     let err = ValueField::load(copy.path()).err().unwrap().to_string();
+    assert!(
+        err.contains("model.json") && err.contains("sha256"),
+        "{err}"
+    );
+    desc["sha256"] = serde_json::Value::Null;
+    std::fs::write(&j, serde_json::to_string(&desc).unwrap()).unwrap();
+    let err = ValueField::load(copy.path()).err().unwrap().to_string();
     assert!(err.contains("shape"), "{err}");
+    // No dataset named (the object is unknown): an error, not an index out of bounds.
+    let mut desc = original;
+    desc["datasets"] = serde_json::json!([]);
+    desc["sha256"] = serde_json::Value::Null;
+    std::fs::write(&j, serde_json::to_string(&desc).unwrap()).unwrap();
+    let err = ValueField::load(copy.path()).err().unwrap().to_string();
+    assert!(
+        err.contains("model.json") && err.contains("names no dataset"),
+        "{err}"
+    );
     // Not a description; no description.
     std::fs::write(&j, "{ not json").unwrap();
     let err = ValueField::load(copy.path()).err().unwrap().to_string();
@@ -314,6 +334,75 @@ fn bad_checkpoints_are_clear_errors() {
     o.data = vec![copy.path().to_path_buf()];
     let err = train(&o, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("manifest.json"), "{err}");
+    // A dataset with a flipped byte: refused before training, not trained on.
+    let data = tempfile::tempdir().unwrap();
+    for e in std::fs::read_dir(dataset()).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), data.path().join(e.file_name())).unwrap();
+    }
+    let victim = data.path().join("collisions-00001.parquet");
+    let mut bytes = std::fs::read(&victim).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x01;
+    std::fs::write(&victim, bytes).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let mut o = options(out.path(), 1);
+    o.data = vec![data.path().to_path_buf()];
+    let err = train(&o, &mut |_| {}).unwrap_err().to_string();
+    assert!(
+        err.contains("do not match the manifest") && err.contains("collisions-00001.parquet"),
+        "{err}"
+    );
+    assert!(!out.path().join("model.json").exists());
+}
+
+/// A save that fails before its switch (here the optimiser state cannot be written)
+/// leaves the previous checkpoint whole; one killed after the switch is completed by the
+/// next load.
+#[test]
+fn a_checkpoint_is_all_or_nothing() {
+    let (dir, _) = trained();
+    let (desc, weights) = checkpoint::load(dir.path()).unwrap();
+    let optimizer = checkpoint::load_optimizer(dir.path(), &desc).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let m = tmp.path();
+    let mut first = desc.clone();
+    checkpoint::save(m, &mut first, &weights, Some(&optimizer)).unwrap();
+    let listing = || {
+        let mut v: Vec<String> = std::fs::read_dir(m)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let before = listing();
+    // The next epoch's weights differ; its optimiser state cannot be written.
+    let mut changed = weights.clone();
+    changed.values_mut().next().unwrap().data[0] += 1.0;
+    let mut second = desc.clone();
+    second.epochs += 1;
+    std::fs::create_dir(m.join("optimizer.bin.next")).unwrap();
+    assert!(checkpoint::save(m, &mut second, &changed, Some(b"state")).is_err());
+    std::fs::remove_dir(m.join("optimizer.bin.next")).unwrap();
+    assert_eq!(listing(), before);
+    let (d, w) = checkpoint::load(m).unwrap();
+    assert_eq!((d.epochs, &w), (desc.epochs, &weights));
+    assert_eq!(checkpoint::load_optimizer(m, &d).unwrap(), optimizer);
+    // Killed after the switch: model.json is the new one, the files still wait as .next.
+    checkpoint::save(m, &mut second, &changed, Some(b"state")).unwrap();
+    for name in ["model.safetensors", "optimizer.bin"] {
+        std::fs::rename(m.join(name), m.join(format!("{name}.next"))).unwrap();
+    }
+    std::fs::copy(
+        dir.path().join("model.safetensors"),
+        m.join("model.safetensors"),
+    )
+    .unwrap();
+    let (d, w) = checkpoint::load(m).unwrap();
+    assert_eq!((d.epochs, &w), (desc.epochs + 1, &changed));
+    assert_eq!(checkpoint::load_optimizer(m, &d).unwrap(), b"state");
+    assert_eq!(listing(), before);
 }
 
 #[test]

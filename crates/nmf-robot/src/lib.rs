@@ -18,4 +18,7 @@ pub use collision::{SphereModel, WorldSpheres};
 pub use error::{Error, Result};
 pub use ik::{IkOptions, IkResult};
 pub use kinematics::TcpBatch;
-pub use model::{Joint, JointKind, Link, PANDA_ACCELERATION_LIMITS, PANDA_HOME, PANDA_URDF, Robot};
+pub use model::{
+    Joint, JointKind, Link, MAX_SPHERES_PER_GEOMETRY, PANDA_ACCELERATION_LIMITS, PANDA_HOME,
+    PANDA_URDF, Robot,
+};

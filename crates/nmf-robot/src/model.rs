@@ -202,11 +202,36 @@ impl Robot {
     }
 }
 
-fn pose_of(o: &urdf_rs::Pose) -> Pose {
-    Isometry3::from_parts(
+/// Collision spheres one URDF geometry may expand to: a thin cylinder or a flat box
+/// needs many, and a few thousand already make every collision check slow; past this
+/// the geometry is an error, not an allocation that aborts.
+pub const MAX_SPHERES_PER_GEOMETRY: usize = 4096;
+
+/// An origin as a pose; `what` names its element in the error when a number is not
+/// finite.
+fn pose_of(o: &urdf_rs::Pose, src: &str, what: &str) -> Result<Pose> {
+    if let Some(v) = o.xyz.iter().chain(o.rpy.iter()).find(|v| !v.is_finite()) {
+        return Err(Error::urdf(
+            src,
+            format!("{what}: origin has a value that is not finite ({v})"),
+        ));
+    }
+    Ok(Isometry3::from_parts(
         Translation3::new(o.xyz[0], o.xyz[1], o.xyz[2]),
         UnitQuaternion::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]),
-    )
+    ))
+}
+
+/// A geometry size that must be finite and positive.
+fn size(value: f64, src: &str, what: &str) -> Result<f64> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(Error::urdf(
+            src,
+            format!("{what} must be finite and positive, not {value}"),
+        ))
+    }
 }
 
 fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
@@ -297,7 +322,7 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
     let mut current: Option<usize> = None;
     let mut acc = Pose::identity();
     for j in &path {
-        let origin = pose_of(&j.origin);
+        let origin = pose_of(&j.origin, src, &format!("joint {:?}", j.name))?;
         let kind = match j.joint_type {
             urdf_rs::JointType::Fixed => None,
             urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
@@ -335,12 +360,21 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
                 } else {
                     (j.limit.lower, j.limit.upper)
                 };
-                if !(lower.is_finite() || j.joint_type == urdf_rs::JointType::Continuous)
-                    || lower > upper
-                {
+                let continuous = j.joint_type == urdf_rs::JointType::Continuous;
+                if !continuous && !(lower.is_finite() && upper.is_finite() && lower <= upper) {
                     return Err(Error::urdf(
                         src,
                         format!("joint {:?} has invalid limits {lower} .. {upper}", j.name),
+                    ));
+                }
+                let velocity = j.limit.velocity;
+                if !(velocity.is_finite() && velocity > 0.0) {
+                    return Err(Error::urdf(
+                        src,
+                        format!(
+                            "joint {:?} has velocity limit {velocity}; a movable joint needs a finite, positive one",
+                            j.name
+                        ),
                     ));
                 }
                 joints.push(Joint {
@@ -348,7 +382,7 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
                     kind,
                     lower,
                     upper,
-                    velocity: j.limit.velocity,
+                    velocity,
                     origin: acc * origin * Isometry3::from_parts(Translation3::identity(), align),
                 });
                 current = Some(joints.len() - 1);
@@ -380,8 +414,8 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
     }
     let per_link = links
         .iter()
-        .map(|l| link_spheres(geometry[l.name.as_str()], &mut warnings))
-        .collect();
+        .map(|l| link_spheres(geometry[l.name.as_str()], src, &mut warnings))
+        .collect::<Result<_>>()?;
     let spheres = SphereModel::new(&links, per_link);
     let home = joints
         .iter()
@@ -406,30 +440,57 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
 
 /// Collision spheres of a link (link frame) from its URDF collision geometry: spheres as
 /// they are, cylinders and capsules by [`cover_cylinder`], boxes by [`cover_box`] in
-/// near-cubic cells. Meshes are skipped with a warning.
-fn link_spheres(link: &urdf_rs::Link, warnings: &mut Vec<String>) -> Vec<Sphere> {
+/// near-cubic cells. Meshes are skipped with a warning. Sizes must be finite and
+/// positive, and a geometry may need at most [`MAX_SPHERES_PER_GEOMETRY`] spheres.
+fn link_spheres(
+    link: &urdf_rs::Link,
+    src: &str,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<Sphere>> {
     let mut out = Vec::new();
-    for c in &link.collision {
-        let pose = pose_of(&c.origin);
+    for (k, c) in link.collision.iter().enumerate() {
+        let what = format!("link {:?} collision {}", link.name, k + 1);
+        let pose = pose_of(&c.origin, src, &what)?;
+        let count = |n: f64| {
+            if n <= MAX_SPHERES_PER_GEOMETRY as f64 {
+                Ok(())
+            } else {
+                Err(Error::urdf(
+                    src,
+                    format!(
+                        "{what}: the geometry would take {n:.3e} collision spheres (at most {MAX_SPHERES_PER_GEOMETRY}); is its size in metres?"
+                    ),
+                ))
+            }
+        };
         match &c.geometry {
             urdf_rs::Geometry::Sphere { radius } => out.push(Sphere {
                 center: pose.translation.vector.into(),
-                radius: *radius,
+                radius: size(*radius, src, &format!("{what}: sphere radius"))?,
             }),
-            urdf_rs::Geometry::Cylinder { radius, length } => out.extend(cover_cylinder(*radius, *length, &pose)),
-            urdf_rs::Geometry::Capsule { radius, length } => {
-                out.extend(cover_cylinder(*radius, *length, &pose));
-                for z in [-length / 2.0, length / 2.0] {
-                    out.push(Sphere {
-                        center: (pose * nalgebra::Point3::new(0.0, 0.0, z)).coords.into(),
-                        radius: *radius,
-                    });
+            urdf_rs::Geometry::Cylinder { radius, length }
+            | urdf_rs::Geometry::Capsule { radius, length } => {
+                let r = size(*radius, src, &format!("{what}: radius"))?;
+                let l = size(*length, src, &format!("{what}: length"))?;
+                count((l / r).ceil() + 2.0)?;
+                out.extend(cover_cylinder(r, l, &pose));
+                if matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }) {
+                    for z in [-l / 2.0, l / 2.0] {
+                        out.push(Sphere {
+                            center: (pose * nalgebra::Point3::new(0.0, 0.0, z)).coords.into(),
+                            radius: r,
+                        });
+                    }
                 }
             }
-            urdf_rs::Geometry::Box { size } => {
-                let smallest = size.iter().cloned().fold(f64::INFINITY, f64::min).max(1e-3);
-                let tiling = size.0.map(|s| (s / smallest).round().max(1.0) as usize);
-                out.extend(cover_box(size.0.map(|s| s / 2.0), &pose, tiling));
+            urdf_rs::Geometry::Box { size: extent } => {
+                for (axis, s) in ["x", "y", "z"].iter().zip(extent.iter()) {
+                    size(*s, src, &format!("{what}: box size in {axis}"))?;
+                }
+                let smallest = extent.iter().cloned().fold(f64::INFINITY, f64::min).max(1e-3);
+                let cells = extent.0.map(|s| (s / smallest).round().max(1.0));
+                count(cells.iter().product())?;
+                out.extend(cover_box(extent.0.map(|s| s / 2.0), &pose, cells.map(|n| n as usize)));
             }
             urdf_rs::Geometry::Mesh { filename, .. } => warnings.push(format!(
                 "link {:?}: mesh collision geometry ({filename}) is not used; give spheres, cylinders, capsules or boxes",
@@ -437,5 +498,5 @@ fn link_spheres(link: &urdf_rs::Link, warnings: &mut Vec<String>) -> Vec<Sphere>
             )),
         }
     }
-    out
+    Ok(out)
 }

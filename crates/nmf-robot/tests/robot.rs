@@ -222,6 +222,97 @@ fn bad_urdfs_are_clear_errors() {
     );
 }
 
+/// Every number of a URDF that reaches the kinematics or the sphere model is checked
+/// where it is read: a NaN, an infinity, a zero or an absurd size is an error naming the
+/// element, never a panic, an aborting allocation or a silent NaN later.
+#[test]
+fn urdf_numbers_that_are_not_finite_or_absurd_are_clear_errors() {
+    let with = |from: &str, to: &str| {
+        assert!(PLANAR.contains(from), "{from}");
+        PLANAR.replace(from, to)
+    };
+    let err = |text: String| {
+        Robot::from_urdf_str(&text, "arm.urdf", None)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string()
+    };
+    let sphere = "<sphere radius=\"0.02\"/>";
+    for (geometry, want) in [
+        (
+            "<sphere radius=\"0\"/>",
+            "sphere radius must be finite and positive",
+        ),
+        (
+            "<sphere radius=\"NaN\"/>",
+            "sphere radius must be finite and positive",
+        ),
+        ("<cylinder radius=\"0\" length=\"0.1\"/>", "radius must be"),
+        ("<capsule radius=\"0\" length=\"0.1\"/>", "radius must be"),
+        (
+            "<cylinder radius=\"0.05\" length=\"inf\"/>",
+            "length must be",
+        ),
+        (
+            "<cylinder radius=\"1e-9\" length=\"0.1\"/>",
+            "collision spheres",
+        ),
+        ("<box size=\"1e9 0.001 0.001\"/>", "collision spheres"),
+        ("<box size=\"0.1 -0.1 0.1\"/>", "box size in y"),
+    ] {
+        let e = err(with(sphere, geometry));
+        assert!(
+            e.starts_with("arm.urdf: link \"tool\" collision 1") && e.contains(want),
+            "{geometry}: {e}"
+        );
+    }
+    for (from, to, want) in [
+        ("upper=\"3\"", "upper=\"NaN\"", "invalid limits"),
+        ("lower=\"-3\"", "lower=\"-inf\"", "invalid limits"),
+        (
+            "<origin xyz=\"0.3 0 0\"/>",
+            "<origin xyz=\"NaN 0 0\"/>",
+            "joint \"j2\": origin",
+        ),
+        (
+            "<origin xyz=\"0.2 0 0\"/>",
+            "<origin xyz=\"0.2 0 0\" rpy=\"0 inf 0\"/>",
+            "joint \"j3\": origin",
+        ),
+        (
+            "<origin xyz=\"0.1 0 0\"/>",
+            "<origin xyz=\"inf 0 0\"/>",
+            "joint \"tool_joint\": origin",
+        ),
+        (
+            "upper=\"3\" velocity=\"1\"",
+            "upper=\"3\" velocity=\"-1\"",
+            "velocity limit -1",
+        ),
+        (
+            "upper=\"3\" velocity=\"1\"",
+            "upper=\"3\" velocity=\"NaN\"",
+            "velocity limit NaN",
+        ),
+        (
+            "<origin xyz=\"0 0 0\"/><geometry>",
+            "<origin xyz=\"0 NaN 0\"/><geometry>",
+            "collision 1: origin",
+        ),
+    ] {
+        let e = err(with(from, to));
+        assert!(e.starts_with("arm.urdf: ") && e.contains(want), "{to}: {e}");
+    }
+    // Sizes at the limit's safe side load.
+    for geometry in [
+        "<cylinder radius=\"0.01\" length=\"0.5\"/>",
+        "<capsule radius=\"0.01\" length=\"0.5\"/>",
+        "<box size=\"0.3 0.3 0.005\"/>",
+    ] {
+        Robot::from_urdf_str(&with(sphere, geometry), "arm.urdf", None).unwrap();
+    }
+}
+
 #[test]
 fn ik_reaches_random_reachable_poses() {
     let robot = Robot::panda();
