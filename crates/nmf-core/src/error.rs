@@ -10,6 +10,9 @@ pub enum Error {
         path: PathBuf,
         error: std::io::Error,
     },
+    /// An output directory is locked by another run (see [`crate::io::lock_dir`]).
+    #[error("{}: another run is writing into this directory; wait for it or choose another", path.display())]
+    Busy { path: PathBuf },
     /// A mesh (file or built-in) is unusable.
     #[error("{source_name}: {message}")]
     Mesh {

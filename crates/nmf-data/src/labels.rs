@@ -2,6 +2,7 @@
 //! check, drawn to a configured class balance.
 
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use nmf_core::check::{self, OutOfRange};
 use nmf_core::se3::random_rotation;
 use nmf_core::{CollisionChecker, Gripper, Object, Pose};
 use rand::RngExt;
@@ -45,6 +46,61 @@ impl Default for CollisionLabelConfig {
             approach: 1,
             approach_waypoints: 3,
         }
+    }
+}
+
+impl CollisionLabelConfig {
+    /// Checks every value's range.
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        let non_negative = |v: f64| v >= 0.0;
+        check::real(
+            "collision_labels.positive_fraction",
+            self.positive_fraction,
+            |v| (0.0..=1.0).contains(&v),
+            "0 ..= 1",
+        )?;
+        check::real(
+            "collision_labels.translation_sigma",
+            self.translation_sigma,
+            non_negative,
+            "[0, inf)",
+        )?;
+        check::real(
+            "collision_labels.rotation_sigma",
+            self.rotation_sigma,
+            non_negative,
+            "[0, inf)",
+        )?;
+        check::real(
+            "collision_labels.margin",
+            self.margin,
+            non_negative,
+            "[0, inf)",
+        )?;
+        check::count(
+            "collision_labels.per_trajectory",
+            self.per_trajectory,
+            0,
+            100_000,
+        )?;
+        check::count(
+            "collision_labels.draws_per_sample",
+            self.draws_per_sample,
+            1,
+            100_000,
+        )?;
+        check::count(
+            "collision_labels.approach",
+            self.approach,
+            0,
+            self.per_trajectory,
+        )?;
+        check::count(
+            "collision_labels.approach_waypoints",
+            self.approach_waypoints,
+            1,
+            100_000,
+        )
     }
 }
 
@@ -180,6 +236,24 @@ impl Default for NearGoalConfig {
 }
 
 impl NearGoalConfig {
+    /// Checks every value's range.
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        check::count("near_goal.per_trajectory", self.per_trajectory, 0, 1000)?;
+        check::count("near_goal.attempts", self.attempts, 1, 1000)?;
+        check::real(
+            "near_goal.translation_sigma",
+            self.translation_sigma,
+            |v| v > 0.0 && v <= 0.1,
+            "(0, 0.1] (m)",
+        )?;
+        check::real(
+            "near_goal.rotation_sigma",
+            self.rotation_sigma,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1] (rad)",
+        )
+    }
+
     /// No near-goal samples: what datasets made before them read as.
     pub fn off() -> NearGoalConfig {
         NearGoalConfig {

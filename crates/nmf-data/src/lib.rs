@@ -20,6 +20,7 @@ mod roadmap;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use nmf_core::check::{self, OutOfRange};
 use nmf_core::se3::{pose_to_matrix, pose_to_vec9};
 use nmf_core::{CollisionChecker, Gripper, Pose};
 use nmf_plan::{
@@ -44,6 +45,12 @@ pub enum Error {
     /// The request is inconsistent (shard, resume with another configuration, …).
     #[error("{0}")]
     Invalid(String),
+    /// A configuration value is out of its range.
+    #[error(transparent)]
+    Config(#[from] nmf_core::check::OutOfRange),
+    /// The output directory is locked by another run, or cannot be locked.
+    #[error(transparent)]
+    Core(#[from] nmf_core::Error),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
@@ -76,6 +83,34 @@ pub struct DatasetSpec {
     pub near_goal: NearGoalConfig,
     /// The full configuration the dataset was made with (for the record).
     pub config: serde_json::Value,
+}
+
+impl DatasetSpec {
+    /// Checks every value of the specification and of its sections ([`generate`] calls
+    /// it, so a library caller gets the command line's error).
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        check::real("scale", self.scale, |v| v > 0.0, "(0, inf)")?;
+        check::holds(
+            (1..=1_000_000_000).contains(&self.trajectories),
+            "dataset.trajectories",
+            self.trajectories,
+            "1 ..= 1000000000",
+        )?;
+        check::count("dataset.retries", self.retries, 1, 1_000_000)?;
+        check::holds(
+            (1..=10_000_000).contains(&self.chunk),
+            "dataset.chunk",
+            self.chunk,
+            "1 ..= 10000000",
+        )?;
+        self.scene.validate()?;
+        self.planner.validate()?;
+        self.start.validate()?;
+        self.densify.validate()?;
+        self.collision.validate()?;
+        self.roadmap.validate()?;
+        self.near_goal.validate()
+    }
 }
 
 fn unit_scale() -> f64 {
@@ -118,6 +153,27 @@ pub struct SceneConfig {
     pub bounds: [[f64; 3]; 2],
     /// Anchor grasps; the goals are the anchors and their flips that do not collide.
     pub anchors: usize,
+}
+
+impl SceneConfig {
+    /// Checks every value's range; keys as the configuration file writes them.
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        let [lo, hi] = self.bounds;
+        check::holds(
+            lo.iter().chain(&hi).all(|v| v.is_finite()) && (0..3).all(|k| lo[k] < hi[k]),
+            "dataset.bounds",
+            self.bounds,
+            "two finite corners, the first below the second on every axis",
+        )?;
+        check::holds(
+            self.place.iter().all(|v| v.is_finite()),
+            "dataset.place",
+            self.place,
+            "a finite position",
+        )?;
+        check::count("grasps.anchors", self.anchors, 1, 100_000)?;
+        check::count("grasps.stable_pose", self.stable_pose, 0, 10_000)
+    }
 }
 
 impl Default for SceneConfig {
@@ -774,12 +830,11 @@ pub fn generate(
             spec.object
         )));
     }
-    if spec.trajectories == 0 || spec.chunk == 0 || spec.retries == 0 {
-        return Err(Error::Invalid(
-            "trajectories, chunk and retries must be at least 1".into(),
-        ));
-    }
-    std::fs::create_dir_all(dir).map_err(|e| Error::File(format!("{}: {e}", dir.display())))?;
+    spec.validate()?;
+    let _lock = match shard.count {
+        1 => nmf_core::io::lock_dir(dir)?,
+        n => nmf_core::io::lock_dir_part(dir, &format!("shard-{}-of-{n}", shard.index))?,
+    };
     let goals: Vec<_> = setup.goals_object.iter().map(pose_to_matrix).collect();
     let fp = fingerprint(spec, &goals);
     let manifest_path = dir.join(shard.manifest_name());
@@ -987,6 +1042,7 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
 /// (see [`place_scene`]) for the roadmap labels, which join the trajectories of all
 /// shards.
 pub fn merge(dir: &Path, scene: impl FnOnce(&DatasetSpec) -> Result<Scene>) -> Result<Manifest> {
+    let _lock = nmf_core::io::lock_dir(dir)?;
     let mut shards: Vec<Manifest> = Vec::new();
     let entries =
         std::fs::read_dir(dir).map_err(|e| Error::File(format!("{}: {e}", dir.display())))?;

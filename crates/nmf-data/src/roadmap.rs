@@ -18,6 +18,7 @@ use std::collections::{BinaryHeap, HashSet};
 use std::num::NonZeroUsize;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nmf_core::check::{self, OutOfRange};
 use nmf_core::gripper::KEYPOINTS;
 use nmf_core::se3::interpolate;
 use nmf_core::{Pose, step_length};
@@ -61,6 +62,24 @@ impl Default for RoadmapConfig {
 }
 
 impl RoadmapConfig {
+    /// Checks every value's range (a zero check spacing would never finish an edge).
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        check::count("roadmap.neighbours", self.neighbours, 0, 1000)?;
+        check::real(
+            "roadmap.radius",
+            self.radius,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check::real(
+            "roadmap.check_spacing",
+            self.check_spacing,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check::count("roadmap.stride", self.stride, 1, 1_000_000)
+    }
+
     /// No roadmap: what datasets made before roadmap labels read as.
     pub fn off() -> RoadmapConfig {
         RoadmapConfig {

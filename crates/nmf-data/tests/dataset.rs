@@ -133,7 +133,7 @@ fn same_seed_same_bytes_whatever_the_threads_and_shards() {
     let whole: Vec<_> = files(a.path());
     let merged: Vec<_> = files(c.path())
         .into_iter()
-        .filter(|(n, _)| !n.starts_with("manifest.shard-"))
+        .filter(|(n, _)| !n.starts_with("manifest.shard-") && !n.starts_with(".nmf.shard-"))
         .collect();
     assert_eq!(whole, merged);
     // A finished dataset is not overwritten.
@@ -145,6 +145,25 @@ fn same_seed_same_bytes_whatever_the_threads_and_shards() {
         .install(|| generate(a.path(), &setup, &spec(), Shard::WHOLE, false, &|_| {}))
         .unwrap_err();
     assert!(err.to_string().contains("exists"));
+    // A second writer into a directory in use is refused at once, whole or sharded.
+    let d = tempfile::tempdir().unwrap();
+    let held = nmf_core::io::lock_dir(d.path()).unwrap();
+    for shard in [Shard::WHOLE, Shard { index: 1, count: 3 }] {
+        let err = pool
+            .install(|| generate(d.path(), &setup, &spec(), shard, false, &|_| {}))
+            .unwrap_err();
+        assert!(
+            matches!(err, nmf_data::Error::Core(nmf_core::Error::Busy { .. })),
+            "{err}"
+        );
+    }
+    drop(held);
+    assert!(std::fs::read_dir(d.path()).unwrap().all(|e| {
+        e.unwrap()
+            .file_name()
+            .to_string_lossy()
+            .starts_with(".nmf.")
+    }));
 }
 
 #[test]
@@ -355,4 +374,36 @@ fn merge_refuses_corrupted_shards() {
     std::fs::write(&shard, text).unwrap();
     merge(dir.path(), |_| Ok(setup.scene.clone())).unwrap();
     assert!(inspect(dir.path(), 10).unwrap().corrupted.is_empty());
+}
+
+/// `generate` validates its specification itself: a library caller with a zero spacing
+/// or an infinite bound gets the command line's error naming the key, at once, instead
+/// of a run that never ends or a manifest holding `null`.
+#[test]
+fn generate_validates_its_specification() {
+    let setup = setup();
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(&str, fn(&mut DatasetSpec)); 6] = [
+        ("planner.resolution", |s| s.planner.resolution = 0.0),
+        ("densify.waypoint_spacing", |s| {
+            s.densify.waypoint_spacing = 0.0
+        }),
+        ("roadmap.check_spacing", |s| s.roadmap.check_spacing = 0.0),
+        ("roadmap.stride", |s| s.roadmap.stride = 0),
+        ("dataset.bounds", |s| s.scene.bounds[1][2] = f64::INFINITY),
+        ("near_goal.rotation_sigma", |s| {
+            s.near_goal.rotation_sigma = f64::NAN
+        }),
+    ];
+    for (key, change) in cases {
+        let mut s = spec();
+        change(&mut s);
+        let err = generate(dir.path(), &setup, &s, Shard::WHOLE, false, &|_| {}).unwrap_err();
+        assert!(
+            matches!(err, nmf_data::Error::Config(ref e) if e.key == key),
+            "{key}: {err}"
+        );
+        assert!(err.to_string().starts_with(&format!("{key} = ")), "{err}");
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }

@@ -133,6 +133,7 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
             opts.train.clouds_per_step
         )));
     }
+    let _lock = nmf_core::io::lock_dir(&opts.out).map_err(|e| Error::Io(e.to_string()))?;
     let started = Instant::now();
     let objects: Vec<ObjectData> = opts
         .data
@@ -230,11 +231,19 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
             model = next;
             let l1_m = l1 * desc.normalisation.path_length_scale as f64;
             if !l1.is_finite() || !bce.is_finite() {
+                let kept = if desc.epochs > 0 {
+                    format!(
+                        "the last good checkpoint (epoch {}) is in {}",
+                        desc.epochs,
+                        opts.out.display()
+                    )
+                } else {
+                    "no checkpoint was written".to_string()
+                };
                 return Err(Error::Diverged(format!(
                     "training diverged at epoch {} step {step}: path L1 {l1_m}, collision BCE \
-                     {bce}; the last good checkpoint is in {} (try a lower train.learning_rate)",
+                     {bce}; {kept} (try a lower train.learning_rate)",
                     epoch + 1,
-                    opts.out.display()
                 )));
             }
             sum_l1 += l1_m;

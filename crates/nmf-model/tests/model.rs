@@ -414,6 +414,14 @@ fn divergence_is_a_clear_error() {
     let err = train(&o, &mut |_| {}).unwrap_err();
     assert!(matches!(err, nmf_model::Error::Diverged(_)), "{err}");
     assert!(err.to_string().contains("diverged"), "{err}");
+    assert!(
+        err.to_string().contains("no checkpoint was written"),
+        "{err}"
+    );
+    // A second training into a directory in use is refused at once.
+    let _held = nmf_core::io::lock_dir(tmp.path()).unwrap();
+    let err = train(&options(tmp.path(), 1), &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("another run"), "{err}");
     // Nothing that looks like a finished model was written.
     assert!(!tmp.path().join("model.json").exists());
 }

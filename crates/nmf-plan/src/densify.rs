@@ -1,5 +1,6 @@
 //! From a planned SE(3) path to a robot trajectory with path-length labels.
 
+use nmf_core::check::{self, OutOfRange};
 use nmf_core::se3::interpolate;
 use nmf_core::{Gripper, Pose, remaining_path_lengths, step_length};
 use nmf_robot::{IkOptions, Robot, WorldSpheres};
@@ -37,6 +38,39 @@ impl Default for DensifyConfig {
             phi: 1.0,
             motion_resolution: 0.002,
         }
+    }
+}
+
+impl DensifyConfig {
+    /// Checks every value's range ([`densify`] takes a checked configuration: a zero
+    /// spacing would cut an edge without end).
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        let positive = |v: f64| v > 0.0;
+        check::real(
+            "densify.waypoint_spacing",
+            self.waypoint_spacing,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check::real(
+            "densify.max_joint_step",
+            self.max_joint_step,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check::real(
+            "densify.max_ik_jump",
+            self.max_ik_jump,
+            positive,
+            "(0, inf)",
+        )?;
+        check::real("densify.phi", self.phi, positive, "(0, inf)")?;
+        check::real(
+            "densify.motion_resolution",
+            self.motion_resolution,
+            |v| (1e-4..=0.1).contains(&v),
+            "[0.0001, 0.1]",
+        )
     }
 }
 

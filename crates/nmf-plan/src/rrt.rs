@@ -3,6 +3,7 @@
 //! scaled to the workspace: range 0.2 × extent, goal bias 0.05, motion checks every
 //! 1 % of the extent.
 
+use nmf_core::check::{self, OutOfRange};
 use nmf_core::gripper::KEYPOINTS;
 use nmf_core::se3::interpolate;
 use nmf_core::{Pose, step_length};
@@ -47,6 +48,43 @@ impl Default for PlannerConfig {
             max_iterations: 5000,
             shortcut_attempts: 50,
         }
+    }
+}
+
+impl PlannerConfig {
+    /// Checks every value's range ([`plan`] takes a checked configuration: a zero
+    /// resolution would never finish an edge).
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        check::real(
+            "planner.range",
+            self.range,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        check::real(
+            "planner.goal_bias",
+            self.goal_bias,
+            |v| (0.0..=1.0).contains(&v),
+            "0 ..= 1",
+        )?;
+        check::real(
+            "planner.resolution",
+            self.resolution,
+            |v| v > 0.0 && v <= 0.1,
+            "(0, 0.1]",
+        )?;
+        check::count(
+            "planner.max_iterations",
+            self.max_iterations,
+            1,
+            100_000_000,
+        )?;
+        check::count(
+            "planner.shortcut_attempts",
+            self.shortcut_attempts,
+            0,
+            1_000_000,
+        )
     }
 }
 

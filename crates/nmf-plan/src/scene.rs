@@ -1,6 +1,7 @@
 //! The planning scene: object on the table, open gripper, workspace bounds.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nmf_core::check::{self, OutOfRange};
 use nmf_core::gripper::KEYPOINTS;
 use nmf_core::se3::random_rotation;
 use nmf_core::{CollisionChecker, Gripper, Object, Pose, SdfGrid};
@@ -127,6 +128,27 @@ pub struct StartConfig {
     /// as 1.
     #[serde(default = "one_goal")]
     pub goals: usize,
+}
+
+impl StartConfig {
+    /// Checks every value's range.
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        let [lo, hi] = self.translation;
+        check::holds(
+            lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi && hi <= 2.0,
+            "start.translation",
+            self.translation,
+            "[min, max] with 0 <= min <= max <= 2",
+        )?;
+        check::real(
+            "start.rotation",
+            self.rotation,
+            |v| (0.0..=std::f64::consts::PI).contains(&v),
+            "0 ..= pi",
+        )?;
+        check::count("start.attempts", self.attempts, 1, 1_000_000)?;
+        check::count("start.goals", self.goals, 1, 1000)
+    }
 }
 
 fn one_goal() -> usize {

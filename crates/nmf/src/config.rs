@@ -787,160 +787,22 @@ impl Config {
             }
         }
         let d = &self.dataset;
-        if d.retries == 0 || d.chunk == 0 || d.trajectories == 0 {
-            bail!("dataset.trajectories, dataset.retries and dataset.chunk must be at least 1");
+        nmf_data::SceneConfig {
+            stable_pose: self.grasps.stable_pose,
+            place: d.place,
+            bounds: d.bounds,
+            anchors: self.grasps.anchors,
         }
-        if !(0..3).all(|k| d.bounds[0][k].is_finite() && d.bounds[0][k] < d.bounds[1][k]) {
-            bail!(
-                "dataset.bounds = {:?}: the first corner must be below the second on every axis",
-                d.bounds
-            );
-        }
-        if !d.place.iter().all(|v| v.is_finite()) {
-            bail!("dataset.place = {:?} is not a position", d.place);
-        }
-        let p = &self.planner;
-        check("planner.range", p.range, |v| v > 0.0 && v <= 1.0, "(0, 1]")?;
-        check(
-            "planner.goal_bias",
-            p.goal_bias,
-            |v| (0.0..=1.0).contains(&v),
-            "0 ..= 1",
-        )?;
-        check(
-            "planner.resolution",
-            p.resolution,
-            |v| v > 0.0 && v <= 0.1,
-            "(0, 0.1]",
-        )?;
-        if p.max_iterations == 0 {
-            bail!("planner.max_iterations must be at least 1");
-        }
-        let st = &self.start;
-        if !(st.translation[0] >= 0.0
-            && st.translation[0] <= st.translation[1]
-            && st.translation[1] <= 2.0)
-        {
-            bail!(
-                "start.translation = {:?} must be [min, max] with 0 <= min <= max <= 2",
-                st.translation
-            );
-        }
-        check(
-            "start.rotation",
-            st.rotation,
-            |v| (0.0..=std::f64::consts::PI).contains(&v),
-            "0 ..= pi",
-        )?;
-        if st.attempts == 0 {
-            bail!("start.attempts must be at least 1");
-        }
-        if st.goals == 0 || st.goals > 1000 {
-            bail!("start.goals = {} is out of range 1 ..= 1000", st.goals);
-        }
-        let ds = &self.densify;
-        check(
-            "densify.waypoint_spacing",
-            ds.waypoint_spacing,
-            |v| v > 0.0 && v <= 1.0,
-            "(0, 1]",
-        )?;
-        check(
-            "densify.max_joint_step",
-            ds.max_joint_step,
-            |v| v > 0.0 && v <= 1.0,
-            "(0, 1]",
-        )?;
-        check(
-            "densify.max_ik_jump",
-            ds.max_ik_jump,
-            |v| v > 0.0,
-            "(0, inf)",
-        )?;
-        check("densify.phi", ds.phi, |v| v > 0.0, "(0, inf)")?;
-        check(
-            "densify.motion_resolution",
-            ds.motion_resolution,
-            |v| (1e-4..=0.1).contains(&v),
-            "[0.0001, 0.1]",
-        )?;
-        let cl = &self.collision_labels;
-        check(
-            "collision_labels.positive_fraction",
-            cl.positive_fraction,
-            |v| (0.0..=1.0).contains(&v),
-            "0 ..= 1",
-        )?;
-        check(
-            "collision_labels.translation_sigma",
-            cl.translation_sigma,
-            |v| v >= 0.0,
-            "[0, inf)",
-        )?;
-        check(
-            "collision_labels.rotation_sigma",
-            cl.rotation_sigma,
-            |v| v >= 0.0,
-            "[0, inf)",
-        )?;
-        check(
-            "collision_labels.margin",
-            cl.margin,
-            |v| v >= 0.0,
-            "[0, inf)",
-        )?;
-        if cl.per_trajectory > 100_000 || cl.draws_per_sample == 0 {
-            bail!(
-                "collision_labels.per_trajectory must be at most 100000 and draws_per_sample at least 1"
-            );
-        }
-        if cl.approach > cl.per_trajectory || cl.approach_waypoints == 0 {
-            bail!(
-                "collision_labels.approach = {} must be at most per_trajectory ({}), and approach_waypoints = {} at least 1",
-                cl.approach,
-                cl.per_trajectory,
-                cl.approach_waypoints
-            );
-        }
-        let rm = &self.roadmap;
-        if rm.neighbours > 1000 {
-            bail!(
-                "roadmap.neighbours = {} is out of range 0 ..= 1000",
-                rm.neighbours
-            );
-        }
-        check(
-            "roadmap.radius",
-            rm.radius,
-            |v| v > 0.0 && v <= 1.0,
-            "(0, 1]",
-        )?;
-        check(
-            "roadmap.check_spacing",
-            rm.check_spacing,
-            |v| v > 0.0 && v <= 1.0,
-            "(0, 1]",
-        )?;
-        let ng = &self.near_goal;
-        if ng.per_trajectory > 1000 || ng.attempts == 0 || ng.attempts > 1000 {
-            bail!(
-                "near_goal.per_trajectory = {} must be in 0 ..= 1000 and near_goal.attempts = {} in 1 ..= 1000",
-                ng.per_trajectory,
-                ng.attempts
-            );
-        }
-        check(
-            "near_goal.translation_sigma",
-            ng.translation_sigma,
-            |v| v > 0.0 && v <= 0.1,
-            "(0, 0.1] (m)",
-        )?;
-        check(
-            "near_goal.rotation_sigma",
-            ng.rotation_sigma,
-            |v| v > 0.0 && v <= 1.0,
-            "(0, 1] (rad)",
-        )?;
+        .validate()?;
+        check_count("dataset.trajectories", d.trajectories, 1, 1_000_000_000)?;
+        check_count("dataset.retries", d.retries as u64, 1, 1_000_000)?;
+        check_count("dataset.chunk", d.chunk, 1, 10_000_000)?;
+        self.planner.validate()?;
+        self.start.validate()?;
+        self.densify.validate()?;
+        self.collision_labels.validate()?;
+        self.roadmap.validate()?;
+        self.near_goal.validate()?;
         let b = &self.robot.base;
         if !b.iter().all(|v| v.is_finite()) || b[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12 {
             bail!(
@@ -991,6 +853,16 @@ impl Config {
         }
         Ok(())
     }
+}
+
+fn check_count(key: &'static str, value: u64, lo: u64, hi: u64) -> Result<()> {
+    nmf_core::check::holds(
+        (lo..=hi).contains(&value),
+        key,
+        value,
+        &format!("{lo} ..= {hi}"),
+    )?;
+    Ok(())
 }
 
 fn check(key: &str, value: f64, ok: impl Fn(f64) -> bool, range: &str) -> Result<()> {
@@ -1058,5 +930,9 @@ mod tests {
         assert!(err("[experiment]\nfractions = [1.5]\n").contains("experiment.fractions"));
         assert!(err("[experiment]\nanchors = []\n").contains("experiment.anchors"));
         assert!(err("[dataset]\nbounds = [[1, 0, 0], [0, 1, 1]]\n").contains("dataset.bounds"));
+        // An infinite far corner once passed and left `null` in the manifest.
+        assert!(err("[dataset]\nbounds = [[0, 0, 0], [1, 1, inf]]\n").contains("dataset.bounds"));
+        assert!(err("[roadmap]\nstride = 0\n").contains("roadmap.stride"));
+        assert!(err("[dataset]\nchunk = 0\n").contains("dataset.chunk"));
     }
 }

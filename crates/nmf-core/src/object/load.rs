@@ -2,7 +2,7 @@
 //! happens afterwards, the same for every source, in `Object::from_triangles`.
 
 use std::fs::File;
-use std::io::BufReader;
+use std::io::{BufReader, Read};
 use std::path::Path;
 
 use nalgebra::Point3;
@@ -64,7 +64,20 @@ fn read_obj(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
 }
 
 fn read_stl(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
-    let mesh = stl_io::read_stl(reader).map_err(|e| {
+    let mut bytes = Vec::new();
+    reader
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::mesh(name, e.to_string()))?;
+    // A binary STL is 84 bytes of header and count, then 50 per triangle. Many CAD
+    // exporters start its free-form header with "solid", which makes stl_io take it for
+    // ASCII; the size settles it, and the header carries nothing nmf reads.
+    if bytes.len() >= 84 {
+        let count = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
+        if bytes.len() as u64 == 84 + 50 * count {
+            bytes[..80].fill(0);
+        }
+    }
+    let mesh = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).map_err(|e| {
         let detail = if e.kind() == std::io::ErrorKind::UnexpectedEof {
             "the file is empty or truncated".to_string()
         } else {
@@ -154,6 +167,10 @@ f 1 5 7 3\nf 2 4 8 6\nf 1 2 6 5\nf 3 7 8 4\nf 1 3 4 2\nf 5 6 8 7
             o.warnings()
         );
         assert!((o.volume() - cube.volume()).abs() < 1e-8);
+        // A binary file whose header starts with "solid " (as many CAD exporters write).
+        bin[..22].copy_from_slice(b"solid part exported by");
+        let p = write(&dir, "cad.stl", &bin);
+        assert!((Object::load(&p, 1.0).unwrap().volume() - cube.volume()).abs() < 1e-8);
 
         let mut ascii = String::from("solid cube\n");
         for t in &tris {
