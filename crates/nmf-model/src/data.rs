@@ -62,21 +62,47 @@ pub struct Normalisation {
     pub translation_std: [f32; 3],
     /// Path lengths are predicted in units of this (the training mean).
     pub path_length_scale: f32,
+    /// Smallest and largest translation of the training poses on each axis (object
+    /// frame, m); models saved before it have none.
+    #[serde(default)]
+    pub translation_range: Option<[[f32; 3]; 2]>,
 }
 
 impl Normalisation {
+    /// How far (m) past the box of the training poses a translation still counts as
+    /// inside the training region.
+    pub const TRAINING_REGION_MARGIN: f32 = 0.05;
+
+    /// Whether a translation (object frame, m) lies in the region the training poses
+    /// covered (their box, grown by [`Self::TRAINING_REGION_MARGIN`]; for a model saved
+    /// without that box, three standard deviations about the mean); the fields' answers
+    /// outside it are extrapolation.
+    pub fn in_training_region(&self, translation: [f64; 3]) -> bool {
+        let m = Self::TRAINING_REGION_MARGIN;
+        (0..3).all(|k| {
+            let v = translation[k] as f32;
+            match self.translation_range {
+                Some([lo, hi]) => v >= lo[k] - m && v <= hi[k] + m,
+                None => ((v - self.translation_mean[k]) / self.translation_std[k]).abs() <= 3.0,
+            }
+        })
+    }
+
     /// From the training path-length samples of all objects.
     pub fn fit(objects: &[ObjectData]) -> Normalisation {
         let mut n = 0f64;
         let mut sum = [0f64; 3];
         let mut sq = [0f64; 3];
         let mut label = 0f64;
+        let mut range = [[f32::INFINITY; 3], [f32::NEG_INFINITY; 3]];
         for o in objects {
             for (p, &l) in o.path_train.poses.iter().zip(&o.path_train.labels) {
                 for a in 0..3 {
                     let v = p[6 + a] as f64;
                     sum[a] += v;
                     sq[a] += v * v;
+                    range[0][a] = range[0][a].min(p[6 + a]);
+                    range[1][a] = range[1][a].max(p[6 + a]);
                 }
                 label += l as f64;
                 n += 1.0;
@@ -89,6 +115,7 @@ impl Normalisation {
             translation_mean: mean.map(|v| v as f32),
             translation_std: std.map(|v| v as f32),
             path_length_scale: ((label / n) as f32).max(1e-6),
+            translation_range: (range[0][0] <= range[1][0]).then_some(range),
         }
     }
 
@@ -108,7 +135,10 @@ impl Normalisation {
                 .iter()
                 .all(|v| v.is_finite() && *v > 0.0)
             && self.path_length_scale.is_finite()
-            && self.path_length_scale > 0.0;
+            && self.path_length_scale > 0.0
+            && self.translation_range.is_none_or(|[lo, hi]| {
+                (0..3).all(|k| lo[k].is_finite() && hi[k].is_finite() && lo[k] <= hi[k])
+            });
         if ok {
             Ok(())
         } else {

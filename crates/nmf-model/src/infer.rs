@@ -102,6 +102,7 @@ impl ValueField {
                 translation_mean: [0.0; 3],
                 translation_std: [0.1; 3],
                 path_length_scale: 0.3,
+                translation_range: None,
             },
             datasets: Vec::new(),
             epochs: 0,

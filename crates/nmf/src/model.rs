@@ -176,19 +176,48 @@ pub fn run_query(out: &Output, config: &Config, args: &QueryArgs) -> Result<()> 
     let poses = args
         .pose
         .chunks(7)
-        .map(|p| pose_from_parts([p[0], p[1], p[2]], [p[3], p[4], p[5], p[6]]))
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|p| {
+            // The fields compute in float32: a coordinate past its range is an error, not
+            // an answer computed from infinities.
+            if p.iter().any(|v| v.abs() > f32::MAX as f64) {
+                bail!("--pose {p:?} overflows float32, the fields' precision");
+            }
+            Ok(pose_from_parts(
+                [p[0], p[1], p[2]],
+                [p[3], p[4], p[5], p[6]],
+            )?)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let inside: Vec<bool> = poses
+        .iter()
+        .map(|p| {
+            let t = p.translation.vector;
+            field
+                .description
+                .normalisation
+                .in_training_region([t.x, t.y, t.z])
+        })
+        .collect();
+    if inside.iter().any(|i| !i) {
+        log::warn!(
+            "{} of {} poses lie outside the region the model was trained on; its answers there are extrapolation",
+            inside.iter().filter(|i| !**i).count(),
+            poses.len()
+        );
+    }
     let embedded = field.embed_object(&object, args.seed.unwrap_or(config.seed))?;
     let inputs: Vec<[f32; 9]> = poses.iter().map(nmf_model::infer::pose9).collect();
     let preds = embedded.query(&inputs);
     let doc: Vec<_> = poses
         .iter()
         .zip(&preds)
-        .map(|(p, r)| {
+        .zip(&inside)
+        .map(|((p, r), inside)| {
             json!({
                 "pose": serialize_pose(p, serde_json::value::Serializer).unwrap_or_default(),
                 "path_length": r.path_length,
                 "collision_probability": r.collision,
+                "in_training_region": inside,
             })
         })
         .collect();
@@ -196,10 +225,17 @@ pub fn run_query(out: &Output, config: &Config, args: &QueryArgs) -> Result<()> 
         preds
             .iter()
             .zip(args.pose.chunks(7))
-            .map(|(r, p)| {
+            .zip(&inside)
+            .map(|((r, p), inside)| {
                 format!(
-                    "pose {p:?}: path length {:.4} m, collision probability {:.3}",
-                    r.path_length, r.collision
+                    "pose {p:?}: path length {:.4} m, collision probability {:.3}{}",
+                    r.path_length,
+                    r.collision,
+                    if *inside {
+                        ""
+                    } else {
+                        " (outside the training region)"
+                    }
                 )
             })
             .collect::<Vec<_>>()

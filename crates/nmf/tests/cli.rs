@@ -487,7 +487,14 @@ fn train_and_query_a_tiny_model() {
         assert!(p["path_length"].as_f64().unwrap() >= 0.0);
         let c = p["collision_probability"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&c));
+        assert!(p["in_training_region"].is_boolean());
     }
+    // Just above the object, where the tiny dataset's trajectories end, is inside.
+    assert_eq!(preds[0]["in_training_region"], true);
+    // Far outside the workspace: answered, and said to be outside; past float32: an error.
+    let far = json(&["query", "--model", m, "--pose=1e3,0,0,1,0,0,0"]);
+    assert_eq!(far["predictions"][0]["in_training_region"], false);
+    assert!(fails(&["query", "--model", m, "--pose=1e300,0,0,1,0,0,0"]).contains("overflows"));
     // Reaching episodes with the tiny model and with the oracle: same seed, same bytes.
     let run = |name: &str, extra: &[&str]| {
         let out = dir.path().join(name);
