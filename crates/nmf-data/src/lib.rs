@@ -1120,6 +1120,7 @@ pub struct DatasetInfo {
 
 /// Verifies the checksums of every file and histograms the path-length labels.
 pub fn inspect(dir: &Path, bins: usize) -> Result<DatasetInfo> {
+    check::count("bins", bins, 1, 1_000_000)?;
     let path = dir.join("manifest.json");
     if !path.exists() {
         return Err(Error::File(format!(

@@ -116,8 +116,38 @@ impl ModelConfig {
         if !(0.0..1.0).contains(&self.leaky_slope) {
             return bad("leaky_slope", "must be in [0, 1)");
         }
+        // Sizes bounded so that what they allocate is an error here, not an abort later:
+        // the encoder's k-NN holds points² distances per cloud, each head layers · hidden²
+        // weights.
+        for (key, v, hi) in [
+            ("points", self.points, 16_384),
+            ("k", self.k, 1024),
+            ("feature", self.feature, 8192),
+            ("layers", self.layers, 256),
+            ("hidden", self.hidden, 8192),
+        ] {
+            if v > hi {
+                return bad(key, &format!("{v} is more than {hi}"));
+            }
+        }
+        if self.edge_channels.len() > 16 || self.edge_channels.iter().any(|&c| c > 4096) {
+            return bad("edge_channels", "at most 16 sizes of at most 4096 each");
+        }
+        let weights = 2 * self.layers * self.hidden * (self.hidden + 9 + self.feature);
+        if weights > Self::MAX_WEIGHTS {
+            return bad(
+                "hidden",
+                &format!(
+                    "the heads would hold {weights} weights (model.layers x model.hidden^2; at most {})",
+                    Self::MAX_WEIGHTS
+                ),
+            );
+        }
         Ok(())
     }
+
+    /// The most weights the two heads may hold (1 GB of float32).
+    pub const MAX_WEIGHTS: usize = 250_000_000;
 }
 
 /// How the fields are trained.
@@ -196,10 +226,16 @@ impl TrainConfig {
         if !(self.epsilon > 0.0 && self.epsilon.is_finite()) {
             return bad("epsilon", "must be positive");
         }
-        if self.clouds_per_step == 0 || self.poses_per_cloud == 0 {
+        if !(1..=1024).contains(&self.clouds_per_step) {
+            return bad("clouds_per_step", "must be in 1 ..= 1024");
+        }
+        if !(1..=1_048_576).contains(&self.poses_per_cloud) {
+            return bad("poses_per_cloud", "must be in 1 ..= 1048576");
+        }
+        if self.clouds_per_step * self.poses_per_cloud > 4_194_304 {
             return bad(
-                "clouds_per_step",
-                "clouds_per_step and poses_per_cloud must be positive",
+                "poses_per_cloud",
+                "clouds_per_step x poses_per_cloud (poses per step) must be at most 4194304",
             );
         }
         if !(self.validation_fraction > 0.0 && self.validation_fraction < 1.0) {
@@ -208,8 +244,11 @@ impl TrainConfig {
         if !(self.data_fraction > 0.0 && self.data_fraction <= 1.0) {
             return bad("data_fraction", "must be in (0, 1]");
         }
-        if self.validation_max == 0 {
-            return bad("validation_max", "must be positive");
+        if !(1..=100_000_000).contains(&self.validation_max) {
+            return bad("validation_max", "must be in 1 ..= 100000000");
+        }
+        if self.samples_per_epoch > 1_000_000_000 {
+            return bad("samples_per_epoch", "must be at most 1000000000");
         }
         if !(self.near_goal_weight >= 0.0 && self.near_goal_weight <= 1000.0) {
             return bad("near_goal_weight", "must be in [0, 1000]");

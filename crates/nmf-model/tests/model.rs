@@ -312,6 +312,16 @@ fn bad_checkpoints_are_clear_errors() {
     std::fs::write(&j, serde_json::to_string(&desc).unwrap()).unwrap();
     let err = ValueField::load(copy.path()).err().unwrap().to_string();
     assert!(err.contains("shape"), "{err}");
+    // A size that would abort on its allocation.
+    let mut huge = original.clone();
+    huge["model"]["points"] = 10_000_000.into();
+    huge["sha256"] = serde_json::Value::Null;
+    std::fs::write(&j, serde_json::to_string(&huge).unwrap()).unwrap();
+    let err = ValueField::load(copy.path()).err().unwrap().to_string();
+    assert!(
+        err.contains("model.json") && err.contains("model.points"),
+        "{err}"
+    );
     // No dataset named (the object is unknown): an error, not an index out of bounds.
     let mut desc = original;
     desc["datasets"] = serde_json::json!([]);

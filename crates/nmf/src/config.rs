@@ -934,5 +934,12 @@ mod tests {
         assert!(err("[dataset]\nbounds = [[0, 0, 0], [1, 1, inf]]\n").contains("dataset.bounds"));
         assert!(err("[roadmap]\nstride = 0\n").contains("roadmap.stride"));
         assert!(err("[dataset]\nchunk = 0\n").contains("dataset.chunk"));
+        // Sizes whose allocation would abort are errors naming the key.
+        assert!(err("[model]\npoints = 10000000\n").contains("model.points"));
+        assert!(err("[model]\nhidden = 100000\n").contains("model.hidden"));
+        assert!(err("[model]\nlayers = 200\nhidden = 4096\n").contains("model.hidden"));
+        assert!(err("[model]\nfeature = 1000000\n").contains("model.feature"));
+        assert!(err("[train]\nposes_per_cloud = 1000000000\n").contains("train.poses_per_cloud"));
+        assert!(err("[train]\nclouds_per_step = 100000\n").contains("train.clouds_per_step"));
     }
 }

@@ -216,8 +216,8 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
 pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
     match command {
         DatasetCommand::Info { dir, bins } => {
-            if *bins == 0 {
-                bail!("--bins must be at least 1");
+            if !(1..=1_000_000).contains(bins) {
+                bail!("--bins = {bins} is out of range 1 ..= 1000000");
             }
             let info = inspect(dir, *bins)?;
             out.emit(&info, || {

@@ -362,8 +362,11 @@ fn objects_sample(
     path: &Path,
     encoding: Encoding,
 ) -> Result<()> {
-    if points == 0 {
-        bail!("--points must be at least 1");
+    if !(1..=nmf_core::Object::MAX_SAMPLES).contains(&points) {
+        bail!(
+            "--points = {points} is out of range 1 ..= {}",
+            nmf_core::Object::MAX_SAMPLES
+        );
     }
     let o = load_object(arg)?;
     let sample = o.sample_surface(points, seed)?;

@@ -161,6 +161,28 @@ fn sample_is_deterministic_and_atomic() {
     assert!(
         fails(&["objects", "sample", "bowl", "--points", "0", "--out", bad]).contains("points")
     );
+    // Sizes that would abort on their allocation are errors naming the flag.
+    let ok_dir = dir.path().join("big.ply");
+    let big = ok_dir.to_str().unwrap();
+    let e = fails(&[
+        "objects",
+        "sample",
+        "bowl",
+        "--points",
+        "2000000000",
+        "--out",
+        big,
+    ]);
+    assert!(e.contains("--points") && e.contains("out of range"), "{e}");
+    assert!(!ok_dir.exists());
+    let e = fails(&[
+        "dataset",
+        "info",
+        dir.path().to_str().unwrap(),
+        "--bins",
+        "100000000000",
+    ]);
+    assert!(e.contains("--bins") && e.contains("out of range"), "{e}");
 }
 
 #[test]

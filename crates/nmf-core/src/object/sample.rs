@@ -25,12 +25,22 @@ pub enum PlyFormat {
 }
 
 impl Object {
+    /// The most surface points [`Object::sample_surface`] draws (48 MB of points and
+    /// normals).
+    pub const MAX_SAMPLES: usize = 2_000_000;
+
     /// `n` points drawn uniformly by area over the surface (a triangle is chosen with
     /// probability proportional to its area, then a uniform point in it), each with its
     /// triangle's outward normal. The same seed gives the same sample.
     pub fn sample_surface(&self, n: usize, seed: u64) -> Result<SurfaceSample> {
-        if n == 0 {
-            return Err(Error::param("points", "at least one point is needed"));
+        if !(1..=Self::MAX_SAMPLES).contains(&n) {
+            return Err(Error::param(
+                "points",
+                format!(
+                    "{n} points asked; between 1 and {} can be sampled",
+                    Self::MAX_SAMPLES
+                ),
+            ));
         }
         let mut cdf = Vec::with_capacity(self.triangles.len());
         let mut total = 0.0;
