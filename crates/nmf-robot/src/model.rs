@@ -165,6 +165,28 @@ impl Robot {
         Ok(())
     }
 
+    /// An upper bound of the TCP's distance from the base origin (m): the chain's offsets
+    /// and prismatic travels laid end to end, however the joints turn.
+    pub fn reach(&self) -> f64 {
+        let chain: f64 = self
+            .joints
+            .iter()
+            .map(|j| {
+                let travel = match j.kind {
+                    JointKind::Revolute => 0.0,
+                    JointKind::Prismatic => j.lower.abs().max(j.upper.abs()),
+                };
+                j.origin.translation.vector.norm() + travel
+            })
+            .sum();
+        chain
+            + self.links[self.links.len() - 1]
+                .offset
+                .translation
+                .vector
+                .norm()
+    }
+
     /// Whether every joint value is finite and within its limits.
     pub fn within_limits(&self, q: &[f64]) -> bool {
         q.len() == self.dof()

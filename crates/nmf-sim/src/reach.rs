@@ -271,6 +271,7 @@ impl Bench {
             seed ^ nmf_core::seed::mix(index as u64 + 1),
         ));
         let duration = config.steps as f64 * dt;
+        self.check_reach(config)?;
         for _ in 0..1000 {
             let x = uniform(&mut rng, config.place_x);
             let y = uniform(&mut rng, config.place_y);
@@ -300,6 +301,35 @@ impl Bench {
         Err(Error::Episode(format!(
             "episode {index}: no collision-free start the arm reaches near the object in 1000 draws"
         )))
+    }
+
+    /// An error at once, instead of a thousand draws, when no grasp of the object
+    /// anywhere in the placement area is within the arm's reach (a base far from the
+    /// table, a placement area beyond the arm).
+    fn check_reach(&self, config: &ReachConfig) -> Result<()> {
+        let base = self.robot.base().translation.vector;
+        let nearest = Vector3::new(
+            base.x.clamp(config.place_x[0], config.place_x[1]),
+            base.y.clamp(config.place_y[0], config.place_y[1]),
+            0.0,
+        );
+        let grasp = self
+            .grasps
+            .iter()
+            .map(|g| (self.rest * g * Gripper::tcp()).translation.vector.norm())
+            .fold(0.0, f64::max);
+        let gap = (nearest - base).norm() - grasp - config.start_translation[1];
+        let reach = self.robot.reach();
+        if gap > reach {
+            return Err(Error::Episode(format!(
+                "no grasp can be reached: the placement area (reach.place_x {:?}, reach.place_y {:?}) is {:.2} m from the robot's base at {:?}, and its TCP reaches at most {reach:.2} m (check robot.base)",
+                config.place_x,
+                config.place_y,
+                (nearest - base).norm(),
+                [base.x, base.y, base.z],
+            )));
+        }
+        Ok(())
     }
 
     fn draw_start(

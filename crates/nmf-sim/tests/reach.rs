@@ -81,3 +81,27 @@ fn bad_reach_parameters_are_errors() {
             .contains("reach.steps")
     );
 }
+
+/// A robot base far from the table is found at once (the reach bound), not after a
+/// thousand draws of IK; the Panda's bound covers what FK gives.
+#[test]
+fn an_unreachable_placement_is_an_error_at_once() {
+    let mut bench = bench();
+    let reach = bench.robot.reach();
+    for q in [[0.0; 7], nmf_robot::PANDA_HOME] {
+        let d = bench.robot.tcp(&q).translation.vector.norm();
+        assert!(d <= reach, "{d} > {reach}");
+    }
+    assert!(reach < 1.5, "{reach}");
+    bench
+        .robot
+        .set_base(nalgebra::Isometry3::translation(100.0, 100.0, 0.0));
+    let err = bench
+        .draw_episode(&ReachConfig::default(), Mode::Static, 0.02, 3, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("no grasp can be reached") && err.contains("robot.base"),
+        "{err}"
+    );
+}
