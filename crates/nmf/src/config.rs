@@ -697,6 +697,11 @@ impl Config {
     /// Parses and validates configuration text.
     pub fn parse(text: &str) -> Result<Config> {
         let config: Config = toml::from_str(text).map_err(|e| anyhow::anyhow!("{e}"))?;
+        // serde fills a fixed-size array from the first elements of a longer one; every
+        // array given must have the length of the value it sets.
+        let given: toml::Table = toml::from_str(text).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let parsed = toml::Table::try_from(&config)?;
+        same_lengths(&given, &parsed, "")?;
         config.validate()?;
         Ok(config)
     }
@@ -855,6 +860,33 @@ impl Config {
     }
 }
 
+/// An error naming the first array in `given` longer or shorter than the value it set in
+/// `parsed` (the same configuration after parsing).
+fn same_lengths(given: &toml::Table, parsed: &toml::Table, prefix: &str) -> Result<()> {
+    for (key, g) in given {
+        let name = format!("{prefix}{key}");
+        match (g, parsed.get(key)) {
+            (toml::Value::Table(g), Some(toml::Value::Table(p))) => {
+                same_lengths(g, p, &format!("{name}."))?
+            }
+            (toml::Value::Array(g), Some(toml::Value::Array(p))) => {
+                if g.len() != p.len() {
+                    bail!("{name} has {} values; it takes {}", g.len(), p.len());
+                }
+                for (k, (gi, pi)) in g.iter().zip(p).enumerate() {
+                    if let (toml::Value::Array(a), toml::Value::Array(b)) = (gi, pi)
+                        && a.len() != b.len()
+                    {
+                        bail!("{name}[{k}] has {} values; it takes {}", a.len(), b.len());
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 fn check_count(key: &'static str, value: u64, lo: u64, hi: u64) -> Result<()> {
     nmf_core::check::holds(
         (lo..=hi).contains(&value),
@@ -934,6 +966,16 @@ mod tests {
         assert!(err("[dataset]\nbounds = [[0, 0, 0], [1, 1, inf]]\n").contains("dataset.bounds"));
         assert!(err("[roadmap]\nstride = 0\n").contains("roadmap.stride"));
         assert!(err("[dataset]\nchunk = 0\n").contains("dataset.chunk"));
+        // A fixed-size array given too many or too few values.
+        let e = err("[robot]\nbase = [0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0]\n");
+        assert!(e.contains("robot.base has 14 values; it takes 7"), "{e}");
+        let e = err("[dataset]\nbounds = [[0, 0, 0, 5], [1, 1, 1]]\n");
+        assert!(
+            e.contains("dataset.bounds[0] has 4 values; it takes 3"),
+            "{e}"
+        );
+        let e = err("[reach]\nplace_x = [0.4]\n");
+        assert!(e.contains("place_x"), "{e}");
         // Sizes whose allocation would abort are errors naming the key.
         assert!(err("[model]\npoints = 10000000\n").contains("model.points"));
         assert!(err("[model]\nhidden = 100000\n").contains("model.hidden"));
