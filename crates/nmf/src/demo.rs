@@ -84,7 +84,29 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
         timings.push((what.to_string(), t.elapsed().as_secs_f64()));
         anyhow::Ok(())
     };
-    let exists = |name: &str| dir.join(name).exists();
+    // A stage is done when its output is there and whole: JSON that parses, a PNG
+    // with its signature. A file a user or another tool left there in another form
+    // is not taken for a result; the stage runs again and replaces it.
+    let exists = |name: &str| {
+        let path = dir.join(name);
+        let Ok(bytes) = std::fs::read(&path) else {
+            return false;
+        };
+        let whole = if name.ends_with(".json") {
+            serde_json::from_slice::<serde_json::Value>(&bytes).is_ok()
+        } else if name.ends_with(".png") {
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n")
+        } else {
+            true
+        };
+        if !whole {
+            log::warn!(
+                "{} is not a complete result; its stage runs again",
+                path.display()
+            );
+        }
+        whole
+    };
 
     step(
         1,
@@ -98,12 +120,17 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
             )
         },
     )?;
-    step(
-        2,
-        "trajectory dataset",
-        exists("data/manifest.json"),
-        &mut || report::generate(&config_path, quiet, object, args.trajectories, &[], &data),
-    )?;
+    let dataset_done = exists("data/manifest.json");
+    if dataset_done {
+        // A dataset is not regenerated over (nothing a user made is lost): a corrupted one
+        // is an error that says so.
+        let manifest = nmf_data::read_manifest(&data.join("manifest.json"))?;
+        nmf_data::verify(&data, &manifest)
+            .map_err(|e| anyhow::anyhow!("{e}; remove {} to generate it again", data.display()))?;
+    }
+    step(2, "trajectory dataset", dataset_done, &mut || {
+        report::generate(&config_path, quiet, object, args.trajectories, &[], &data)
+    })?;
     let trained =
         nmf_model::ValueField::load(&model).is_ok_and(|f| f.description.epochs >= args.epochs);
     step(3, "training both fields", trained, &mut || {

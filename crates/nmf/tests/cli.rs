@@ -738,6 +738,25 @@ fn demo_runs_the_pipeline_and_writes_the_report() {
         std::fs::read(out.join("grasp/trials.json")).unwrap(),
         before
     );
+    // A garbage grasps.json is not a finished stage: it is made again. A corrupted
+    // dataset is an error, not regenerated over.
+    std::fs::write(out.join("grasps.json"), b"garbage").unwrap();
+    let again = nmf().args(args).output().unwrap();
+    assert!(again.status.success());
+    let log = String::from_utf8(again.stderr).unwrap();
+    assert!(log.contains("not a complete result"), "{log}");
+    let grasps = std::fs::read(out.join("grasps.json")).unwrap();
+    serde_json::from_slice::<serde_json::Value>(&grasps).unwrap();
+    let victim = out.join("data/collisions-00000.parquet");
+    let mut bytes = std::fs::read(&victim).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 1;
+    std::fs::write(&victim, bytes).unwrap();
+    let e = fails(&args);
+    assert!(
+        e.contains("do not match the manifest") && e.contains("to generate it again"),
+        "{e}"
+    );
 }
 
 #[test]
