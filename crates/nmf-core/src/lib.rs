@@ -17,6 +17,8 @@ pub mod collision;
 pub mod distance;
 mod error;
 pub mod fps;
+#[cfg(feature = "fuzz")]
+pub mod fuzz;
 pub mod gripper;
 pub mod io;
 pub mod object;

@@ -70,8 +70,7 @@ fn next_name(dir: &Path, name: &str) -> PathBuf {
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    nmf_core::io::write_atomically(path, |w| w.write_all(bytes))
-        .map_err(|e| Error::Io(e.to_string()))
+    nmf_core::io::write_atomically(path, |w| w.write_all(bytes)).map_err(Error::from)
 }
 
 /// The safetensors bytes of `w`.

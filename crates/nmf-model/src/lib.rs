@@ -40,12 +40,12 @@ pub enum Error {
     Diverged(String),
     #[error("{0}")]
     Io(String),
-}
-
-impl From<nmf_data::Error> for Error {
-    fn from(e: nmf_data::Error) -> Self {
-        Error::Data(e.to_string())
-    }
+    /// A dataset that cannot be read (its own error, kept as the cause).
+    #[error(transparent)]
+    Dataset(#[from] nmf_data::Error),
+    /// A file that cannot be written, or an output directory another run holds.
+    #[error(transparent)]
+    Core(#[from] nmf_core::Error),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

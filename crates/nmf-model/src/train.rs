@@ -133,7 +133,7 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
             opts.train.clouds_per_step
         )));
     }
-    let _lock = nmf_core::io::lock_dir(&opts.out).map_err(|e| Error::Io(e.to_string()))?;
+    let _lock = nmf_core::io::lock_dir(&opts.out)?;
     let started = Instant::now();
     let objects: Vec<ObjectData> = opts
         .data
@@ -325,8 +325,7 @@ fn write_csv(dir: &Path, metrics: &[EpochMetrics]) -> Result<()> {
         text.push('\n');
     }
     let path = dir.join("metrics.csv");
-    nmf_core::io::write_atomically(&path, |w| w.write_all(text.as_bytes()))
-        .map_err(|e| Error::Io(e.to_string()))
+    nmf_core::io::write_atomically(&path, |w| w.write_all(text.as_bytes())).map_err(Error::from)
 }
 
 /// One step's inputs.
