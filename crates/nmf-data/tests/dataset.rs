@@ -407,3 +407,77 @@ fn generate_validates_its_specification() {
     }
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+/// A small complete dataset, made once for the fuzz targets.
+fn fuzz_dataset() -> &'static Path {
+    static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        run(dir.path(), &setup(), 2, Shard::WHOLE, false);
+        dir
+    })
+    .path()
+}
+
+/// Fuzz targets of the dataset readers: a mutated manifest or Parquet file is read
+/// (manifest, `inspect`, `verify`, the column readers) to a clean error or a valid
+/// result, never a panic or an abort.
+mod fuzz {
+    use super::*;
+    use nmf_core::fuzz::{config, mutations};
+    use nmf_data::files::{read_bool_column, row_count};
+    use proptest::prelude::*;
+
+    /// A copy of the fuzz dataset, for one target to overwrite a file of.
+    fn copy() -> tempfile::TempDir {
+        let dir = tempfile::tempdir().unwrap();
+        for e in std::fs::read_dir(fuzz_dataset()).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), dir.path().join(e.file_name())).unwrap();
+        }
+        dir
+    }
+
+    fn valid(name: &str) -> Vec<u8> {
+        std::fs::read(fuzz_dataset().join(name)).unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(config())]
+
+        #[test]
+        fn manifests(bytes in mutations(valid("manifest.json"))) {
+            let dir = copy();
+            let path = dir.path().join("manifest.json");
+            std::fs::write(&path, &bytes).unwrap();
+            if let Ok(m) = read_manifest(&path) {
+                let _ = nmf_data::verify(dir.path(), &m);
+            }
+            let _ = inspect(dir.path(), 10);
+        }
+
+        #[test]
+        fn trajectory_files(bytes in mutations(valid("trajectories-00000.parquet"))) {
+            let dir = copy();
+            let path = dir.path().join("trajectories-00000.parquet");
+            std::fs::write(&path, &bytes).unwrap();
+            let _ = row_count(&path);
+            let _ = read_f32_column(&path, "path_length");
+            let _ = read_i64_column(&path, "trajectory");
+            let _ = read_i32_column(&path, "goal");
+            let info = inspect(dir.path(), 10).unwrap();
+            prop_assert!(bytes == valid("trajectories-00000.parquet")
+                || info.corrupted == vec!["trajectories-00000.parquet".to_string()]);
+        }
+
+        #[test]
+        fn collision_files(bytes in mutations(valid("collisions-00000.parquet"))) {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("collisions-00000.parquet");
+            std::fs::write(&path, &bytes).unwrap();
+            let _ = row_count(&path);
+            let _ = read_bool_column(&path, "collides");
+            let _ = read_i32_column(&path, "source");
+        }
+    }
+}

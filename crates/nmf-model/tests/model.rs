@@ -435,3 +435,51 @@ fn divergence_is_a_clear_error() {
     // Nothing that looks like a finished model was written.
     assert!(!tmp.path().join("model.json").exists());
 }
+
+/// Fuzz targets of the model readers: a mutated `model.safetensors` (read past its
+/// checksum, as a caller of `decode_weights` does) or `model.json` gives a clean error or
+/// a valid model, never a panic or an abort.
+mod fuzz {
+    use super::*;
+    use nmf_core::fuzz::{config, mutations};
+    use proptest::prelude::*;
+
+    fn valid(name: &str) -> Vec<u8> {
+        std::fs::read(trained().0.path().join(name)).unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(config())]
+
+        #[test]
+        fn weight_files(bytes in mutations(valid("model.safetensors"))) {
+            let desc = checkpoint::read_description(trained().0.path()).unwrap();
+            let path = Path::new("model.safetensors");
+            if let Ok(w) = checkpoint::decode_weights(&bytes, path)
+                && nmf_model::weights::check(&w, &desc.model).is_ok()
+            {
+                // Weights that pass the check give finite answers.
+                let field = ValueField::new(desc, w);
+                let embedded = field.embed_object(&Object::builtin("box_a").unwrap(), 0).unwrap();
+                let p = embedded.query(&random_poses(4, 1));
+                prop_assert!(p.iter().all(|p| p.path_length.is_finite() && p.collision.is_finite()));
+            }
+        }
+
+        #[test]
+        fn descriptions(bytes in mutations(valid("model.json"))) {
+            let dir = tempfile::tempdir().unwrap();
+            for f in ["model.safetensors", "optimizer.bin"] {
+                std::fs::copy(trained().0.path().join(f), dir.path().join(f)).unwrap();
+            }
+            std::fs::write(dir.path().join("model.json"), &bytes).unwrap();
+            match ValueField::load(dir.path()) {
+                Ok(field) => {
+                    let p = field.embed_object(&Object::builtin("box_a").unwrap(), 0);
+                    prop_assert!(p.is_ok());
+                }
+                Err(e) => prop_assert!(e.to_string().contains(&dir.path().display().to_string()), "{e}"),
+            }
+        }
+    }
+}

@@ -984,4 +984,23 @@ mod tests {
         assert!(err("[train]\nposes_per_cloud = 1000000000\n").contains("train.poses_per_cloud"));
         assert!(err("[train]\nclouds_per_step = 100000\n").contains("train.clouds_per_step"));
     }
+
+    mod fuzz {
+        use super::*;
+        use nmf_core::fuzz::{config, mutations};
+        use proptest::prelude::*;
+
+        proptest! {
+            #![proptest_config(config())]
+
+            /// Mutations of the documented default configuration parse to a valid
+            /// configuration or to an error, never a panic; what parses validates.
+            #[test]
+            fn config_files(bytes in mutations(DEFAULT_TOML.as_bytes().to_vec())) {
+                if let Ok(c) = Config::parse(&String::from_utf8_lossy(&bytes)) {
+                    prop_assert!(c.validate().is_ok());
+                }
+            }
+        }
+    }
 }
