@@ -238,6 +238,25 @@ fn read_column<T, F>(path: &Path, name: &str, read: F) -> Result<Vec<T>>
 where
     F: Fn(ColumnReader, usize, &mut Vec<T>) -> parquet::errors::Result<bool>,
 {
+    // The parquet crate panics on some malformed pages ("Decoder for dict should have
+    // been set", found by the fuzz target) where it should return an error; every dataset
+    // reader verifies the checksums first, and this guard makes a file that gets past
+    // them an error too.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        read_column_of(path, name, read)
+    }))
+    .unwrap_or_else(|_| {
+        Err(Error::File(format!(
+            "{}: column {name:?} cannot be decoded (a malformed Parquet page)",
+            path.display()
+        )))
+    })
+}
+
+fn read_column_of<T, F>(path: &Path, name: &str, read: F) -> Result<Vec<T>>
+where
+    F: Fn(ColumnReader, usize, &mut Vec<T>) -> parquet::errors::Result<bool>,
+{
     let file = File::open(path).map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
     let reader = SerializedFileReader::new(file).map_err(pq(path))?;
     let schema = reader.metadata().file_metadata().schema_descr_ptr();

@@ -372,7 +372,12 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
     if let Some(s) = args.steps {
         reach.steps = s;
     }
-    reach.validate()?;
+    reach.validate().map_err(|e| match args.steps {
+        Some(s) if e.to_string().contains("reach.steps") => {
+            anyhow::anyhow!("--steps = {s} is out of range 1 ..= 1000000")
+        }
+        _ => e.into(),
+    })?;
     let field = match (&args.model, args.oracle) {
         (Some(m), _) => Some(ValueField::load(m)?),
         (None, true) => None,

@@ -131,11 +131,33 @@ enum Encoding {
     Binary,
 }
 
+/// The command line, with negative numbers taken as values in every subcommand:
+/// `--trajectories -1` is a bad value for the flag, not an unknown flag `-1`.
+fn parse_cli() -> Cli {
+    use clap::{CommandFactory, FromArgMatches};
+    fn numbers(c: clap::Command) -> clap::Command {
+        c.allow_negative_numbers(true).mut_subcommands(numbers)
+    }
+    // Every failure exits with status 1, a usage error too (clap's own is 2); help and
+    // version exit 0.
+    let usage = |e: clap::Error| -> ! {
+        if e.use_stderr() {
+            let _ = e.print();
+            std::process::exit(1)
+        }
+        e.exit()
+    };
+    let matches = numbers(Cli::command())
+        .try_get_matches()
+        .unwrap_or_else(|e| usage(e));
+    Cli::from_arg_matches(&matches).unwrap_or_else(|e| usage(e))
+}
+
 fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
         .format_timestamp(None)
         .init();
-    let cli = Cli::parse();
+    let cli = parse_cli();
     match run(cli, false) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {

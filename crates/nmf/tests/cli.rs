@@ -164,6 +164,14 @@ fn sample_is_deterministic_and_atomic() {
     // Sizes that would abort on their allocation are errors naming the flag.
     let ok_dir = dir.path().join("big.ply");
     let big = ok_dir.to_str().unwrap();
+    // A negative count names its flag; a usage error exits 1 like every other error.
+    let e = fails(&["generate", "box_a", "--trajectories", "-1", "--out", big]);
+    assert!(e.contains("'--trajectories"), "{e}");
+    assert!(fails(&["objects", "smaple"]).contains("smaple"));
+    let e = fails(&[
+        "eval", "reach", "--oracle", "--object", "box_a", "--steps", "0", "--out", big,
+    ]);
+    assert!(e.contains("--steps = 0"), "{e}");
     let e = fails(&[
         "objects",
         "sample",
