@@ -215,11 +215,6 @@ pub struct NearGoalConfig {
     /// per-trajectory ones.
     #[serde(default)]
     pub collision_labels: bool,
-    /// Whether a start whose straight way to the goal collides is joined to it by a
-    /// planned path (the planner of the trajectory slots) instead of being drawn again.
-    /// Datasets made before this field read as `false`.
-    #[serde(default)]
-    pub plan: bool,
 }
 
 impl Default for NearGoalConfig {
@@ -230,7 +225,6 @@ impl Default for NearGoalConfig {
             rotation_sigma: 0.1,
             attempts: 10,
             collision_labels: true,
-            plan: false,
         }
     }
 }

@@ -694,29 +694,15 @@ fn near_goal_trajectories(
         let found = (0..c.attempts).find_map(|_| {
             let start =
                 labels::perturb_tcp(target, c.translation_sigma, c.rotation_sigma, &mut rng);
-            let follow = |poses: &[Pose]| {
-                densify(
-                    poses,
-                    &setup.goal_qs[goal],
-                    &setup.scene,
-                    &setup.robot,
-                    &setup.ik,
-                    &spec.densify,
-                )
-            };
-            match follow(&[start, *target]) {
-                Ok(t) => Some(t),
-                // Where the straight way in cuts the object (a start beside or above
-                // it), the way around is planned: those poses are where the field
-                // must learn that the goal is further than it looks.
-                Err(DensifyFailure::MotionCollision(_) | DensifyFailure::Collision(_))
-                    if c.plan && setup.scene.is_valid(&start) =>
-                {
-                    let path = plan(&start, target, &setup.scene, &spec.planner, &mut rng).ok()?;
-                    follow(&path.poses).ok()
-                }
-                Err(_) => None,
-            }
+            densify(
+                &[start, *target],
+                &setup.goal_qs[goal],
+                &setup.scene,
+                &setup.robot,
+                &setup.ik,
+                &spec.densify,
+            )
+            .ok()
         });
         match found {
             Some(t) => {

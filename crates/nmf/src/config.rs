@@ -172,9 +172,6 @@ attempts = 10
 # the collision field does not mark the grasp's neighbourhood as colliding and wall the
 # learned optimum off from it. Added to collision_labels.per_trajectory.
 collision_labels = true
-# A start whose straight way to the goal collides (beside or above the object) is
-# joined to it by a planned path ([planner]) instead of being drawn again.
-plan = false
 
 [robot]
 # URDF of the arm (a serial chain of revolute, continuous, prismatic and fixed joints);
