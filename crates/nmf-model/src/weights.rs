@@ -94,7 +94,13 @@ pub fn init(cfg: &ModelConfig, seed: u64) -> Weights {
         .collect()
 }
 
-/// Checks that `w` holds exactly the parameters of `cfg`, with finite values.
+/// The largest weight magnitude [`check`] accepts: trained heads and encoders stay
+/// within ±1, and a weight past this (a flipped exponent bit) makes the fields' answers
+/// overflow to infinities.
+pub const MAX_WEIGHT: f32 = 1000.0;
+
+/// Checks that `w` holds exactly the parameters of `cfg`, with finite values within
+/// ±[`MAX_WEIGHT`].
 pub fn check(w: &Weights, cfg: &ModelConfig) -> Result<(), String> {
     let layout = layout(cfg);
     for (name, shape) in &layout {
@@ -112,6 +118,11 @@ pub fn check(w: &Weights, cfg: &ModelConfig) -> Result<(), String> {
         }
         if a.data.iter().any(|v| !v.is_finite()) {
             return Err(format!("tensor {name:?} holds NaN or infinite values"));
+        }
+        if let Some(v) = a.data.iter().find(|v| v.abs() > MAX_WEIGHT) {
+            return Err(format!(
+                "tensor {name:?} holds {v}, beyond the ±{MAX_WEIGHT} of any trained model (whose weights stay within ±1): the file is corrupted"
+            ));
         }
     }
     if w.len() != layout.len() {

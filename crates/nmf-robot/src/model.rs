@@ -229,6 +229,11 @@ impl Robot {
 /// the geometry is an error, not an allocation that aborts.
 pub const MAX_SPHERES_PER_GEOMETRY: usize = 4096;
 
+/// The largest offset (m) of a URDF origin on any axis: past it the chain's lengths
+/// overflow the kinematics' arithmetic (1e300 squared is infinite), and no arm is a
+/// kilometre long.
+pub const MAX_OFFSET: f64 = 1000.0;
+
 /// An origin as a pose; `what` names its element in the error when a number is not
 /// finite.
 fn pose_of(o: &urdf_rs::Pose, src: &str, what: &str) -> Result<Pose> {
@@ -236,6 +241,12 @@ fn pose_of(o: &urdf_rs::Pose, src: &str, what: &str) -> Result<Pose> {
         return Err(Error::urdf(
             src,
             format!("{what}: origin has a value that is not finite ({v})"),
+        ));
+    }
+    if let Some(v) = o.xyz.iter().find(|v| v.abs() > MAX_OFFSET) {
+        return Err(Error::urdf(
+            src,
+            format!("{what}: origin offset {v} m is beyond ±{MAX_OFFSET} m; is it in metres?"),
         ));
     }
     Ok(Isometry3::from_parts(
@@ -387,6 +398,18 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
                     return Err(Error::urdf(
                         src,
                         format!("joint {:?} has invalid limits {lower} .. {upper}", j.name),
+                    ));
+                }
+                // Past these the home (the middle of the range) and the kinematics'
+                // arithmetic lose all precision; an unlimited rotation is a continuous
+                // joint.
+                if !continuous && lower.abs().max(upper.abs()) > MAX_OFFSET {
+                    return Err(Error::urdf(
+                        src,
+                        format!(
+                            "joint {:?} has limits {lower} .. {upper}, beyond ±{MAX_OFFSET} (an unlimited revolute joint is type=\"continuous\")",
+                            j.name
+                        ),
                     ));
                 }
                 let velocity = j.limit.velocity;

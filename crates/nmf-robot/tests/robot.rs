@@ -285,6 +285,12 @@ fn urdf_numbers_that_are_not_finite_or_absurd_are_clear_errors() {
             "joint \"tool_joint\": origin",
         ),
         (
+            "<origin xyz=\"0.1 0 0\"/>",
+            "<origin xyz=\"1e300 0 0\"/>",
+            "beyond ±1000 m",
+        ),
+        ("lower=\"-3\"", "lower=\"-1e300\"", "beyond ±1000"),
+        (
             "upper=\"3\" velocity=\"1\"",
             "upper=\"3\" velocity=\"-1\"",
             "velocity limit -1",
