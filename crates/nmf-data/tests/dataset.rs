@@ -383,7 +383,8 @@ fn merge_refuses_corrupted_shards() {
 fn generate_validates_its_specification() {
     let setup = setup();
     let dir = tempfile::tempdir().unwrap();
-    let cases: [(&str, fn(&mut DatasetSpec)); 6] = [
+    type Change = fn(&mut DatasetSpec);
+    let cases: [(&str, Change); 6] = [
         ("planner.resolution", |s| s.planner.resolution = 0.0),
         ("densify.waypoint_spacing", |s| {
             s.densify.waypoint_spacing = 0.0

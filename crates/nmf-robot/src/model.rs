@@ -394,7 +394,8 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
                     (j.limit.lower, j.limit.upper)
                 };
                 let continuous = j.joint_type == urdf_rs::JointType::Continuous;
-                if !continuous && !(lower.is_finite() && upper.is_finite() && lower <= upper) {
+                let ordered = lower.is_finite() && upper.is_finite() && lower <= upper;
+                if !continuous && !ordered {
                     return Err(Error::urdf(
                         src,
                         format!("joint {:?} has invalid limits {lower} .. {upper}", j.name),
