@@ -1039,6 +1039,11 @@ impl Bench {
                 physics.approach_speed,
             )
         };
+        // An object out of the arm's reach is a failed trial at once, not a search and
+        // an IK pass over every grasp.
+        if let Err(e) = self.check_reach(area, 0.0) {
+            return Ok(record(Some(e.to_string()), None));
+        }
         // The reach, the grasp it aimed at (at the start) and that grasp's cost; on a
         // moving object the learned cost has no target: the field itself drives the arm,
         // and where the hand closes is its choice.
@@ -1392,9 +1397,10 @@ mod tests {
         bench.grasp_scores.truncate(20);
         let physics = PhysicsObject::new(&object).unwrap();
         let field = untrained_box_a().1;
-        // The object placed 1.5 m out: beyond the arm's reach.
+        // The object placed 1.1 m out: beyond the arm's reach (0.86 m), inside the
+        // reach bound, so the search and the oracle find nothing.
         let area = crate::ReachConfig {
-            place_x: [1.5, 1.5],
+            place_x: [1.1, 1.1],
             place_y: [0.0, 0.0],
             ..Default::default()
         };
@@ -1434,6 +1440,25 @@ mod tests {
             json.get("target").is_none() && json["error"].is_string(),
             "{json}"
         );
+        // 1.5 m out, past the reach bound: failed at once, saying why.
+        let far = crate::ReachConfig {
+            place_x: [1.5, 1.5],
+            ..area
+        };
+        let t = bench
+            .grasp_trial(
+                &physics,
+                &GraspSource::Oracle,
+                Mode::Static,
+                &mut mpc,
+                &config,
+                &far,
+                &PhysicsConfig::default(),
+                1,
+                0,
+            )
+            .unwrap();
+        assert!(t.error.unwrap().contains("no grasp can be reached"));
     }
 
     #[test]

@@ -271,7 +271,7 @@ impl Bench {
             seed ^ nmf_core::seed::mix(index as u64 + 1),
         ));
         let duration = config.steps as f64 * dt;
-        self.check_reach(config)?;
+        self.check_reach(config, config.start_translation[1])?;
         for _ in 0..1000 {
             let x = uniform(&mut rng, config.place_x);
             let y = uniform(&mut rng, config.place_y);
@@ -305,8 +305,9 @@ impl Bench {
 
     /// An error at once, instead of a thousand draws, when no grasp of the object
     /// anywhere in the placement area is within the arm's reach (a base far from the
-    /// table, a placement area beyond the arm).
-    fn check_reach(&self, config: &ReachConfig) -> Result<()> {
+    /// table, a placement area beyond the arm); `slack` (m) is how far from a grasp the
+    /// TCP may start.
+    pub(crate) fn check_reach(&self, config: &ReachConfig, slack: f64) -> Result<()> {
         let base = self.robot.base().translation.vector;
         let nearest = Vector3::new(
             base.x.clamp(config.place_x[0], config.place_x[1]),
@@ -318,7 +319,7 @@ impl Bench {
             .iter()
             .map(|g| (self.rest * g * Gripper::tcp()).translation.vector.norm())
             .fold(0.0, f64::max);
-        let gap = (nearest - base).norm() - grasp - config.start_translation[1];
+        let gap = (nearest - base).norm() - grasp - slack;
         let reach = self.robot.reach();
         if gap > reach {
             return Err(Error::Episode(format!(
