@@ -201,6 +201,8 @@ impl Setup {
         holds: &mut dyn FnMut(&Pose, &Pose) -> bool,
     ) -> Result<(Setup, Vec<String>)> {
         let invalid = |e: &dyn std::fmt::Display| Error::Invalid(e.to_string());
+        scene.validate()?;
+        ik.validate()?;
         let rest = rest_pose(&object, scene)?;
         let place = placement(&rest, scene);
         let set =

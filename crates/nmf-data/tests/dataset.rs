@@ -407,6 +407,23 @@ fn generate_validates_its_specification() {
         assert!(err.to_string().starts_with(&format!("{key} = ")), "{err}");
     }
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    // The set-up checks its scene and IK settings too.
+    let ik = IkOptions {
+        position_tolerance: 0.0,
+        ..IkOptions::default()
+    };
+    let e = Setup::new(
+        Object::builtin("box_a").unwrap(),
+        &SceneConfig::default(),
+        Gripper::default(),
+        &nmf_grasp::GraspConfig::default(),
+        Robot::panda(),
+        ik,
+        &mut |_, _| true,
+    )
+    .err()
+    .unwrap();
+    assert!(e.to_string().starts_with("ik.position_tolerance = "), "{e}");
 }
 
 /// A small complete dataset, made once for the fuzz targets.

@@ -1,6 +1,7 @@
 //! Antipodal grasp sampling for the parallel-jaw gripper.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nmf_core::check::{self, OutOfRange};
 use nmf_core::gripper::{MAX_OPENING, TCP_Z};
 use nmf_core::{CollisionChecker, Gripper, Object, Pose, SdfGrid};
 use rand::{RngExt, SeedableRng};
@@ -85,6 +86,33 @@ pub struct GraspSet {
 /// where the open gripper hits the object (exact check) or the table are rejected.
 ///
 /// Deterministic for a seed whatever the number of threads.
+impl GraspConfig {
+    /// Checks every value's range (the depths against the finger pads need the gripper:
+    /// [`sample_grasps`] checks them).
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        check::real(
+            "grasps.friction",
+            self.friction,
+            |v| v > 0.0 && v <= 10.0,
+            "(0, 10]",
+        )?;
+        check::real(
+            "grasps.min_width",
+            self.min_width,
+            |v| (0.0..MAX_OPENING).contains(&v),
+            &format!("0 ..< {MAX_OPENING}"),
+        )?;
+        check::count("grasps.samples", self.samples, 1, 10_000_000)?;
+        check::count("grasps.approaches", self.approaches, 1, 360)?;
+        check::holds(
+            !self.depths.is_empty() && self.depths.len() <= 1000,
+            "grasps.depths",
+            self.depths.len(),
+            "1 ..= 1000 depths",
+        )
+    }
+}
+
 pub fn sample_grasps(
     object: &Object,
     rest: &Pose,
@@ -92,18 +120,7 @@ pub fn sample_grasps(
     config: &GraspConfig,
 ) -> Result<GraspSet> {
     let param = |name, message: String| Error::InvalidParameter { name, message };
-    if !(config.friction.is_finite() && config.friction > 0.0) {
-        return Err(param(
-            "friction",
-            format!("{} must be > 0", config.friction),
-        ));
-    }
-    if config.samples == 0 || config.approaches == 0 || config.depths.is_empty() {
-        return Err(param(
-            "grasp sampling",
-            "samples, approaches and depths must be non-empty".into(),
-        ));
-    }
+    config.validate()?;
     let pad = (
         gripper.finger_pads()[0].center[2],
         gripper.finger_pads()[0].half_size[1],

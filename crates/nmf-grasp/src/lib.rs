@@ -25,6 +25,9 @@ pub enum Error {
     /// A parameter is out of range.
     #[error("invalid {name}: {message}")]
     InvalidParameter { name: &'static str, message: String },
+    /// A configuration value is out of its range.
+    #[error(transparent)]
+    Config(#[from] nmf_core::check::OutOfRange),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -275,3 +275,49 @@ fn an_object_too_wide_everywhere_has_no_grasp() {
         "{err}"
     );
 }
+
+/// The sampler validates its own configuration: a library caller gets the command
+/// line's error naming the key, before any work (an absurd sample count is an error, not
+/// an allocation that aborts).
+#[test]
+fn the_sampler_validates_its_configuration() {
+    let object = Object::builtin("box_a").unwrap();
+    let rest = nalgebra::Isometry3::identity();
+    let cases: [(&str, GraspConfig); 4] = [
+        (
+            "grasps.friction",
+            GraspConfig {
+                friction: f64::NAN,
+                ..Default::default()
+            },
+        ),
+        (
+            "grasps.samples",
+            GraspConfig {
+                samples: usize::MAX,
+                ..Default::default()
+            },
+        ),
+        (
+            "grasps.approaches",
+            GraspConfig {
+                approaches: 0,
+                ..Default::default()
+            },
+        ),
+        (
+            "grasps.depths",
+            GraspConfig {
+                depths: vec![],
+                ..Default::default()
+            },
+        ),
+    ];
+    for (key, config) in cases {
+        let e = sample_grasps(&object, &rest, &Gripper::default(), &config).unwrap_err();
+        assert!(
+            matches!(e, nmf_grasp::Error::Config(ref c) if c.key == key),
+            "{key}: {e}"
+        );
+    }
+}

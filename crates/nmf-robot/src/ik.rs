@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix6, Vector6};
 use nmf_core::Pose;
+use nmf_core::check::{self, OutOfRange};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -38,6 +39,40 @@ impl Default for IkOptions {
             restarts: 20,
             seed: 0,
         }
+    }
+}
+
+impl IkOptions {
+    /// Checks every value's range; keys as the configuration file writes them.
+    pub fn validate(&self) -> Result<(), OutOfRange> {
+        check::real(
+            "ik.position_tolerance",
+            self.position_tolerance,
+            |v| v > 0.0 && v <= 0.1,
+            "(0, 0.1]",
+        )?;
+        check::holds(
+            self.rotation_tolerance.is_finite()
+                && self.rotation_tolerance > 0.0
+                && self.rotation_tolerance.to_degrees() <= 45.0 + 1e-9,
+            "ik.rotation_tolerance_deg",
+            self.rotation_tolerance.to_degrees(),
+            "(0, 45]",
+        )?;
+        check::real(
+            "ik.damping",
+            self.damping,
+            |v| (0.0..=10.0).contains(&v),
+            "0 ..= 10",
+        )?;
+        check::real(
+            "ik.max_step",
+            self.max_step,
+            |v| v > 0.0 && v <= 10.0,
+            "(0, 10]",
+        )?;
+        check::count("ik.max_iterations", self.max_iterations, 1, 100_000)?;
+        check::count("ik.restarts", self.restarts, 0, 10_000)
     }
 }
 

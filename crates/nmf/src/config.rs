@@ -731,30 +731,9 @@ impl Config {
             "0 ..= 1",
         )?;
         let g = &self.grasps;
-        check(
-            "grasps.friction",
-            g.friction,
-            |v| v > 0.0 && v <= 10.0,
-            "(0, 10]",
-        )?;
-        check(
-            "grasps.min_width",
-            g.min_width,
-            |v| (0.0..max).contains(&v),
-            &format!("0 ..< {max}"),
-        )?;
-        for (key, v, hi) in [
-            ("grasps.samples", g.samples, 10_000_000),
-            ("grasps.approaches", g.approaches, 360),
-            ("grasps.anchors", g.anchors, 100_000),
-        ] {
-            if !(1..=hi).contains(&v) {
-                bail!("{key} = {v} is out of range 1 ..= {hi}");
-            }
-        }
-        if g.depths.is_empty() {
-            bail!("grasps.depths is empty; give at least one depth");
-        }
+        g.sampler(nmf_core::distance::GridSpec::default(), 0)
+            .validate()?;
+        check_count("grasps.anchors", g.anchors as u64, 1, 100_000)?;
         if let Some(d) = g.depths.iter().find(|d| !(-0.0088..=0.019).contains(*d)) {
             bail!(
                 "grasps.depths holds {d}, which moves the contacts off the finger pads (-0.0088 ..= 0.019 m)"
@@ -819,40 +798,7 @@ impl Config {
                 bail!("{key} holds {v}; every limit must be a positive number");
             }
         }
-        let ik = &self.ik;
-        check(
-            "ik.position_tolerance",
-            ik.position_tolerance,
-            |v| v > 0.0 && v <= 0.1,
-            "(0, 0.1]",
-        )?;
-        check(
-            "ik.rotation_tolerance_deg",
-            ik.rotation_tolerance_deg,
-            |v| v > 0.0 && v <= 45.0,
-            "(0, 45]",
-        )?;
-        check(
-            "ik.damping",
-            ik.damping,
-            |v| (0.0..=10.0).contains(&v),
-            "0 ..= 10",
-        )?;
-        check(
-            "ik.max_step",
-            ik.max_step,
-            |v| v > 0.0 && v <= 10.0,
-            "(0, 10]",
-        )?;
-        if !(1..=100_000).contains(&ik.max_iterations) {
-            bail!(
-                "ik.max_iterations = {} is out of range 1 ..= 100000",
-                ik.max_iterations
-            );
-        }
-        if ik.restarts > 10_000 {
-            bail!("ik.restarts = {} is out of range 0 ..= 10000", ik.restarts);
-        }
+        self.ik.options(0).validate()?;
         Ok(())
     }
 }
