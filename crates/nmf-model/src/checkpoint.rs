@@ -253,6 +253,62 @@ pub fn load(dir: &Path) -> Result<(Description, Weights)> {
     Ok((d, w))
 }
 
+/// burn's Adam state (`optimizer.bin`), checked against the architecture and in a
+/// canonical form: every state tensor must have the shape of the parameter its id names
+/// (ids follow the layout order, [`crate::net`]), so another model's state is an error
+/// here rather than a panic in burn's first step; and the tensors are written in name
+/// order, since burn writes them in the order of a `HashMap` and the same training would
+/// otherwise give other bytes on every run.
+pub fn canonical_optimizer(bytes: Vec<u8>, cfg: &ModelConfig, path: &Path) -> Result<Vec<u8>> {
+    let bad = |e: &dyn std::fmt::Display| {
+        Error::Checkpoint(format!(
+            "{}: not an optimiser state of this model: {e}",
+            path.display()
+        ))
+    };
+    let reader = burn_pack::Reader::from_bytes(burn_pack::Bytes::from_bytes_vec(bytes))
+        .map_err(|e| bad(&format!("{e:?}")))?;
+    let metadata = reader.metadata().clone();
+    let scalars = reader.scalars().clone();
+    let tensors = reader.into_tensors().map_err(|e| bad(&format!("{e:?}")))?;
+    // burn's parameters hold the PyTorch layout's 2-D weights transposed.
+    let shapes: Vec<Vec<usize>> = weights::layout(cfg)
+        .into_iter()
+        .map(|(_, mut s)| {
+            s.reverse();
+            s
+        })
+        .collect();
+    for t in &tensors {
+        let Some(id) = t.param_id else { continue };
+        let want = (id as usize)
+            .checked_sub(1)
+            .and_then(|i| shapes.get(i))
+            .ok_or_else(|| {
+                bad(&format!(
+                    "state {:?} names parameter {id}, which the model has not",
+                    t.name
+                ))
+            })?;
+        let got: Vec<usize> = t.shape.iter().copied().collect();
+        if &got != want {
+            return Err(bad(&format!(
+                "state {:?} has shape {got:?}, its parameter {want:?}",
+                t.name
+            )));
+        }
+    }
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (k, v) in &metadata {
+        writer = writer.with_metadata(k, v);
+    }
+    for (k, v) in &scalars {
+        writer = writer.with_scalar(k, v.clone());
+    }
+    let out = writer.into_bytes().map_err(|e| bad(&format!("{e:?}")))?;
+    Ok(out.to_vec())
+}
+
 /// The optimiser state of a model directory, checked against its description.
 pub fn load_optimizer(dir: &Path, d: &Description) -> Result<Vec<u8>> {
     let path: PathBuf = dir.join(OPTIMIZER);

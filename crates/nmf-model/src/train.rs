@@ -191,6 +191,8 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         .with_weight_decay(Some(WeightDecayConfig::new(tc.weight_decay as f32)))
         .init();
     if let Some(bytes) = optimizer_state {
+        let bytes =
+            checkpoint::canonical_optimizer(bytes, cfg, &opts.out.join(checkpoint::OPTIMIZER))?;
         optim = optim
             .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
             .map_err(|e| {
@@ -271,6 +273,11 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         let state = optim
             .into_bytes()
             .map_err(|e| Error::Io(format!("optimiser state: {e:?}")))?;
+        let state = checkpoint::canonical_optimizer(
+            state.to_vec(),
+            cfg,
+            &opts.out.join(checkpoint::OPTIMIZER),
+        )?;
         checkpoint::save(&opts.out, &mut desc, &w, Some(&state[..]))?;
         write_csv(&opts.out, &desc.metrics)?;
         progress(Event::EpochEnd(desc.metrics.last().expect("pushed")));

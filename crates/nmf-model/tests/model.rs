@@ -129,14 +129,45 @@ fn resume_equals_an_uninterrupted_run() {
     resumed.resume = true;
     let desc = train(&resumed, &mut |_| {}).unwrap();
     assert_eq!(desc.epochs, 2);
-    let read = |d: &Path| std::fs::read(d.join("model.safetensors")).unwrap();
-    assert!(read(a.path()) == read(b.path()), "resumed weights differ");
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert!(
+        read(a.path(), "model.safetensors") == read(b.path(), "model.safetensors"),
+        "resumed weights differ"
+    );
+    // The optimiser state too is the same bytes (burn writes it in HashMap order; the
+    // checkpoint writes it in name order).
+    assert!(
+        read(a.path(), "optimizer.bin") == read(b.path(), "optimizer.bin"),
+        "optimiser states differ"
+    );
     // Resuming with another recipe is refused.
     let mut other = options(b.path(), 3);
     other.resume = true;
     other.train.learning_rate = 1e-3;
     let err = train(&other, &mut |_| {}).unwrap_err();
     assert!(err.to_string().contains("cannot resume"), "{err}");
+    // Another architecture's optimiser state, even under a description that names its
+    // checksum, is an error, not a panic inside burn.
+    let c = tempfile::tempdir().unwrap();
+    let mut wide = options(c.path(), 1);
+    wide.model.hidden = 48;
+    train(&wide, &mut |_| {}).unwrap();
+    let foreign = read(c.path(), "optimizer.bin");
+    let j = b.path().join("model.json");
+    let mut desc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    desc["optimizer_sha256"] = nmf_data::files::sha256_hex(&foreign).into();
+    desc["sha256"] = serde_json::Value::Null;
+    std::fs::write(&j, serde_json::to_string(&desc).unwrap()).unwrap();
+    std::fs::write(b.path().join("optimizer.bin"), &foreign).unwrap();
+    let mut again = options(b.path(), 3);
+    again.resume = true;
+    let err = train(&again, &mut |_| {}).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("not an optimiser state of this model"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -464,6 +495,12 @@ mod fuzz {
                 let p = embedded.query(&random_poses(4, 1));
                 prop_assert!(p.iter().all(|p| p.path_length.is_finite() && p.collision.is_finite()));
             }
+        }
+
+        #[test]
+        fn optimizer_states(bytes in mutations(valid("optimizer.bin"))) {
+            let desc = checkpoint::read_description(trained().0.path()).unwrap();
+            let _ = checkpoint::canonical_optimizer(bytes, &desc.model, Path::new("optimizer.bin"));
         }
 
         #[test]
