@@ -48,9 +48,13 @@ pub enum Error {
     /// A configuration value is out of its range.
     #[error(transparent)]
     Config(#[from] nmf_core::check::OutOfRange),
-    /// The output directory is locked by another run, or cannot be locked.
+    /// A file, mesh or grid error of nmf-core (an output directory another run holds,
+    /// a write that failed, …), kept as the cause.
     #[error(transparent)]
     Core(#[from] nmf_core::Error),
+    /// The grasps or stable poses of the object cannot be found.
+    #[error(transparent)]
+    Grasp(#[from] nmf_grasp::Error),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
@@ -200,13 +204,11 @@ impl Setup {
         ik: IkOptions,
         holds: &mut dyn FnMut(&Pose, &Pose) -> bool,
     ) -> Result<(Setup, Vec<String>)> {
-        let invalid = |e: &dyn std::fmt::Display| Error::Invalid(e.to_string());
         scene.validate()?;
         ik.validate()?;
         let rest = rest_pose(&object, scene)?;
         let place = placement(&rest, scene);
-        let set =
-            nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps).map_err(|e| invalid(&e))?;
+        let set = nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps)?;
         let ReachableGoals {
             goals,
             configurations: goal_qs,
@@ -281,8 +283,7 @@ pub fn reachable_goals(
     holds: &mut dyn FnMut(&Pose, &Pose) -> bool,
 ) -> Result<ReachableGoals> {
     let place = placement(rest, scene);
-    let planning = Scene::new(object.clone(), place, gripper.clone(), sdf, scene.bounds)
-        .map_err(|e| Error::Invalid(e.to_string()))?;
+    let planning = Scene::new(object.clone(), place, gripper.clone(), sdf, scene.bounds)?;
     let checker = CollisionChecker::new(gripper.clone());
     // The IK solutions found while the anchors are picked, kept for the goals.
     let mut solved: Vec<(Pose, Vec<f64>)> = Vec::new();
@@ -361,12 +362,12 @@ pub fn place_scene(
     sdf: &nmf_core::distance::GridSpec,
 ) -> Result<Scene> {
     let place = placement(&rest_pose(&object, scene)?, scene);
-    Scene::new(object, place, gripper, sdf, scene.bounds).map_err(|e| Error::Invalid(e.to_string()))
+    Ok(Scene::new(object, place, gripper, sdf, scene.bounds)?)
 }
 
 /// The object's stable pose `scene.stable_pose` (most likely first).
 fn rest_pose(object: &nmf_core::Object, scene: &SceneConfig) -> Result<Pose> {
-    let poses = nmf_grasp::stable_poses(object).map_err(|e| Error::Invalid(e.to_string()))?;
+    let poses = nmf_grasp::stable_poses(object)?;
     let rest = poses.get(scene.stable_pose).ok_or_else(|| {
         Error::Invalid(format!(
             "{}: stable pose {} does not exist (it has {})",
@@ -797,8 +798,9 @@ fn write_chunk(
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value).expect("serialisable");
-    nmf_core::io::write_atomically(path, |w| w.write_all(text.as_bytes()))
-        .map_err(|e| Error::File(e.to_string()))
+    Ok(nmf_core::io::write_atomically(path, |w| {
+        w.write_all(text.as_bytes())
+    })?)
 }
 
 /// Generates (shard `shard` of) the dataset into `dir`. With `resume`, chunks recorded

@@ -135,12 +135,10 @@ pub fn sample_grasps(
             format!("{d} m moves the contacts off the finger pads"),
         ));
     }
-    let grid = SdfGrid::with_spec(object, &config.sdf).map_err(|e| Error::Object(e.to_string()))?;
+    let grid = SdfGrid::with_spec(object, &config.sdf)?;
     let checker = CollisionChecker::new(gripper.clone());
     let cone = config.friction.atan();
-    let contacts = object
-        .sample_surface(config.samples, config.seed)
-        .map_err(|e| Error::Object(e.to_string()))?;
+    let contacts = object.sample_surface(config.samples, config.seed)?;
     let max_width = gripper.opening().min(MAX_OPENING);
     let parts: Vec<GraspSet> = (0..config.samples)
         .into_par_iter()

@@ -28,6 +28,9 @@ pub enum Error {
     /// A configuration value is out of its range.
     #[error(transparent)]
     Config(#[from] nmf_core::check::OutOfRange),
+    /// The object's grid or surface sample cannot be made (nmf-core's error, kept).
+    #[error(transparent)]
+    Core(#[from] nmf_core::Error),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

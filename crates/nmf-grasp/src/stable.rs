@@ -41,9 +41,7 @@ struct Facet {
 /// support polygon does not contain the projected centre of mass) tips over the edge the
 /// projection lies beyond onto the neighbouring facet, until a stable one is reached.
 pub fn stable_poses(object: &Object) -> Result<Vec<StablePose>> {
-    let (points, triangles) = object
-        .convex_hull()
-        .map_err(|e| Error::Object(e.to_string()))?;
+    let (points, triangles) = object.convex_hull()?;
     let com = object.center_of_mass();
     let facets = merge_facets(&points, &triangles, &com);
     if facets.is_empty() {
