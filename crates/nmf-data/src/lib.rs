@@ -946,6 +946,14 @@ pub fn read_manifest(path: &Path) -> Result<Manifest> {
     Ok(m)
 }
 
+/// The manifest of the complete dataset in `dir`, with every file it lists checked
+/// ([`verify`]): what a reader of the dataset's files opens it with.
+pub fn open(dir: &Path) -> Result<Manifest> {
+    let m = read_manifest(&dir.join("manifest.json"))?;
+    verify(dir, &m)?;
+    Ok(m)
+}
+
 /// The files of `m` whose SHA-256 or row count does not match it, or that are gone.
 fn corrupted_files(dir: &Path, m: &Manifest) -> Vec<String> {
     m.files

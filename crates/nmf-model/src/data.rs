@@ -197,8 +197,7 @@ pub fn load(
     let subset =
         |key: u64| data_fraction >= 1.0 || held_out(seed ^ SUBSET_SALT, key, data_fraction);
     let manifest_path = dir.join("manifest.json");
-    let manifest = nmf_data::read_manifest(&manifest_path)?;
-    nmf_data::verify(dir, &manifest)?;
+    let manifest = nmf_data::open(dir)?;
     let bytes = std::fs::read(&manifest_path)
         .map_err(|e| Error::Data(format!("{}: {e}", manifest_path.display())))?;
     let object =

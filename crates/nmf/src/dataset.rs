@@ -285,7 +285,7 @@ pub fn run_dataset(out: &Output, command: &DatasetCommand) -> Result<u8> {
 #[cfg(feature = "rerun")]
 fn record(dir: &Path, n: usize, path: &Path) -> Result<usize> {
     use nmf_data::files::{read_f32_column, read_i64_column};
-    let manifest = nmf_data::read_manifest(&dir.join("manifest.json"))?;
+    let manifest = nmf_data::open(dir)?;
     let object = Object::resolve(&manifest.spec.object, manifest.spec.scale)?;
     let Some(file) = manifest
         .files

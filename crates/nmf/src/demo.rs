@@ -124,8 +124,7 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
     if dataset_done {
         // A dataset is not regenerated over (nothing a user made is lost): a corrupted one
         // is an error that says so.
-        let manifest = nmf_data::read_manifest(&data.join("manifest.json"))?;
-        nmf_data::verify(&data, &manifest)
+        nmf_data::open(&data)
             .map_err(|e| anyhow::anyhow!("{e}; remove {} to generate it again", data.display()))?;
     }
     step(2, "trajectory dataset", dataset_done, &mut || {

@@ -220,7 +220,7 @@ fn reach_row(mode: &str, dir: &Path) -> Result<(ReachRow, nmf_sim::Summary)> {
 
 /// The mean path length of the trajectories: each one's longest label, its start's.
 fn mean_start_length(data: &Path) -> Result<f64> {
-    let manifest = nmf_data::read_manifest(&data.join("manifest.json"))?;
+    let manifest = nmf_data::open(data)?;
     let mut longest = std::collections::HashMap::<i64, f32>::new();
     for name in manifest
         .files
