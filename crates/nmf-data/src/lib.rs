@@ -625,6 +625,8 @@ fn run_slot(k: u64, setup: &Setup, spec: &DatasetSpec, checker: &CollisionChecke
                 Err(DensifyFailure::Collision(_)) => counts.collision += 1,
                 Err(DensifyFailure::MotionCollision(_)) => counts.motion_collision += 1,
                 Err(DensifyFailure::TooLong(_)) => counts.dropped_too_long += 1,
+                // `generate` validated the specification before the first slot.
+                Err(DensifyFailure::Config(_)) => {}
             }
         }
         if let Some((goal, t)) = best {

@@ -303,7 +303,7 @@ pub fn canonical_optimizer(bytes: Vec<u8>, cfg: &ModelConfig, path: &Path) -> Re
         writer = writer.with_metadata(k, v);
     }
     for (k, v) in &scalars {
-        writer = writer.with_scalar(k, v.clone());
+        writer = writer.with_scalar(k, *v);
     }
     let out = writer.into_bytes().map_err(|e| bad(&format!("{e:?}")))?;
     Ok(out.to_vec())

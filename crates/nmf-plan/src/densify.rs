@@ -68,8 +68,8 @@ impl DensifyConfig {
         check::real(
             "densify.motion_resolution",
             self.motion_resolution,
-            |v| (1e-4..=0.1).contains(&v),
-            "[0.0001, 0.1]",
+            |v| (1e-4..=1.0).contains(&v),
+            "[0.0001, 1]",
         )
     }
 }
@@ -97,6 +97,9 @@ pub enum DensifyFailure {
     MotionCollision(usize),
     #[error("the start's path length {0:.3} exceeds phi")]
     TooLong(f64),
+    /// The configuration is out of range ([`DensifyConfig::validate`]).
+    #[error(transparent)]
+    Config(#[from] OutOfRange),
 }
 
 /// The arm configuration at a goal (world frame): IK from the robot's home with `ik`'s
@@ -150,6 +153,7 @@ pub fn densify(
     ik: &IkOptions,
     config: &DensifyConfig,
 ) -> Result<Trajectory, DensifyFailure> {
+    config.validate()?;
     let tcp = Gripper::tcp();
     let waypoints = subdivide(path, config.waypoint_spacing);
     let follow = IkOptions {

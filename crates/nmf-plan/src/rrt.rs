@@ -107,6 +107,9 @@ pub enum PlanFailure {
     InvalidGoal,
     #[error("no path within {0} iterations")]
     Exhausted(usize),
+    /// The planner's configuration is out of range ([`PlannerConfig::validate`]).
+    #[error(transparent)]
+    Config(#[from] OutOfRange),
 }
 
 /// Keypoint coordinates of a pose, the nearest-neighbour coordinates (Euclidean distance
@@ -219,6 +222,7 @@ pub fn plan<R: Rng + ?Sized>(
     config: &PlannerConfig,
     rng: &mut R,
 ) -> Result<PlannedPath, PlanFailure> {
+    config.validate()?;
     let extent = scene.extent();
     let mut q = Query {
         scene,

@@ -5,8 +5,8 @@ use nmf_core::se3::interpolate;
 use nmf_core::{CollisionChecker, Gripper, Object, Pose, path_length, step_length};
 use nmf_grasp::{anchor_grasps, sample_grasps, stable_poses};
 use nmf_plan::{
-    DensifyConfig, DensifyFailure, PlannerConfig, PlannerKind, Scene, StartConfig, densify,
-    goal_configuration, plan, sample_start,
+    DensifyConfig, DensifyFailure, PlanFailure, PlannerConfig, PlannerKind, Scene, StartConfig,
+    densify, goal_configuration, plan, sample_start,
 };
 use nmf_robot::{IkOptions, Robot};
 use rand::SeedableRng;
@@ -240,4 +240,33 @@ fn a_goal_whose_arm_meets_the_table_has_no_configuration() {
         ))),
     );
     assert!(goal_configuration(&down, &scene, &robot, &ik).is_some());
+}
+
+/// The planner and densification check their configurations themselves: a library
+/// caller with a zero resolution or spacing gets an error naming the key at once, not a
+/// loop without end.
+#[test]
+fn plan_and_densify_check_their_configurations() {
+    let (scene, goals) = setup("box_d");
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let planner = PlannerConfig {
+        resolution: 0.0,
+        ..Default::default()
+    };
+    let e = plan(&goals[0], &goals[1], &scene, &planner, &mut rng).unwrap_err();
+    assert!(
+        matches!(e, PlanFailure::Config(ref c) if c.key == "planner.resolution"),
+        "{e}"
+    );
+    let robot = Robot::panda();
+    let ik = IkOptions::default();
+    let spacing = DensifyConfig {
+        waypoint_spacing: 0.0,
+        ..Default::default()
+    };
+    let e = densify(&goals[..1], robot.home(), &scene, &robot, &ik, &spacing).unwrap_err();
+    assert!(
+        e.to_string().starts_with("densify.waypoint_spacing = "),
+        "{e}"
+    );
 }
