@@ -31,6 +31,23 @@ pub enum Error {
     Episode(String),
     #[error("{0}")]
     Setup(String),
+    /// The object's stable poses or grasps cannot be found (nmf-grasp's error, kept).
+    #[error("{object}: {source}")]
+    Grasp {
+        object: String,
+        #[source]
+        source: nmf_grasp::Error,
+    },
+    /// The object's signed-distance grid cannot be made (nmf-core's error, kept).
+    #[error("{object}: {source}")]
+    Grid {
+        object: String,
+        #[source]
+        source: nmf_core::Error,
+    },
+    /// A configuration value is out of its range.
+    #[error(transparent)]
+    Range(#[from] nmf_core::check::OutOfRange),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
@@ -66,8 +83,13 @@ impl Bench {
         gripper_link: Option<usize>,
         ik: IkOptions,
     ) -> Result<Bench> {
+        ik.validate()?;
         let setup = |e: &dyn std::fmt::Display| Error::Setup(format!("{}: {e}", object.name()));
-        let poses = nmf_grasp::stable_poses(&object).map_err(|e| setup(&e))?;
+        let grasp = |source| Error::Grasp {
+            object: object.name().to_string(),
+            source,
+        };
+        let poses = nmf_grasp::stable_poses(&object).map_err(grasp)?;
         let rest = poses
             .get(stable_pose)
             .ok_or_else(|| {
@@ -77,8 +99,7 @@ impl Bench {
                 ))
             })?
             .pose;
-        let set =
-            nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps).map_err(|e| setup(&e))?;
+        let set = nmf_grasp::sample_grasps(&object, &rest, &gripper, grasps).map_err(grasp)?;
         if set.grasps.is_empty() {
             return Err(setup(&"no grasp found; nothing to reach"));
         }
@@ -89,7 +110,10 @@ impl Bench {
                 robot.dof()
             )));
         }
-        let grid = SdfGrid::with_spec(&object, &grasps.sdf).map_err(|e| setup(&e))?;
+        let grid = SdfGrid::with_spec(&object, &grasps.sdf).map_err(|source| Error::Grid {
+            object: object.name().to_string(),
+            source,
+        })?;
         Ok(Bench {
             robot,
             acceleration_limits,
