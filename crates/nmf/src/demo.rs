@@ -57,6 +57,8 @@ pub fn run(out: &Output, config: &Config, args: &DemoArgs) -> Result<()> {
     let started = Instant::now();
     let dir = &args.out;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    // One demo at a time in a directory: it resumes from what a run left there.
+    let _lock = nmf_core::io::lock_dir(dir)?;
     let mut config = config.clone();
     if let Some(s) = args.seed {
         config.seed = s;

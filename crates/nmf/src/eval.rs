@@ -292,7 +292,7 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
         "goal_cost_median": c50,
         "goal_cost_max": c100,
     });
-    if let Some(path) = &target {
+    if let Some((path, _)) = &target {
         let doc = json!({ "summary": summary, "basins": basins });
         std::fs::create_dir_all(path.parent().expect("a file in --out"))?;
         write_file(path, |w| {
@@ -323,7 +323,9 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
 
 /// The path of a run's completion marker (the file it writes last) in `dir`; an error if
 /// it exists, so a finished run is never overwritten.
-fn unfinished(dir: &Path, marker: &str) -> Result<PathBuf> {
+/// The path of `marker` in `dir`, which must not hold a finished run, and the lock that
+/// keeps a second run out of `dir` while this one writes into it.
+fn unfinished(dir: &Path, marker: &str) -> Result<(PathBuf, nmf_core::io::DirLock)> {
     let path = dir.join(marker);
     if path.exists() {
         bail!(
@@ -331,7 +333,8 @@ fn unfinished(dir: &Path, marker: &str) -> Result<PathBuf> {
             dir.display()
         );
     }
-    Ok(path)
+    let lock = nmf_core::io::lock_dir(dir)?;
+    Ok((path, lock))
 }
 
 /// The bench of `object` and the MPPI controller of the config.
@@ -363,7 +366,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let summary_path = unfinished(&args.out, "summary.json")?;
+    let (summary_path, _lock) = unfinished(&args.out, "summary.json")?;
     if args.record && !cfg!(feature = "rerun") {
         bail!("--record: {}", crate::NO_RERUN);
     }
@@ -525,7 +528,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
     if args.trials == 0 {
         bail!("--trials must be at least 1");
     }
-    let table_path = unfinished(&args.out, "table.json")?;
+    let (table_path, _lock) = unfinished(&args.out, "table.json")?;
     if !args.oracle && args.model.is_empty() {
         bail!("--model is needed (or --oracle)");
     }

@@ -254,6 +254,8 @@ pub fn run(out: &Output, config: &Config, args: &ExperimentArgs) -> Result<()> {
     let runs = args.out.join("runs").join(stem);
     let results = args.out.join(name);
     std::fs::create_dir_all(&runs).with_context(|| format!("creating {}", runs.display()))?;
+    // The runs are shared between experiments: one experiment at a time makes them.
+    let _lock = nmf_core::io::lock_dir(&runs)?;
     pin(&runs.join("object.txt"), &format!("{object}\n"), "object")?;
     let base = runs.join("config.toml");
     stage_config(&base, &config)?;

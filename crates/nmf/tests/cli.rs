@@ -555,6 +555,27 @@ fn train_and_query_a_tiny_model() {
             .is_finite()
     );
     let (r2, _) = run("reach2", &["--model", m, "--mode", "dynamic"]);
+    // A directory another run is writing into is refused at once.
+    let busy = dir.path().join("busy");
+    let _held = nmf_core::io::lock_dir(&busy).unwrap();
+    let e = fails(&[
+        "--config",
+        c,
+        "eval",
+        "reach",
+        "--model",
+        m,
+        "--episodes",
+        "1",
+        "--steps",
+        "5",
+        "--out",
+        busy.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("another run is writing into this directory"),
+        "{e}"
+    );
     for f in ["steps.csv", "summary.json", "episodes.json"] {
         assert_eq!(
             std::fs::read(r1.join(f)).unwrap(),
