@@ -292,9 +292,9 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
         "goal_cost_median": c50,
         "goal_cost_max": c100,
     });
-    if let Some((path, _)) = &target {
+    if let Some(path) = &target {
         let doc = json!({ "summary": summary, "basins": basins });
-        std::fs::create_dir_all(path.parent().expect("a file in --out"))?;
+        let _lock = nmf_core::io::lock_dir(path.parent().expect("a file in --out"))?;
         write_file(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &doc)?;
             Ok(())
@@ -323,9 +323,8 @@ fn run_basins(out: &Output, config: &Config, args: &BasinArgs) -> Result<()> {
 
 /// The path of a run's completion marker (the file it writes last) in `dir`; an error if
 /// it exists, so a finished run is never overwritten.
-/// The path of `marker` in `dir`, which must not hold a finished run, and the lock that
-/// keeps a second run out of `dir` while this one writes into it.
-fn unfinished(dir: &Path, marker: &str) -> Result<(PathBuf, nmf_core::io::DirLock)> {
+/// The path of `marker` in `dir`, which must not hold a finished run.
+fn unfinished(dir: &Path, marker: &str) -> Result<PathBuf> {
     let path = dir.join(marker);
     if path.exists() {
         bail!(
@@ -333,8 +332,7 @@ fn unfinished(dir: &Path, marker: &str) -> Result<(PathBuf, nmf_core::io::DirLoc
             dir.display()
         );
     }
-    let lock = nmf_core::io::lock_dir(dir)?;
-    Ok((path, lock))
+    Ok(path)
 }
 
 /// The bench of `object` and the MPPI controller of the config.
@@ -366,7 +364,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (summary_path, _lock) = unfinished(&args.out, "summary.json")?;
+    let summary_path = unfinished(&args.out, "summary.json")?;
     if args.record && !cfg!(feature = "rerun") {
         bail!("--record: {}", crate::NO_RERUN);
     }
@@ -402,6 +400,8 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         Some(e) => Controller::Learned(e),
         None => Controller::Oracle,
     };
+    // Created here, once the arguments are checked; locked while this run writes.
+    let _lock = nmf_core::io::lock_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let bar = indicatif::ProgressBar::new((args.episodes * reach.steps) as u64).with_style(
@@ -528,7 +528,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
     if args.trials == 0 {
         bail!("--trials must be at least 1");
     }
-    let (table_path, _lock) = unfinished(&args.out, "table.json")?;
+    let table_path = unfinished(&args.out, "table.json")?;
     if !args.oracle && args.model.is_empty() {
         bail!("--model is needed (or --oracle)");
     }
@@ -577,6 +577,8 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
         );
     }
     let sources = if args.oracle { 1 } else { 2 };
+    // Created here, once the arguments are checked; locked while this run writes.
+    let _lock = nmf_core::io::lock_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let bar = indicatif::ProgressBar::new((objects.len() * sources * args.trials) as u64)
