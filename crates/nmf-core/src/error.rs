@@ -8,6 +8,7 @@ pub enum Error {
     #[error("{}: {error}", path.display())]
     Io {
         path: PathBuf,
+        #[source]
         error: std::io::Error,
     },
     /// An output directory is locked by another run (see [`crate::io::lock_dir`]).
@@ -18,6 +19,15 @@ pub enum Error {
     Mesh {
         source_name: String,
         message: String,
+    },
+    /// A mesh file that its parser rejects (the parser's error, kept).
+    #[error("{source_name}: malformed {format}: {source}")]
+    Malformed {
+        source_name: String,
+        /// "OBJ" or "STL".
+        format: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// A parameter is out of its valid range.
     #[error("invalid {name}: {message}")]

@@ -74,7 +74,17 @@ fn props() -> Arc<WriterProperties> {
 }
 
 fn pq(path: &Path) -> impl Fn(parquet::errors::ParquetError) -> Error + '_ {
-    move |e| Error::File(format!("{}: {e}", path.display()))
+    move |source| Error::Parquet {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 pub(crate) fn write_trajectories(path: &Path, c: &TrajectoryColumns) -> Result<()> {
@@ -143,8 +153,7 @@ fn write_atomic(
     let schema = Arc::new(parse_message_type(schema).map_err(pq(path))?);
     let tmp = path.with_extension("parquet.tmp");
     let result = (|| {
-        let file =
-            File::create(&tmp).map_err(|e| Error::File(format!("{}: {e}", tmp.display())))?;
+        let file = File::create(&tmp).map_err(io(&tmp))?;
         let mut writer = SerializedFileWriter::new(file, schema, props()).map_err(pq(path))?;
         let mut rg = writer.next_row_group().map_err(pq(path))?;
         fill(&mut rg).map_err(pq(path))?;
@@ -152,8 +161,8 @@ fn write_atomic(
         writer.close().map_err(pq(path))?;
         File::open(&tmp)
             .and_then(|f| f.sync_all())
-            .map_err(|e| Error::File(format!("{}: {e}", tmp.display())))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::File(format!("{}: {e}", path.display())))
+            .map_err(io(&tmp))?;
+        std::fs::rename(&tmp, path).map_err(io(path))
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -179,7 +188,7 @@ pub(crate) fn read_trajectories(path: &Path) -> Result<TrajectoryColumns> {
 
 /// Number of rows of a Parquet file.
 pub fn row_count(path: &Path) -> Result<u64> {
-    let file = File::open(path).map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+    let file = File::open(path).map_err(io(path))?;
     let reader = SerializedFileReader::new(file).map_err(pq(path))?;
     Ok(reader.metadata().file_metadata().num_rows() as u64)
 }
@@ -257,7 +266,7 @@ fn read_column_of<T, F>(path: &Path, name: &str, read: F) -> Result<Vec<T>>
 where
     F: Fn(ColumnReader, usize, &mut Vec<T>) -> parquet::errors::Result<bool>,
 {
-    let file = File::open(path).map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+    let file = File::open(path).map_err(io(path))?;
     let reader = SerializedFileReader::new(file).map_err(pq(path))?;
     let schema = reader.metadata().file_metadata().schema_descr_ptr();
     let index = (0..schema.num_columns())
@@ -280,13 +289,11 @@ where
 
 /// SHA-256 of a file, hex.
 pub(crate) fn sha256(path: &Path) -> Result<String> {
-    let mut file = File::open(path).map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+    let mut file = File::open(path).map_err(io(path))?;
     let mut hasher = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     loop {
-        let n = file
-            .read(&mut buf)
-            .map_err(|e| Error::File(format!("{}: {e}", path.display())))?;
+        let n = file.read(&mut buf).map_err(io(path))?;
         if n == 0 {
             break;
         }

@@ -55,6 +55,20 @@ pub enum Error {
     /// The grasps or stable poses of the object cannot be found.
     #[error(transparent)]
     Grasp(#[from] nmf_grasp::Error),
+    /// A dataset file cannot be read or written (the parquet crate's error, kept).
+    #[error("{}: {source}", path.display())]
+    Parquet {
+        path: PathBuf,
+        #[source]
+        source: parquet::errors::ParquetError,
+    },
+    /// A file cannot be opened, read or written (the I/O error, kept).
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

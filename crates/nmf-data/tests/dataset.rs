@@ -437,6 +437,19 @@ fn fuzz_dataset() -> &'static Path {
     .path()
 }
 
+#[test]
+fn reader_errors_keep_their_cause() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("trajectories-00000.parquet");
+    std::fs::write(&path, b"not parquet").unwrap();
+    let e = nmf_data::files::row_count(&path).unwrap_err();
+    assert!(matches!(e, nmf_data::Error::Parquet { .. }), "{e}");
+    assert!(e.to_string().contains("trajectories-00000.parquet"), "{e}");
+    assert!(std::error::Error::source(&e).is_some(), "{e}");
+    let e = nmf_data::files::row_count(&dir.path().join("absent.parquet")).unwrap_err();
+    assert!(matches!(e, nmf_data::Error::Io { .. }), "{e}");
+}
+
 /// Fuzz targets of the dataset readers: a mutated manifest or Parquet file is read
 /// (manifest, `inspect`, `verify`, the column readers) to a clean error or a valid
 /// result, never a panic or an abort.

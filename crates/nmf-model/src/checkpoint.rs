@@ -69,6 +69,24 @@ fn next_name(dir: &Path, name: &str) -> PathBuf {
     dir.join(format!("{name}.next"))
 }
 
+/// Keeps an I/O error with the file it happened to.
+fn file(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |source| Error::File {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Keeps burn's error with the optimiser state it concerns.
+pub(crate) fn optimizer_error<E: std::error::Error + Send + Sync + 'static>(
+    path: &Path,
+) -> impl Fn(E) -> Error + '_ {
+    move |source| Error::OptimizerState {
+        path: path.to_path_buf(),
+        source: Box::new(source),
+    }
+}
+
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     nmf_core::io::write_atomically(path, |w| w.write_all(bytes)).map_err(Error::from)
 }
@@ -87,18 +105,19 @@ pub fn encode_weights(w: &Weights) -> Result<Vec<u8>> {
         .map(|(k, b, s)| {
             TensorView::new(Dtype::F32, s.clone(), b)
                 .map(|v| (k.clone(), v))
-                .map_err(|e| Error::Io(format!("weights: {e}")))
+                .map_err(Error::Encode)
         })
         .collect::<Result<Vec<_>>>()?;
     let mut info = HashMap::new();
     info.insert("format".to_string(), FORMAT.to_string());
-    safetensors::serialize(views, Some(info)).map_err(|e| Error::Io(format!("weights: {e}")))
+    safetensors::serialize(views, Some(info)).map_err(Error::Encode)
 }
 
 /// Parses safetensors bytes into weights (any names; [`weights::check`] validates them).
 pub fn decode_weights(bytes: &[u8], path: &Path) -> Result<Weights> {
-    let st = SafeTensors::deserialize(bytes).map_err(|e| {
-        Error::Checkpoint(format!("{}: not a safetensors file: {e}", path.display()))
+    let st = SafeTensors::deserialize(bytes).map_err(|source| Error::Safetensors {
+        path: path.to_path_buf(),
+        source,
     })?;
     let mut out = Weights::new();
     for (name, view) in st.tensors() {
@@ -133,7 +152,7 @@ pub fn save(
     w: &Weights,
     optimizer: Option<&[u8]>,
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
+    std::fs::create_dir_all(dir).map_err(file(dir))?;
     let bytes = encode_weights(w)?;
     desc.weights_sha256 = sha(&bytes);
     desc.optimizer_sha256 = optimizer.map(sha);
@@ -154,8 +173,7 @@ pub fn save(
         return Err(e);
     }
     for (name, _) in &files {
-        std::fs::rename(next_name(dir, name), dir.join(name))
-            .map_err(|e| Error::Io(format!("{}: {e}", dir.join(name).display())))?;
+        std::fs::rename(next_name(dir, name), dir.join(name)).map_err(file(&dir.join(name)))?;
     }
     if optimizer.is_none() {
         let _ = std::fs::remove_file(dir.join(OPTIMIZER));
@@ -172,7 +190,7 @@ fn read_checked(dir: &Path, name: &str, want: &str, what: &str) -> Result<Option
     if let Ok(bytes) = std::fs::read(&next)
         && sha(&bytes) == want
     {
-        std::fs::rename(&next, &path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+        std::fs::rename(&next, &path).map_err(file(&path))?;
         return Ok(Some(bytes));
     }
     let bytes = read(&path, what)?;
@@ -184,7 +202,7 @@ fn read(path: &Path, what: &str) -> Result<Vec<u8>> {
         if e.kind() == std::io::ErrorKind::NotFound {
             Error::Checkpoint(format!("{}: missing ({what})", path.display()))
         } else {
-            Error::Checkpoint(format!("{}: {e}", path.display()))
+            file(path)(e)
         }
     })
 }
@@ -193,8 +211,9 @@ fn read(path: &Path, what: &str) -> Result<Vec<u8>> {
 pub fn read_description(dir: &Path) -> Result<Description> {
     let path = dir.join(DESCRIPTION);
     let text = read(&path, "not a model directory")?;
-    let d: Description = serde_json::from_slice(&text).map_err(|e| {
-        Error::Checkpoint(format!("{}: not a model description: {e}", path.display()))
+    let d: Description = serde_json::from_slice(&text).map_err(|source| Error::Description {
+        path: path.clone(),
+        source,
     })?;
     if d.format != FORMAT {
         return Err(Error::Checkpoint(format!(
@@ -267,10 +286,10 @@ pub fn canonical_optimizer(bytes: Vec<u8>, cfg: &ModelConfig, path: &Path) -> Re
         ))
     };
     let reader = burn_pack::Reader::from_bytes(burn_pack::Bytes::from_bytes_vec(bytes))
-        .map_err(|e| bad(&format!("{e:?}")))?;
+        .map_err(optimizer_error(path))?;
     let metadata = reader.metadata().clone();
     let scalars = reader.scalars().clone();
-    let tensors = reader.into_tensors().map_err(|e| bad(&format!("{e:?}")))?;
+    let tensors = reader.into_tensors().map_err(optimizer_error(path))?;
     // burn's parameters hold the PyTorch layout's 2-D weights transposed.
     let shapes: Vec<Vec<usize>> = weights::layout(cfg)
         .into_iter()
@@ -305,7 +324,7 @@ pub fn canonical_optimizer(bytes: Vec<u8>, cfg: &ModelConfig, path: &Path) -> Re
     for (k, v) in &scalars {
         writer = writer.with_scalar(k, *v);
     }
-    let out = writer.into_bytes().map_err(|e| bad(&format!("{e:?}")))?;
+    let out = writer.into_bytes().map_err(optimizer_error(path))?;
     Ok(out.to_vec())
 }
 

@@ -38,8 +38,37 @@ pub enum Error {
     /// The loss became NaN or infinite.
     #[error("{0}")]
     Diverged(String),
-    #[error("{0}")]
-    Io(String),
+    /// A model file that cannot be created, read or renamed (the I/O error, kept).
+    #[error("{}: {source}", path.display())]
+    File {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Weights that are not a safetensors file (safetensors' error, kept).
+    #[error("{}: not a safetensors file: {source}", path.display())]
+    Safetensors {
+        path: std::path::PathBuf,
+        #[source]
+        source: safetensors::SafeTensorError,
+    },
+    /// Weights that safetensors cannot encode.
+    #[error("cannot encode the weights: {0}")]
+    Encode(#[source] safetensors::SafeTensorError),
+    /// A `model.json` that does not parse (serde_json's error, kept).
+    #[error("{}: not a model description: {source}", path.display())]
+    Description {
+        path: std::path::PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
+    /// An optimiser state burn cannot read or write (burn's error, kept).
+    #[error("{}: not an optimiser state of this model: {source}", path.display())]
+    OptimizerState {
+        path: std::path::PathBuf,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// A dataset that cannot be read (its own error, kept as the cause).
     #[error(transparent)]
     Dataset(#[from] nmf_data::Error),

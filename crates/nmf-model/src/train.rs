@@ -195,12 +195,9 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
             checkpoint::canonical_optimizer(bytes, cfg, &opts.out.join(checkpoint::OPTIMIZER))?;
         optim = optim
             .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-            .map_err(|e| {
-                Error::Checkpoint(format!(
-                    "{}: optimiser state does not fit the model: {e:?}",
-                    opts.out.join(checkpoint::OPTIMIZER).display()
-                ))
-            })?;
+            .map_err(checkpoint::optimizer_error(
+                &opts.out.join(checkpoint::OPTIMIZER),
+            ))?;
     }
 
     let per_step = (tc.clouds_per_step * tc.poses_per_cloud) as u64;
@@ -270,9 +267,9 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         m.train_collision_bce = sum_bce / steps_per_epoch as f64;
         desc.metrics.push(m);
         desc.epochs = epoch + 1;
-        let state = optim
-            .into_bytes()
-            .map_err(|e| Error::Io(format!("optimiser state: {e:?}")))?;
+        let state = optim.into_bytes().map_err(checkpoint::optimizer_error(
+            &opts.out.join(checkpoint::OPTIMIZER),
+        ))?;
         let state = checkpoint::canonical_optimizer(
             state.to_vec(),
             cfg,

@@ -467,6 +467,24 @@ fn divergence_is_a_clear_error() {
     assert!(!tmp.path().join("model.json").exists());
 }
 
+#[test]
+fn reader_errors_keep_their_cause() {
+    let path = Path::new("model.safetensors");
+    let e = checkpoint::decode_weights(b"not safetensors", path).unwrap_err();
+    assert!(matches!(e, nmf_model::Error::Safetensors { .. }), "{e}");
+    assert!(
+        e.to_string()
+            .contains("model.safetensors: not a safetensors file"),
+        "{e}"
+    );
+    assert!(std::error::Error::source(&e).is_some(), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("model.json"), b"{").unwrap();
+    let e = checkpoint::read_description(dir.path()).unwrap_err();
+    assert!(matches!(e, nmf_model::Error::Description { .. }), "{e}");
+    assert!(std::error::Error::source(&e).is_some(), "{e}");
+}
+
 /// Fuzz targets of the model readers: a mutated `model.safetensors` (read past its
 /// checksum, as a caller of `decode_weights` does) or `model.json` gives a clean error or
 /// a valid model, never a panic or an abort.

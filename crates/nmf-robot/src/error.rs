@@ -7,6 +7,20 @@ pub enum Error {
         source_name: String,
         message: String,
     },
+    /// The URDF text does not parse (urdf-rs's error, kept).
+    #[error("{source_name}: malformed URDF: {source}")]
+    Malformed {
+        source_name: String,
+        #[source]
+        source: urdf_rs::UrdfError,
+    },
+    /// The URDF file cannot be read.
+    #[error("{source_name}: {source}")]
+    Read {
+        source_name: String,
+        #[source]
+        source: std::io::Error,
+    },
     /// A configuration or parameter is unusable.
     #[error("invalid {name}: {message}")]
     InvalidParameter { name: &'static str, message: String },

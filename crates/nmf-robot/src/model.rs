@@ -93,14 +93,19 @@ impl Robot {
     /// branches).
     pub fn from_urdf_file(path: &Path, tip: Option<&str>) -> Result<Robot> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::urdf(&name, e.to_string()))?;
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+            source_name: name.clone(),
+            source,
+        })?;
         Robot::from_urdf_str(&text, &name, tip)
     }
 
     /// Parses URDF text; `source_name` is used in messages.
     pub fn from_urdf_str(text: &str, source_name: &str, tip: Option<&str>) -> Result<Robot> {
-        let urdf = urdf_rs::read_from_string(text)
-            .map_err(|e| Error::urdf(source_name, format!("malformed URDF: {e}")))?;
+        let urdf = urdf_rs::read_from_string(text).map_err(|source| Error::Malformed {
+            source_name: source_name.to_string(),
+            source,
+        })?;
         build(&urdf, source_name, tip)
     }
 

@@ -198,6 +198,9 @@ fn bad_urdfs_are_clear_errors() {
             .to_string()
     };
     assert!(err("<robot name=\"x\"><link name=", None).contains("arm.urdf: malformed URDF"));
+    // The parser's own error stays reachable as the cause.
+    let e = Robot::from_urdf_str("<robot", "arm.urdf", None).unwrap_err();
+    assert!(std::error::Error::source(&e).is_some(), "{e}");
     let missing = r#"<robot name="x"><link name="a"/>
       <joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit lower="0" upper="1" velocity="1" effort="1"/></joint></robot>"#;
     let e = err(missing, None);

@@ -289,7 +289,14 @@ fn robot_info_and_bad_urdfs() {
     let fk = json(&["robot", "fk", "--urdf", &planar, "--q", "0.5"]);
     assert!((fk["tcp"]["position"][0].as_f64().unwrap() - 0.3).abs() < 1e-12);
     let broken = write("broken.urdf", "<robot name=\"x\"><link");
-    assert!(fails(&["robot", "info", &broken]).contains("broken.urdf: malformed URDF"));
+    let err = fails(&["robot", "info", &broken]);
+    assert!(err.contains("broken.urdf: malformed URDF"), "{err}");
+    // The parser's error is kept as the cause and said once.
+    let cause = err.rsplit("malformed URDF: ").next().unwrap().trim();
+    assert!(
+        !cause.is_empty() && err.matches(cause).count() == 1,
+        "{err}"
+    );
     let missing = write(
         "missing.urdf",
         r#"<robot name="x"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="zz"/></joint></robot>"#,

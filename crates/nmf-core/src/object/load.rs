@@ -39,8 +39,13 @@ fn read_obj(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
     };
     // Materials do not matter for geometry; a missing .mtl must not fail the load.
     let (models, _materials) =
-        tobj::load_obj_buf(reader, &options, |_| Err(tobj::LoadError::OpenFileFailed))
-            .map_err(|e| Error::mesh(name, format!("malformed OBJ: {e}")))?;
+        tobj::load_obj_buf(reader, &options, |_| Err(tobj::LoadError::OpenFileFailed)).map_err(
+            |e| Error::Malformed {
+                source_name: name.to_string(),
+                format: "OBJ",
+                source: Box::new(e),
+            },
+        )?;
     let mut vertices = Vec::new();
     let mut triangles = Vec::new();
     for m in &models {
@@ -78,12 +83,16 @@ fn read_stl(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
         }
     }
     let mesh = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).map_err(|e| {
-        let detail = if e.kind() == std::io::ErrorKind::UnexpectedEof {
-            "the file is empty or truncated".to_string()
+        // "failed to fill whole buffer" says less than this.
+        if e.kind() == std::io::ErrorKind::UnexpectedEof {
+            Error::mesh(name, "malformed STL: the file is empty or truncated")
         } else {
-            e.to_string()
-        };
-        Error::mesh(name, format!("malformed STL: {detail}"))
+            Error::Malformed {
+                source_name: name.to_string(),
+                format: "STL",
+                source: Box::new(e),
+            }
+        }
     })?;
     if mesh.faces.is_empty() {
         return Err(Error::mesh(name, "the STL file has no triangles"));
