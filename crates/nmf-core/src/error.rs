@@ -55,3 +55,42 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// An error and its causes, outermost first, joined by ": ", as a person reads them; a
+/// cause whose text its parent already includes (an error that names its source in its
+/// own message) is not said twice.
+pub fn explain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut parent = out.clone();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !parent.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        parent = text;
+        cause = c.source();
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("outer: {0}")]
+    struct Says(#[source] std::io::Error);
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("outer")]
+    struct Keeps(#[source] std::io::Error);
+
+    #[test]
+    fn explain_says_each_cause_once() {
+        let io = || std::io::Error::other("disk full");
+        assert_eq!(explain(&Says(io())), "outer: disk full");
+        assert_eq!(explain(&Keeps(io())), "outer: disk full");
+    }
+}

@@ -29,7 +29,7 @@ pub mod spheres;
 
 pub use collision::{CollisionChecker, TABLE_HEIGHT};
 pub use distance::SdfGrid;
-pub use error::{Error, Result};
+pub use error::{Error, Result, explain};
 pub use fps::{farthest_point_sampling, farthest_point_sampling_admitted};
 pub use gripper::Gripper;
 pub use object::{Object, SurfaceSample};

@@ -25,6 +25,14 @@ pub struct Prediction {
     pub collision: f32,
 }
 
+/// What both fields say about one pose, and whether the pose lies in the region the
+/// model was trained on (outside it the answers are extrapolation).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Answer {
+    pub prediction: Prediction,
+    pub in_training_region: bool,
+}
+
 /// The grasp cost of ARCHITECTURE.md at one pose, C = V̂ + w_c·[p̂ ≥ τ], with its gradient
 /// with respect to the 9 pose numbers (the indicator is flat, so that is ∂V̂/∂pose).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,6 +83,13 @@ impl ValueField {
     pub fn load(dir: &Path) -> Result<ValueField> {
         let (description, weights) = checkpoint::load(dir)?;
         Ok(ValueField::new(description, weights))
+    }
+
+    /// The object the model was trained on (its first dataset's; a checked description
+    /// names at least one): its name or mesh path, and the scale it was used at.
+    pub fn training_object(&self) -> (String, f64) {
+        let d = &self.description.datasets[0];
+        (d.object.clone(), d.scale)
     }
 
     /// From a description and weights that belong together.
@@ -385,6 +400,42 @@ impl FoldedHead {
             })
             .collect()
     }
+}
+
+/// The fields of `embedded` at gripper poses in the object frame, each said to lie in the
+/// training region of `normalisation` or not. The fields compute in float32: a pose
+/// beyond its range is an error, not an answer computed from infinities.
+pub fn answer(
+    embedded: &Embedded,
+    normalisation: &crate::data::Normalisation,
+    poses: &[nmf_core::Pose],
+) -> Result<Vec<Answer>> {
+    let inputs = poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let t = p.translation.vector;
+            if t.iter().any(|v| !v.is_finite() || v.abs() > f64::from(f32::MAX)) {
+                return Err(Error::Pose(format!(
+                    "pose {i}: translation [{}, {}, {}] is not finite or overflows float32, the fields' precision",
+                    t.x, t.y, t.z
+                )));
+            }
+            Ok(pose9(p))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(embedded
+        .query(&inputs)
+        .into_iter()
+        .zip(poses)
+        .map(|(prediction, p)| {
+            let t = p.translation.vector;
+            Answer {
+                prediction,
+                in_training_region: normalisation.in_training_region([t.x, t.y, t.z]),
+            }
+        })
+        .collect())
 }
 
 impl Embedded {

@@ -21,7 +21,7 @@ pub mod weights;
 pub use checkpoint::Description;
 pub use config::{ModelConfig, PathOutput, TrainConfig};
 pub use device::DeviceKind;
-pub use infer::{Embedded, Prediction, ValueField};
+pub use infer::{Answer, Embedded, Prediction, ValueField, answer};
 pub use train::{EpochMetrics, TrainOptions, train};
 
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +35,9 @@ pub enum Error {
     /// A missing, truncated or mismatched checkpoint.
     #[error("{0}")]
     Checkpoint(String),
+    /// A pose the fields cannot take (beyond float32's range).
+    #[error("{0}")]
+    Pose(String),
     /// The loss became NaN or infinite.
     #[error("{0}")]
     Diverged(String),

@@ -17,7 +17,10 @@ pub use grasp::{
 pub use physics::{
     Approach, ArmSphere, Contact, Outcome, Part, PhysicsConfig, PhysicsObject, TrialResult,
 };
-pub use reach::{Bench, Controller, EpisodeResult, EpisodeSpec, Mode, ReachConfig, StepRecord};
+pub use reach::{
+    Bench, Command, Controller, EpisodeResult, EpisodeSpec, GraspError, Mode, ReachConfig,
+    StepRecord,
+};
 pub use summary::{Curve, Stats, Summary, Timing, summarise, timing, wilson_interval};
 
 use nmf_core::{CollisionChecker, Gripper, Object, SdfGrid};

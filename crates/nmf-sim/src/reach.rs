@@ -224,6 +224,37 @@ pub struct EpisodeResult {
     pub collision_at_end: bool,
 }
 
+/// The hand's errors to the closest grasp: between the TCPs (m) and between their
+/// orientations (degrees), and that grasp's index.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct GraspError {
+    pub grasp: usize,
+    pub translation: f64,
+    pub rotation_deg: f64,
+}
+
+/// What one control step commands ([`Bench::control`]), and why.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Command {
+    /// The joint positions and velocities to be at after one control period, and the
+    /// acceleration (within its limits) that gets there from the measured state.
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub qdd: Vec<f64>,
+    /// A position or velocity limit had to be enforced.
+    pub limited: bool,
+    /// Lowest and weighted mean cost of the step's samples.
+    pub best_cost: f64,
+    pub mean_cost: f64,
+    /// The learned fields at the measured state's gripper pose; none for the oracle.
+    pub predicted: Option<nmf_model::Prediction>,
+    /// MPPI samples discarded for a NaN or infinite cost.
+    pub discarded: usize,
+    /// Wall time of the step and its task-cost (model) part, seconds.
+    pub seconds: f64,
+    pub task_seconds: f64,
+}
+
 impl Bench {
     /// The learned grasp cost of the object at `object_pose` moving at `velocity`, with
     /// the cost terms of `costs` (the bench knows the object's mesh: see
@@ -400,6 +431,73 @@ impl Bench {
         (best.0, best.2)
     }
 
+    /// The reach errors of the hand at `q` to the closest grasp (by mean keypoint
+    /// distance) of the object at `object_pose`.
+    pub fn grasp_error(&self, q: &[f64], object_pose: &Pose) -> GraspError {
+        let gripper = self.robot.tcp(q) * Gripper::tcp().inverse();
+        let (grasp, goal) = self.closest_grasp(&gripper, object_pose);
+        let (a, b) = (gripper * Gripper::tcp(), goal * Gripper::tcp());
+        GraspError {
+            grasp,
+            translation: (a.translation.vector - b.translation.vector).norm(),
+            rotation_deg: rotation_angle(&a.rotation, &b.rotation).to_degrees(),
+        }
+    }
+
+    /// One control step, as a robot loop calls it: from the measured joint state and the
+    /// object's observed pose and velocity (world), the command for the next control
+    /// period — MPPI on the learned grasp cost, or the oracle's pose reaching to the
+    /// grasp closest to the hand now — integrated within the robot's limits.
+    pub fn control(
+        &self,
+        mpc: &mut Mppi,
+        controller: &Controller,
+        state: &State,
+        object_pose: &Pose,
+        velocity: &Vector3<f64>,
+    ) -> Command {
+        let world = World {
+            robot: &self.robot,
+            object: Some((&self.grid, *object_pose)),
+            gripper_link: self.gripper_link,
+        };
+        let gripper = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
+        let (report, predicted) = match controller {
+            Controller::Learned(field) => {
+                let task = self.grasp_cost(field, *object_pose, *velocity, mpc.costs());
+                let predicted = field
+                    .query(&[nmf_model::infer::pose9(&(object_pose.inverse() * gripper))])
+                    .first()
+                    .copied();
+                (mpc.step(&world, &task as &dyn TaskCost, state), predicted)
+            }
+            Controller::Oracle => {
+                let (_, goal) = self.closest_grasp(&gripper, object_pose);
+                let task = PoseReaching {
+                    goals: vec![goal],
+                    velocity: *velocity,
+                    rotation_weight: mpc.costs().reach_rotation,
+                };
+                (mpc.step(&world, &task as &dyn TaskCost, state), None)
+            }
+        };
+        let mut next = state.clone();
+        let qdd = self.limit_acceleration(&report.action);
+        let limited = self.integrate(&mut next, &qdd, mpc.config().dt);
+        Command {
+            q: next.q,
+            qd: next.qd,
+            qdd,
+            limited,
+            best_cost: report.best_cost,
+            mean_cost: report.mean_cost,
+            predicted,
+            discarded: report.discarded,
+            seconds: report.seconds,
+            task_seconds: report.task_seconds,
+        }
+    }
+
     /// Runs one episode; `on_step` sees every step's record as it is made (progress).
     pub fn run_episode(
         &self,
@@ -429,33 +527,13 @@ impl Bench {
                 _ => Vector3::zeros(),
             };
             observed = Some(object_pose);
-            let world = World {
-                robot: &self.robot,
-                object: Some((&self.grid, object_pose)),
-                gripper_link: self.gripper_link,
-            };
-            let gripper_now = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
-            let report = match controller {
-                Controller::Learned(field) => {
-                    let task = self.grasp_cost(field, object_pose, velocity, mpc.costs());
-                    mpc.step(&world, &task as &dyn TaskCost, &state)
-                }
-                Controller::Oracle => {
-                    let (_, goal) = self.closest_grasp(&gripper_now, &object_pose);
-                    let task = PoseReaching {
-                        goals: vec![goal],
-                        velocity,
-                        rotation_weight: mpc.costs().reach_rotation,
-                    };
-                    mpc.step(&world, &task as &dyn TaskCost, &state)
-                }
-            };
-            let violation = self.integrate(&mut state, &report.action, dt);
+            let command = self.control(mpc, controller, &state, &object_pose, &velocity);
+            state.q.clone_from(&command.q);
+            state.qd.clone_from(&command.qd);
             let t1 = t + dt;
             let object_next = self.object_at(spec, t1);
             let gripper = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
-            let (grasp, goal) = self.closest_grasp(&gripper, &object_next);
-            let (a, b) = (gripper * Gripper::tcp(), goal * Gripper::tcp());
+            let error = self.grasp_error(&state.q, &object_next);
             let (gc, ac) = self.collisions(&state.q, &object_next, &mut spheres);
             let predicted = match controller {
                 Controller::Learned(field) => field
@@ -469,16 +547,16 @@ impl Bench {
                 step,
                 time: t1,
                 q: state.q.clone(),
-                translation_error: (a.translation.vector - b.translation.vector).norm(),
-                rotation_error_deg: rotation_angle(&a.rotation, &b.rotation).to_degrees(),
-                grasp,
+                translation_error: error.translation,
+                rotation_error_deg: error.rotation_deg,
+                grasp: error.grasp,
                 gripper_collision: gc,
                 arm_collision: ac,
-                limit_violation: violation,
+                limit_violation: command.limited,
                 predicted,
-                discarded: report.discarded,
-                control_seconds: report.seconds,
-                task_seconds: report.task_seconds,
+                discarded: command.discarded,
+                control_seconds: command.seconds,
+                task_seconds: command.task_seconds,
             });
             on_step(steps.last().expect("just pushed"));
         }
@@ -493,6 +571,15 @@ impl Bench {
             collision_at_end,
             steps,
         }
+    }
+
+    /// `action` within the acceleration limits.
+    pub(crate) fn limit_acceleration(&self, action: &[f64]) -> Vec<f64> {
+        action
+            .iter()
+            .zip(&self.acceleration_limits)
+            .map(|(a, l)| a.clamp(-l, *l))
+            .collect()
     }
 
     /// The arm follows the commanded accelerations within its limits (semi-implicit

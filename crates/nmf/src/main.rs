@@ -161,28 +161,10 @@ fn main() -> ExitCode {
     match run(cli, false) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("error: {}", explain(&e));
+            eprintln!("error: {}", nmf_core::explain(e.as_ref()));
             ExitCode::FAILURE
         }
     }
-}
-
-/// The error and its causes, outermost first; a cause whose text its parent already
-/// includes (a library error that names its source) is not said twice.
-fn explain(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    let mut parent = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if !parent.contains(&text) {
-            if !out.is_empty() {
-                out.push_str(": ");
-            }
-            out.push_str(&text);
-        }
-        parent = text;
-    }
-    out
 }
 
 /// Runs the command; returns the exit status (0, or a command's documented status).

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use nmf_core::se3::{pose_from_parts, serialize_pose};
 use nmf_model::train::Event;
@@ -159,10 +159,7 @@ pub fn run_train(out: &Output, config: &Config, args: &TrainArgs) -> Result<()> 
 pub(crate) fn object_of(field: &ValueField, object: Option<&str>, scale: f64) -> (String, f64) {
     match object {
         Some(o) => (o.to_string(), scale),
-        None => {
-            let d = &field.description.datasets[0];
-            (d.object.clone(), d.scale)
-        }
+        None => field.training_object(),
     }
 }
 
@@ -176,62 +173,41 @@ pub fn run_query(out: &Output, config: &Config, args: &QueryArgs) -> Result<()> 
     let poses = args
         .pose
         .chunks(7)
-        .map(|p| {
-            // The fields compute in float32: a coordinate past its range is an error, not
-            // an answer computed from infinities.
-            if p.iter().any(|v| v.abs() > f32::MAX as f64) {
-                bail!("--pose {p:?} overflows float32, the fields' precision");
-            }
-            Ok(pose_from_parts(
-                [p[0], p[1], p[2]],
-                [p[3], p[4], p[5], p[6]],
-            )?)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let inside: Vec<bool> = poses
-        .iter()
-        .map(|p| {
-            let t = p.translation.vector;
-            field
-                .description
-                .normalisation
-                .in_training_region([t.x, t.y, t.z])
-        })
-        .collect();
-    if inside.iter().any(|i| !i) {
+        .map(|p| pose_from_parts([p[0], p[1], p[2]], [p[3], p[4], p[5], p[6]]))
+        .collect::<Result<Vec<_>, _>>()?;
+    let embedded = field.embed_object(&object, args.seed.unwrap_or(config.seed))?;
+    let answers =
+        nmf_model::answer(&embedded, &field.description.normalisation, &poses).context("--pose")?;
+    let outside = answers.iter().filter(|a| !a.in_training_region).count();
+    if outside > 0 {
         log::warn!(
-            "{} of {} poses lie outside the region the model was trained on; its answers there are extrapolation",
-            inside.iter().filter(|i| !**i).count(),
+            "{outside} of {} poses lie outside the region the model was trained on; its answers there are extrapolation",
             poses.len()
         );
     }
-    let embedded = field.embed_object(&object, args.seed.unwrap_or(config.seed))?;
-    let inputs: Vec<[f32; 9]> = poses.iter().map(nmf_model::infer::pose9).collect();
-    let preds = embedded.query(&inputs);
     let doc: Vec<_> = poses
         .iter()
-        .zip(&preds)
-        .zip(&inside)
-        .map(|((p, r), inside)| {
+        .zip(&answers)
+        .map(|(p, a)| {
             json!({
                 "pose": serialize_pose(p, serde_json::value::Serializer).unwrap_or_default(),
-                "path_length": r.path_length,
-                "collision_probability": r.collision,
-                "in_training_region": inside,
+                "path_length": a.prediction.path_length,
+                "collision_probability": a.prediction.collision,
+                "in_training_region": a.in_training_region,
             })
         })
         .collect();
     out.emit(&json!({ "object": name, "predictions": doc }), || {
-        preds
+        answers
             .iter()
             .zip(args.pose.chunks(7))
-            .zip(&inside)
-            .map(|((r, p), inside)| {
+            .map(|(a, p)| {
+                let (r, inside) = (&a.prediction, a.in_training_region);
                 format!(
                     "pose {p:?}: path length {:.4} m, collision probability {:.3}{}",
                     r.path_length,
                     r.collision,
-                    if *inside {
+                    if inside {
                         ""
                     } else {
                         " (outside the training region)"

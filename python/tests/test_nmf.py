@@ -1,0 +1,185 @@
+"""The Python package against the command line on the same inputs, and its errors.
+
+A tiny model is trained once with the `nmf` binary (`NMF_BIN`, default the workspace's
+`target/debug/nmf`, which `cargo test` builds)."""
+
+import json
+import os
+import pathlib
+import subprocess
+
+import numpy as np
+import pytest
+
+import nmf
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+TINY = """[grasps]
+samples = 200
+anchors = 4
+[collision_labels]
+per_trajectory = 8
+[model]
+points = 64
+k = 8
+edge_channels = [8, 8]
+feature = 16
+layers = 3
+hidden = 16
+[train]
+clouds_per_step = 1
+poses_per_cloud = 64
+samples_per_epoch = 256
+validation_fraction = 0.25
+"""
+
+
+def numbers(v):
+    """A vector as the CLI's comma-separated list, every digit kept."""
+    return ",".join(repr(float(x)) for x in v)
+
+
+def cli(*args):
+    binary = os.environ.get("NMF_BIN", str(ROOT / "target" / "debug" / "nmf"))
+    out = subprocess.run([binary, "--json", *args], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+@pytest.fixture(scope="session")
+def model_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tiny")
+    config = d / "tiny.toml"
+    config.write_text(TINY)
+    cli("--config", str(config), "generate", "box_a", "--trajectories", "16", "--out", str(d / "data"))
+    cli("--config", str(config), "train", "--data", str(d / "data"), "--out", str(d / "model"), "--epochs", "1")
+    return d / "model"
+
+
+def test_fk_and_jacobian_match_the_cli():
+    robot = nmf.Robot.panda()
+    assert robot.dof == 7 and len(robot.joint_names) == 7
+    q = robot.home + 0.1
+    doc = cli("robot", "fk", "--q", numbers(q))
+    np.testing.assert_array_equal(robot.fk(q), np.array(doc["tcp"]["matrix"]))
+    # The Jacobian's linear rows are the TCP's velocity: a finite difference agrees.
+    j = robot.jacobian(q)
+    assert j.shape == (6, 7)
+    h = 1e-6
+    for k in range(7):
+        dq = np.zeros(7)
+        dq[k] = h
+        v = (robot.fk(q + dq)[:3, 3] - robot.fk(q - dq)[:3, 3]) / (2 * h)
+        np.testing.assert_allclose(j[:3, k], v, atol=1e-6)
+
+
+def test_ik_matches_the_cli():
+    robot = nmf.Robot.panda()
+    target = [0.5, 0.1, 0.3, 0.0, 1.0, 0.0, 0.0]
+    doc = cli("robot", "ik", "--pose", numbers(target), "--seed", "0")
+    r = robot.ik(np.array(target), seed=0)
+    assert r["success"] and doc["success"]
+    np.testing.assert_array_equal(r["q"], np.array(doc["q"]))
+    # A (4, 4) target is the same pose.
+    r4 = robot.ik(robot.fk(r["q"]), seed=0)
+    assert r4["success"] and r4["position_error"] < 1e-3
+
+
+def test_query_matches_the_cli(model_dir):
+    model = nmf.Model.load(model_dir)
+    assert model.object == ("box_a", 1.0)
+    poses = np.array([[0.0, 0.0, 0.1, 0.0, 1.0, 0.0, 0.0], [0.3, 0.0, 0.2, 1.0, 0.0, 0.0, 0.0], [1e3, 0, 0, 1, 0, 0, 0]])
+    args = ["query", "--model", str(model_dir)]
+    for p in poses:
+        args.append("--pose=" + numbers(p))
+    doc = cli(*args)["predictions"]
+    got = model.query(poses)
+    assert got["path_length"].shape == (3,)
+    # The CLI prints float32 answers as JSON numbers; they are the same values.
+    np.testing.assert_array_equal(got["path_length"].astype(np.float32), np.array([d["path_length"] for d in doc], dtype=np.float32))
+    np.testing.assert_array_equal(got["collision"].astype(np.float32), np.array([d["collision_probability"] for d in doc], dtype=np.float32))
+    inside = list(got["in_training_region"])
+    assert inside == [d["in_training_region"] for d in doc]
+    # Just above the object, where the trajectories end: inside; a kilometre away: not.
+    assert inside[0] and not inside[2]
+    # (N, 4, 4) matrices are the same poses; an embedded object answers the same.
+    matrices = np.array([_matrix(p) for p in poses])
+    embedded = model.embed()
+    np.testing.assert_allclose(embedded.query(matrices)["path_length"], got["path_length"], rtol=1e-5, atol=1e-6)
+
+
+def _matrix(p):
+    x, y, z, w, i, j, k = p
+    r = np.array(
+        [
+            [1 - 2 * (j * j + k * k), 2 * (i * j - k * w), 2 * (i * k + j * w)],
+            [2 * (i * j + k * w), 1 - 2 * (i * i + k * k), 2 * (j * k - i * w)],
+            [2 * (i * k - j * w), 2 * (j * k + i * w), 1 - 2 * (i * i + j * j)],
+        ]
+    )
+    m = np.eye(4)
+    m[:3, :3] = r
+    m[:3, 3] = [x, y, z]
+    return m
+
+
+def test_controller_drives_the_hand_to_a_moving_grasp():
+    """The oracle controller in a closed loop on an integrated arm: the reach error falls."""
+    robot = nmf.Robot.panda()
+    ctrl = nmf.Controller("oracle", robot, object="box_a", seed=1)
+    assert ctrl.dt == pytest.approx(0.02)
+    object_pose = ctrl.rest.copy()
+    object_pose[:3, 3] += [0.5, 0.0, 0.0]
+    velocity = np.array([0.0, 0.01, 0.0])
+    # Start 15 cm above the closest grasp.
+    grasp = ctrl.grasp_error(robot.home, object_pose)
+    start = robot.fk(robot.home)
+    start[:3, 3] = object_pose[:3, 3] + [0.0, 0.0, 0.25]
+    q = robot.ik(start)["q"]
+    qd = np.zeros(7)
+    first = ctrl.grasp_error(q, object_pose)
+    for _ in range(150):
+        c = ctrl.step(q, qd, object_pose, velocity)
+        assert c["q"].shape == (7,) and c["path_length"] is None and c["seconds"] > 0
+        q, qd = c["q"], c["qd"]
+        object_pose[:3, 3] += velocity * ctrl.dt
+    last = ctrl.grasp_error(q, object_pose)
+    assert grasp["translation_error"] > 0
+    assert last["translation_error"] < 0.5 * first["translation_error"], (first, last)
+
+
+def test_learned_controller_reports_the_fields(model_dir):
+    model = nmf.Model.load(model_dir)
+    ctrl = nmf.Controller(model, config={"mpc": {"particles": 32}}, seed=3)
+    robot = nmf.Robot.panda()
+    pose = ctrl.rest.copy()
+    pose[:3, 3] += [0.5, 0.0, 0.0]
+    c = ctrl.step(robot.home, np.zeros(7), pose)
+    assert c["path_length"] >= 0.0 and 0.0 <= c["collision"] <= 1.0
+    # The same seed and inputs give the same command.
+    again = nmf.Controller(model, config={"mpc": {"particles": 32}}, seed=3).step(robot.home, np.zeros(7), pose)
+    np.testing.assert_array_equal(c["q"], again["q"])
+
+
+def test_bad_input_raises(tmp_path):
+    robot = nmf.Robot.panda()
+    with pytest.raises(ValueError, match="q: shape"):
+        robot.fk(np.zeros(6))
+    with pytest.raises(ValueError, match="not finite"):
+        robot.fk([np.nan] * 7)
+    with pytest.raises(ValueError, match="not a rotation"):
+        robot.ik(np.ones((4, 4)))
+    with pytest.raises(nmf.Error, match="no-such-model"):
+        nmf.Model.load(tmp_path / "no-such-model")
+    broken = tmp_path / "broken.urdf"
+    broken.write_text('<robot name="x"><link')
+    with pytest.raises(nmf.Error, match="broken.urdf: malformed URDF"):
+        nmf.Robot.from_urdf(broken)
+    with pytest.raises(nmf.Error, match="particles"):
+        nmf.Controller("oracle", object="box_a", config={"mpc": {"particles": 0}})
+    with pytest.raises(nmf.Error, match="unknown field"):
+        nmf.Controller("oracle", object="box_a", config={"mpc": {"particle": 8}})
+    with pytest.raises(ValueError, match="oracle needs"):
+        nmf.Controller("oracle")
+    with pytest.raises(nmf.Error, match="no_such_object"):
+        nmf.Controller("oracle", object="no_such_object")
