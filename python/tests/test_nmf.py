@@ -73,6 +73,25 @@ def test_fk_and_jacobian_match_the_cli():
         np.testing.assert_allclose(j[:3, k], v, atol=1e-6)
 
 
+PLANAR = """<robot name="planar"><link name="a"/><link name="b"/>
+<joint name="j" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0.3 0 0"/>
+<axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>"""
+
+
+def test_a_urdf_robot_matches_the_cli(tmp_path):
+    path = tmp_path / "planar.urdf"
+    path.write_text(PLANAR)
+    robot = nmf.Robot.from_urdf(path)
+    assert robot.dof == 1 and robot.name == "planar"
+    np.testing.assert_array_equal(robot.lower, [-1.0])
+    np.testing.assert_array_equal(robot.velocity_limits, [1.0])
+    doc = cli("robot", "fk", "--urdf", str(path), "--q", "0.5")
+    np.testing.assert_array_equal(robot.fk([0.5]), np.array(doc["tcp"]["matrix"]))
+    # The controller needs a URDF robot's acceleration limits.
+    with pytest.raises(ValueError, match="acceleration_limits"):
+        nmf.Controller("oracle", robot, object="box_a")
+
+
 def test_ik_matches_the_cli():
     robot = nmf.Robot.panda()
     target = [0.5, 0.1, 0.3, 0.0, 1.0, 0.0, 0.0]
