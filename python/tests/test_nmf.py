@@ -202,3 +202,37 @@ def test_bad_input_raises(tmp_path):
         nmf.Controller("oracle")
     with pytest.raises(nmf.Error, match="no_such_object"):
         nmf.Controller("oracle", object="no_such_object")
+
+
+def test_a_third_party_urdf_with_mesh_collisions():
+    """pybullet's KUKA iiwa (STL collision meshes): loads with a collision model, and its
+    FK is pybullet's own."""
+    p = pytest.importorskip("pybullet")
+    pybullet_data = pytest.importorskip("pybullet_data")
+    urdf = pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf"
+    robot = nmf.Robot.from_urdf(urdf)
+    assert robot.dof == 7
+    assert not any("mesh" in w for w in robot.warnings), robot.warnings
+    client = p.connect(p.DIRECT)
+    try:
+        body = p.loadURDF(urdf, useFixedBase=True, physicsClientId=client)
+        n = p.getNumJoints(body, physicsClientId=client)
+        movable = [j for j in range(n) if p.getJointInfo(body, j, physicsClientId=client)[2] != p.JOINT_FIXED]
+        rng = np.random.default_rng(0)
+        for _ in range(20):
+            q = rng.uniform(robot.lower, robot.upper)
+            for j, v in zip(movable, q):
+                p.resetJointState(body, j, v, physicsClientId=client)
+            s = p.getLinkState(body, n - 1, computeForwardKinematics=True, physicsClientId=client)
+            m = robot.fk(q)
+            np.testing.assert_allclose(m[:3, 3], s[4], atol=1e-5)
+            rot = np.array(p.getMatrixFromQuaternion(s[5])).reshape(3, 3)
+            np.testing.assert_allclose(m[:3, :3], rot, atol=1e-5)
+    finally:
+        p.disconnect(client)
+    # The oracle controller drives it (acceleration limits from the config).
+    ctrl = nmf.Controller("oracle", robot, object="box_a", config={"robot": {"acceleration_limits": [10.0] * 7}, "mpc": {"particles": 32}})
+    pose = ctrl.rest.copy()
+    pose[:3, 3] += [0.5, 0.0, 0.0]
+    c = ctrl.step(robot.home, np.zeros(7), pose)
+    assert np.all(np.isfinite(c["q"]))

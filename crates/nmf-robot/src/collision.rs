@@ -76,6 +76,17 @@ impl SphereModel {
         m
     }
 
+    /// Stops checking the pairs `touching` says are in contact (see
+    /// [`crate::Robot::attach_spheres`]); returns them.
+    pub(crate) fn drop_pairs(
+        &mut self,
+        mut touching: impl FnMut(&SphereModel, usize, usize) -> bool,
+    ) -> Vec<(usize, usize)> {
+        let (drop, keep) = self.pairs.iter().partition(|&&(a, b)| touching(self, a, b));
+        self.pairs = keep;
+        drop
+    }
+
     pub(crate) fn per_link_local(&self) -> Vec<Vec<Sphere>> {
         self.local.clone()
     }
@@ -105,7 +116,7 @@ impl SphereModel {
     }
 
     /// Whether a sphere of link `a` overlaps a sphere of link `b`.
-    fn overlap(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
+    pub(crate) fn overlap(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
         let reach = self.bound_radius[a] + self.bound_radius[b];
         if (world.bounds[a] - world.bounds[b]).norm_squared() >= reach * reach {
             return false;

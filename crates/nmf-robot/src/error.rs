@@ -14,6 +14,14 @@ pub enum Error {
         #[source]
         source: urdf_rs::UrdfError,
     },
+    /// A mesh a URDF's collision geometry names cannot be used (nmf-core's error, kept).
+    #[error("{source_name}: {what}: {source}")]
+    Mesh {
+        source_name: String,
+        what: String,
+        #[source]
+        source: nmf_core::Error,
+    },
     /// The URDF file cannot be read.
     #[error("{source_name}: {source}")]
     Read {

@@ -19,6 +19,6 @@ pub use error::{Error, Result};
 pub use ik::{IkOptions, IkResult};
 pub use kinematics::TcpBatch;
 pub use model::{
-    Joint, JointKind, Link, MAX_SPHERES_PER_GEOMETRY, PANDA_ACCELERATION_LIMITS, PANDA_HOME,
-    PANDA_URDF, Robot,
+    Joint, JointKind, Link, MAX_SPHERES_PER_GEOMETRY, MeshPaths, PANDA_ACCELERATION_LIMITS,
+    PANDA_HOME, PANDA_URDF, Robot,
 };

@@ -3,13 +3,13 @@
 //! axis, so kinematics only ever rotates about (or slides along) z.
 
 use std::collections::{HashMap, HashSet};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use nmf_core::Pose;
 use nmf_core::spheres::{Sphere, cover_box, cover_cylinder};
 
-use crate::collision::SphereModel;
+use crate::collision::{SphereModel, WorldSpheres};
 use crate::{Error, Result};
 
 /// The Franka Panda with the Franka hand (see the comments in the file for where each
@@ -90,23 +90,39 @@ impl Robot {
     }
 
     /// Loads a URDF file; `tip` names the last link of the chain (needed when the tree
-    /// branches).
+    /// branches). Mesh collision geometry is read as [`MeshPaths::for_urdf`] finds it.
     pub fn from_urdf_file(path: &Path, tip: Option<&str>) -> Result<Robot> {
+        Robot::from_urdf_file_in(path, tip, &MeshPaths::for_urdf(path, &[]))
+    }
+
+    /// [`Robot::from_urdf_file`] with the mesh files found through `meshes`.
+    pub fn from_urdf_file_in(path: &Path, tip: Option<&str>, meshes: &MeshPaths) -> Result<Robot> {
         let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
             source_name: name.clone(),
             source,
         })?;
-        Robot::from_urdf_str(&text, &name, tip)
+        let urdf = urdf_rs::read_from_string(&text).map_err(|source| Error::Malformed {
+            source_name: name.clone(),
+            source,
+        })?;
+        build(&urdf, &name, tip, meshes)
     }
 
-    /// Parses URDF text; `source_name` is used in messages.
+    /// Parses URDF text; `source_name` is used in messages. Mesh files can only be found
+    /// by an absolute path or through `ROS_PACKAGE_PATH` (there is no file to be relative
+    /// to).
     pub fn from_urdf_str(text: &str, source_name: &str, tip: Option<&str>) -> Result<Robot> {
         let urdf = urdf_rs::read_from_string(text).map_err(|source| Error::Malformed {
             source_name: source_name.to_string(),
             source,
         })?;
-        build(&urdf, source_name, tip)
+        build(
+            &urdf,
+            source_name,
+            tip,
+            &MeshPaths::default().with_ros_package_path(),
+        )
     }
 
     pub fn name(&self) -> &str {
@@ -167,7 +183,29 @@ impl Robot {
         let mut per_link = self.spheres.per_link_local();
         per_link[i].extend_from_slice(spheres);
         self.spheres = SphereModel::new(&self.links, per_link);
+        self.drop_pairs_touching_at_home();
         Ok(())
+    }
+
+    /// Link pairs whose spheres already overlap at the home configuration touch by
+    /// design (a covering of mesh geometry is wider than the mesh, and two links one
+    /// short link apart then meet at every configuration), so they are not checked for
+    /// self-collision, as a robot's description disables its "default" collisions; a
+    /// warning names them.
+    fn drop_pairs_touching_at_home(&mut self) {
+        let mut world = WorldSpheres::default();
+        self.world_spheres(&self.home.clone(), &mut world);
+        let dropped = self.spheres.drop_pairs(|m, a, b| m.overlap(&world, a, b));
+        if !dropped.is_empty() {
+            let names: Vec<String> = dropped
+                .iter()
+                .map(|&(a, b)| format!("{}–{}", self.links[a].name, self.links[b].name))
+                .collect();
+            self.warnings.push(format!(
+                "link pairs touching at the home configuration are not checked for self-collision: {}",
+                names.join(", ")
+            ));
+        }
     }
 
     /// An upper bound of the TCP's distance from the base origin (m): the chain's offsets
@@ -272,7 +310,128 @@ fn size(value: f64, src: &str, what: &str) -> Result<f64> {
     }
 }
 
-fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
+/// Where the mesh files a URDF names are found: a relative path against `base` (the
+/// URDF's directory), `package://NAME/PATH` in a directory of `packages` that is the
+/// package `NAME` or holds it, else in the nearest directory above `base` called `NAME`
+/// (a package's URDF usually lives inside it); `file://` and absolute paths as they are.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MeshPaths {
+    pub base: Option<PathBuf>,
+    pub packages: Vec<PathBuf>,
+}
+
+impl MeshPaths {
+    /// For the URDF file at `urdf`: its directory, then `packages`, then the directories
+    /// of `ROS_PACKAGE_PATH`.
+    pub fn for_urdf(urdf: &Path, packages: &[PathBuf]) -> MeshPaths {
+        MeshPaths {
+            base: urdf.parent().map(Path::to_path_buf),
+            packages: packages.to_vec(),
+        }
+        .with_ros_package_path()
+    }
+
+    /// Adds the directories of the `ROS_PACKAGE_PATH` environment variable.
+    pub fn with_ros_package_path(mut self) -> MeshPaths {
+        if let Some(v) = std::env::var_os("ROS_PACKAGE_PATH") {
+            self.packages.extend(std::env::split_paths(&v));
+        }
+        self
+    }
+
+    /// The file `filename` (as the URDF writes it) names, or an error saying where it
+    /// was looked for.
+    pub fn resolve(&self, filename: &str) -> std::result::Result<PathBuf, String> {
+        if let Some(rest) = filename.strip_prefix("package://") {
+            let (package, path) = rest.split_once('/').unwrap_or((rest, ""));
+            let named = |d: &Path| d.file_name().is_some_and(|n| n == package);
+            let candidates = self
+                .packages
+                .iter()
+                .flat_map(|d| [d.clone(), d.join(package)])
+                .chain(
+                    self.base
+                        .iter()
+                        .flat_map(|b| b.ancestors().map(Path::to_path_buf)),
+                )
+                .filter(|d| named(d));
+            for dir in candidates {
+                let file = dir.join(path);
+                if file.is_file() {
+                    return Ok(file);
+                }
+            }
+            return Err(format!(
+                "package {package:?} not found (looked above the URDF's directory and in {:?}; set ROS_PACKAGE_PATH or give its directory)",
+                self.packages
+            ));
+        }
+        let path = Path::new(filename.strip_prefix("file://").unwrap_or(filename));
+        let file = match (&self.base, path.is_absolute()) {
+            (_, true) => path.to_path_buf(),
+            (Some(b), false) => b.join(path),
+            (None, false) => {
+                return Err("a relative mesh path in a URDF given as text (no directory to resolve it against)".into());
+            }
+        };
+        if file.is_file() {
+            Ok(file)
+        } else {
+            Err(format!("{} does not exist", file.display()))
+        }
+    }
+}
+
+/// Cells per longest side of a mesh's box when it is covered by spheres: each cell is
+/// ≤ 1/6 of the link's size, so the covering is at most half a cell's diagonal (~14 % of
+/// the size) wider than the mesh, with at most 216 spheres.
+const MESH_CELLS: f64 = 6.0;
+
+/// Spheres (link frame) that contain the mesh at `path`, scaled by `scale` and placed at
+/// `pose`: the mesh's box is cut into near-cubic cells, and every cell whose centre is
+/// inside the mesh or within half the cell's diagonal of its surface — every cell that
+/// holds a point of the solid — gets its circumscribed sphere.
+fn mesh_spheres(path: &Path, scale: [f64; 3], pose: &Pose) -> nmf_core::Result<Vec<Sphere>> {
+    let raw = nmf_core::Object::load(path, 1.0)?;
+    let vertices = raw
+        .vertices()
+        .iter()
+        .map(|p| nalgebra::Point3::new(p.x * scale[0], p.y * scale[1], p.z * scale[2]))
+        .collect();
+    let mesh = nmf_core::Object::from_triangles(
+        &path.display().to_string(),
+        vertices,
+        raw.triangles().to_vec(),
+    )?;
+    let (lo, hi) = mesh.bounds();
+    let extent = hi - lo;
+    let cell = extent.max() / MESH_CELLS;
+    let n = extent.map(|e| (e / cell).ceil().max(1.0) as usize);
+    let step = extent.component_div(&n.map(|k| k as f64));
+    let radius = step.norm() / 2.0;
+    let mut out = Vec::new();
+    for i in 0..n.x {
+        for j in 0..n.y {
+            for k in 0..n.z {
+                let c = lo
+                    + step.component_mul(&Vector3::new(
+                        i as f64 + 0.5,
+                        j as f64 + 0.5,
+                        k as f64 + 0.5,
+                    ));
+                if mesh.signed_distance(&c) <= radius {
+                    out.push(Sphere {
+                        center: (pose * c).coords.into(),
+                        radius,
+                    });
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>, meshes: &MeshPaths) -> Result<Robot> {
     if urdf.links.is_empty() {
         return Err(Error::urdf(src, "the URDF has no links"));
     }
@@ -465,7 +624,7 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
     }
     let per_link = links
         .iter()
-        .map(|l| link_spheres(geometry[l.name.as_str()], src, &mut warnings))
+        .map(|l| link_spheres(geometry[l.name.as_str()], src, meshes))
         .collect::<Result<_>>()?;
     let spheres = SphereModel::new(&links, per_link);
     let home = joints
@@ -478,7 +637,7 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
             }
         })
         .collect();
-    Ok(Robot {
+    let mut robot = Robot {
         name: urdf.name.clone(),
         joints,
         links,
@@ -486,18 +645,17 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>) -> Result<Robot> {
         spheres,
         home,
         warnings,
-    })
+    };
+    robot.drop_pairs_touching_at_home();
+    Ok(robot)
 }
 
 /// Collision spheres of a link (link frame) from its URDF collision geometry: spheres as
 /// they are, cylinders and capsules by [`cover_cylinder`], boxes by [`cover_box`] in
-/// near-cubic cells. Meshes are skipped with a warning. Sizes must be finite and
-/// positive, and a geometry may need at most [`MAX_SPHERES_PER_GEOMETRY`] spheres.
-fn link_spheres(
-    link: &urdf_rs::Link,
-    src: &str,
-    warnings: &mut Vec<String>,
-) -> Result<Vec<Sphere>> {
+/// near-cubic cells, meshes (OBJ or STL, found through `meshes`) by [`mesh_spheres`].
+/// Sizes must be finite and positive, and a geometry may need at most
+/// [`MAX_SPHERES_PER_GEOMETRY`] spheres.
+fn link_spheres(link: &urdf_rs::Link, src: &str, meshes: &MeshPaths) -> Result<Vec<Sphere>> {
     let mut out = Vec::new();
     for (k, c) in link.collision.iter().enumerate() {
         let what = format!("link {:?} collision {}", link.name, k + 1);
@@ -538,15 +696,35 @@ fn link_spheres(
                 for (axis, s) in ["x", "y", "z"].iter().zip(extent.iter()) {
                     size(*s, src, &format!("{what}: box size in {axis}"))?;
                 }
-                let smallest = extent.iter().cloned().fold(f64::INFINITY, f64::min).max(1e-3);
+                let smallest = extent
+                    .iter()
+                    .cloned()
+                    .fold(f64::INFINITY, f64::min)
+                    .max(1e-3);
                 let cells = extent.0.map(|s| (s / smallest).round().max(1.0));
                 count(cells.iter().product())?;
-                out.extend(cover_box(extent.0.map(|s| s / 2.0), &pose, cells.map(|n| n as usize)));
+                out.extend(cover_box(
+                    extent.0.map(|s| s / 2.0),
+                    &pose,
+                    cells.map(|n| n as usize),
+                ));
             }
-            urdf_rs::Geometry::Mesh { filename, .. } => warnings.push(format!(
-                "link {:?}: mesh collision geometry ({filename}) is not used; give spheres, cylinders, capsules or boxes",
-                link.name
-            )),
+            urdf_rs::Geometry::Mesh { filename, scale } => {
+                let scale = scale.as_ref().map_or([1.0; 3], |s| s.0);
+                for (axis, s) in ["x", "y", "z"].iter().zip(scale) {
+                    size(s, src, &format!("{what}: mesh scale in {axis}"))?;
+                }
+                let path = meshes
+                    .resolve(filename)
+                    .map_err(|m| Error::urdf(src, format!("{what}: mesh {filename:?}: {m}")))?;
+                out.extend(
+                    mesh_spheres(&path, scale, &pose).map_err(|source| Error::Mesh {
+                        source_name: src.to_string(),
+                        what: what.clone(),
+                        source,
+                    })?,
+                );
+            }
         }
     }
     Ok(out)

@@ -419,3 +419,122 @@ fn panda_collision_model() {
     let far = nalgebra::Isometry3::translation(-0.6, 0.6, 0.06);
     assert!(!robot.hits_object(&world, &far, &grid, None));
 }
+
+/// A unit cube as OBJ text.
+const CUBE_OBJ: &str = "v -0.5 -0.5 -0.5\nv 0.5 -0.5 -0.5\nv 0.5 0.5 -0.5\nv -0.5 0.5 -0.5\n\
+    v -0.5 -0.5 0.5\nv 0.5 -0.5 0.5\nv 0.5 0.5 0.5\nv -0.5 0.5 0.5\n\
+    f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+
+#[test]
+fn mesh_collision_geometry_is_covered_by_spheres() {
+    // A package laid out as ROS does: pkg/urdf/arm.urdf and pkg/meshes/cube.obj.
+    let dir = tempfile::tempdir().unwrap();
+    let pkg = dir.path().join("pkg");
+    std::fs::create_dir_all(pkg.join("urdf")).unwrap();
+    std::fs::create_dir_all(pkg.join("meshes")).unwrap();
+    std::fs::write(pkg.join("meshes/cube.obj"), CUBE_OBJ).unwrap();
+    let urdf = |first: &str, second: &str| {
+        format!(
+            r#"<robot name="arm"><link name="a"/>
+            <link name="b"><collision><origin xyz="0.1 0 0"/><geometry><mesh filename="{first}" scale="0.1 0.05 0.2"/></geometry></collision></link>
+            <link name="c"><collision><geometry><mesh filename="{second}" scale="0.04 0.04 0.04"/></geometry></collision></link>
+            <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+            <joint name="j2" type="revolute"><parent link="b"/><child link="c"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>"#
+        )
+    };
+    let path = pkg.join("urdf/arm.urdf");
+    std::fs::write(
+        &path,
+        urdf("package://pkg/meshes/cube.obj", "../meshes/cube.obj"),
+    )
+    .unwrap();
+    let robot = Robot::from_urdf_file(&path, None).unwrap();
+    assert!(
+        robot.warnings().iter().all(|w| !w.contains("mesh")),
+        "{:?}",
+        robot.warnings()
+    );
+    let spheres = |link: &str| {
+        robot
+            .spheres()
+            .link_spheres(robot.link_index(link).unwrap())
+            .to_vec()
+    };
+    // Every point of each scaled, placed box lies in one of its link's spheres, and the
+    // covering is not much larger than the box.
+    for (link, half, offset) in [
+        ("b", [0.05, 0.025, 0.1], [0.1, 0.0, 0.0]),
+        ("c", [0.02; 3], [0.0; 3]),
+    ] {
+        let s = spheres(link);
+        assert!(
+            !s.is_empty() && s.len() <= 216,
+            "{link}: {} spheres",
+            s.len()
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..2000 {
+            use rand::RngExt;
+            let p: [f64; 3] =
+                std::array::from_fn(|k| offset[k] + rng.random_range(-half[k]..=half[k]));
+            assert!(
+                s.iter().any(|c| (0..3)
+                    .map(|k| (p[k] - c.center[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+                    <= c.radius + 1e-12),
+                "{link}: {p:?} is outside the covering"
+            );
+        }
+        let reach = s
+            .iter()
+            .map(|c| {
+                (0..3)
+                    .map(|k| (c.center[k] - offset[k]).abs() - half[k])
+                    .fold(f64::MIN, f64::max)
+                    + c.radius
+            })
+            .fold(f64::MIN, f64::max);
+        let size = half.iter().cloned().fold(0.0, f64::max) * 2.0;
+        assert!(
+            reach <= 0.3 * size,
+            "{link}: the covering reaches {reach} m beyond the box"
+        );
+    }
+    // A mesh that is not there, or a package that is not found: errors naming both.
+    std::fs::write(
+        &path,
+        urdf("package://pkg/meshes/absent.obj", "../meshes/cube.obj"),
+    )
+    .unwrap();
+    let e = Robot::from_urdf_file(&path, None).unwrap_err().to_string();
+    assert!(e.contains("arm.urdf") && e.contains("absent.obj"), "{e}");
+    std::fs::write(
+        &path,
+        urdf("package://other/cube.obj", "../meshes/cube.obj"),
+    )
+    .unwrap();
+    let e = Robot::from_urdf_file(&path, None).unwrap_err().to_string();
+    assert!(e.contains("package \"other\" not found"), "{e}");
+    // A relative path in URDF text has nothing to be relative to.
+    let e = Robot::from_urdf_str(
+        &urdf("../meshes/cube.obj", "../meshes/cube.obj"),
+        "arm.urdf",
+        None,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("relative mesh path"), "{e}");
+    // A malformed mesh keeps the mesh reader's error as the cause.
+    std::fs::write(pkg.join("meshes/cube.obj"), "v 0 0 zero\nf 1 2 3\n").unwrap();
+    std::fs::write(
+        &path,
+        urdf("package://pkg/meshes/cube.obj", "../meshes/cube.obj"),
+    )
+    .unwrap();
+    let e = Robot::from_urdf_file(&path, None).unwrap_err();
+    assert!(
+        e.to_string().contains("cube.obj") && std::error::Error::source(&e).is_some(),
+        "{e}"
+    );
+}
