@@ -443,12 +443,11 @@ fn mesh_collision_geometry_is_covered_by_spheres() {
         )
     };
     let path = pkg.join("urdf/arm.urdf");
-    std::fs::write(
-        &path,
-        urdf("package://pkg/meshes/cube.obj", "../meshes/cube.obj"),
-    )
-    .unwrap();
-    let robot = Robot::from_urdf_file(&path, None).unwrap();
+    let load = |first: &str, second: &str| {
+        std::fs::write(&path, urdf(first, second)).unwrap();
+        Robot::from_urdf_file(&path, None)
+    };
+    let robot = load("package://pkg/meshes/cube.obj", "../meshes/cube.obj").unwrap();
     assert!(
         robot.warnings().iter().all(|w| !w.contains("mesh")),
         "{:?}",
@@ -502,19 +501,13 @@ fn mesh_collision_geometry_is_covered_by_spheres() {
         );
     }
     // A mesh that is not there, or a package that is not found: errors naming both.
-    std::fs::write(
-        &path,
-        urdf("package://pkg/meshes/absent.obj", "../meshes/cube.obj"),
-    )
-    .unwrap();
-    let e = Robot::from_urdf_file(&path, None).unwrap_err().to_string();
+    let e = load("package://pkg/meshes/absent.obj", "../meshes/cube.obj")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("arm.urdf") && e.contains("absent.obj"), "{e}");
-    std::fs::write(
-        &path,
-        urdf("package://other/cube.obj", "../meshes/cube.obj"),
-    )
-    .unwrap();
-    let e = Robot::from_urdf_file(&path, None).unwrap_err().to_string();
+    let e = load("package://other/cube.obj", "../meshes/cube.obj")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("package \"other\" not found"), "{e}");
     // A relative path in URDF text has nothing to be relative to.
     let e = Robot::from_urdf_str(
@@ -527,12 +520,7 @@ fn mesh_collision_geometry_is_covered_by_spheres() {
     assert!(e.contains("relative mesh path"), "{e}");
     // A malformed mesh keeps the mesh reader's error as the cause.
     std::fs::write(pkg.join("meshes/cube.obj"), "v 0 0 zero\nf 1 2 3\n").unwrap();
-    std::fs::write(
-        &path,
-        urdf("package://pkg/meshes/cube.obj", "../meshes/cube.obj"),
-    )
-    .unwrap();
-    let e = Robot::from_urdf_file(&path, None).unwrap_err();
+    let e = load("package://pkg/meshes/cube.obj", "../meshes/cube.obj").unwrap_err();
     assert!(
         e.to_string().contains("cube.obj") && std::error::Error::source(&e).is_some(),
         "{e}"
