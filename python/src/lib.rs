@@ -140,11 +140,22 @@ impl Robot {
         }
     }
 
-    /// A robot from a URDF file; `tip` names the TCP link (default: the chain's end).
+    /// A robot from a URDF file; `tip` names the TCP link (default: the chain's end);
+    /// `gripper_mount` (a pose: the gripper frame in the tip link's frame) mounts the
+    /// Franka hand there, as the CLI's `[robot] gripper_mount`.
     #[staticmethod]
-    #[pyo3(signature = (path, tip = None))]
-    fn from_urdf(path: PathBuf, tip: Option<String>) -> PyResult<Robot> {
-        let inner = nmf_robot::Robot::from_urdf_file(&path, tip.as_deref()).map_err(error)?;
+    #[pyo3(signature = (path, tip = None, gripper_mount = None))]
+    fn from_urdf(
+        path: PathBuf,
+        tip: Option<String>,
+        gripper_mount: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Robot> {
+        let mut inner = nmf_robot::Robot::from_urdf_file(&path, tip.as_deref()).map_err(error)?;
+        if let Some(m) = gripper_mount {
+            inner
+                .mount_gripper(pose(m, "gripper_mount")?, &Gripper::default())
+                .map_err(error)?;
+        }
         Ok(Robot {
             inner,
             acceleration_limits: None,

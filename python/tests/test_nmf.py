@@ -87,6 +87,9 @@ def test_a_urdf_robot_matches_the_cli(tmp_path):
     np.testing.assert_array_equal(robot.velocity_limits, [1.0])
     doc = cli("robot", "fk", "--urdf", str(path), "--q", "0.5")
     np.testing.assert_array_equal(robot.fk([0.5]), np.array(doc["tcp"]["matrix"]))
+    # The Franka hand mounted on the tip: the TCP moves along the hand's z, as in the CLI.
+    hand = nmf.Robot.from_urdf(path, gripper_mount=np.eye(4))
+    assert hand.fk([0.0])[2, 3] > 0.1
     # The controller needs a URDF robot's acceleration limits.
     with pytest.raises(ValueError, match="acceleration_limits"):
         nmf.Controller("oracle", robot, object="box_a")

@@ -187,6 +187,38 @@ impl Robot {
         Ok(())
     }
 
+    /// Mounts the Franka hand on the tip link at `mount` (the gripper frame in the tip
+    /// link's frame, e.g. a flange adapter): adds the links `nmf_gripper` (carrying
+    /// `gripper`'s collision spheres) and `nmf_tcp` (the TCP, [`nmf_core::Gripper::tcp`]
+    /// along it), which becomes the tip, as the built-in Panda has them.
+    pub fn mount_gripper(&mut self, mount: Pose, gripper: &nmf_core::Gripper) -> Result<()> {
+        if self.link_index("nmf_gripper").is_some() {
+            return Err(Error::param(
+                "gripper mount",
+                "the chain already has an nmf_gripper link",
+            ));
+        }
+        let tip = self.links[self.links.len() - 1].clone();
+        let hand = Link {
+            name: "nmf_gripper".into(),
+            joint: tip.joint,
+            offset: tip.offset * mount,
+        };
+        let tcp = Link {
+            name: "nmf_tcp".into(),
+            joint: tip.joint,
+            offset: hand.offset * nmf_core::Gripper::tcp(),
+        };
+        let mut per_link = self.spheres.per_link_local();
+        per_link.push(gripper.spheres().to_vec());
+        per_link.push(Vec::new());
+        self.links.push(hand);
+        self.links.push(tcp);
+        self.spheres = SphereModel::new(&self.links, per_link);
+        self.drop_pairs_touching_at_home();
+        Ok(())
+    }
+
     /// Link pairs whose spheres already overlap at the home configuration touch by
     /// design (a covering of mesh geometry is wider than the mesh, and two links one
     /// short link apart then meet at every configuration), so they are not checked for

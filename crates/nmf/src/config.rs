@@ -182,6 +182,10 @@ tip = ""
 # Link that carries the open gripper's collision spheres; empty for nmf_gripper when the
 # chain has that link (the built-in Panda does), else none.
 gripper_link = ""
+# Where the Franka hand sits on another arm: the gripper frame in the tip link's frame,
+# x, y, z, qw, qx, qy, qz (a flange adapter); the hand's links nmf_gripper (with its
+# spheres) and nmf_tcp (the TCP) are added there. Empty: no hand is mounted.
+gripper_mount = []
 # Pose of the robot base in the world frame: x, y, z, qw, qx, qy, qz. The table top is
 # the plane z = 0 of the world.
 base = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
@@ -599,6 +603,7 @@ pub struct RobotConfig {
     pub urdf: String,
     pub tip: String,
     pub gripper_link: String,
+    pub gripper_mount: Vec<f64>,
     pub base: [f64; 7],
     pub acceleration_limits: Vec<f64>,
     pub jerk_limits: Vec<f64>,
@@ -610,6 +615,7 @@ impl Default for RobotConfig {
             urdf: String::new(),
             tip: String::new(),
             gripper_link: String::new(),
+            gripper_mount: Vec::new(),
             base: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
             acceleration_limits: nmf_robot::PANDA_ACCELERATION_LIMITS.to_vec(),
             jerk_limits: vec![7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0],
@@ -788,6 +794,16 @@ impl Config {
         if !b.iter().all(|v| v.is_finite()) || b[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12 {
             bail!(
                 "robot.base = {b:?} is not a pose (x, y, z, then a non-zero quaternion qw, qx, qy, qz)"
+            );
+        }
+        let m = &self.robot.gripper_mount;
+        if !m.is_empty()
+            && (m.len() != 7
+                || !m.iter().all(|v| v.is_finite() && v.abs() <= 1000.0)
+                || m[3..].iter().map(|v| v * v).sum::<f64>() < 1e-12)
+        {
+            bail!(
+                "robot.gripper_mount = {m:?} is not a pose (x, y, z, then a non-zero quaternion qw, qx, qy, qz), or empty"
             );
         }
         for (key, limits) in [

@@ -163,7 +163,17 @@ pub fn load(config: &Config, urdf: Option<&Path>, tip: Option<&str>) -> Result<R
         (None, Some(t)) => Robot::from_urdf_str(PANDA_URDF, "panda.urdf (built-in)", Some(t))?,
         (Some(p), t) => Robot::from_urdf_file(p, t)?,
     };
-    if !builtin {
+    if let [x, y, z, qw, qx, qy, qz] = rc.gripper_mount[..] {
+        if builtin {
+            bail!("robot.gripper_mount is for a URDF arm; the built-in Panda has its hand");
+        }
+        robot.mount_gripper(
+            pose_from_parts([x, y, z], [qw, qx, qy, qz])?,
+            &Gripper::default(),
+        )?;
+    }
+    // A mounted hand brings its spheres; otherwise they go on the gripper link.
+    if !builtin && rc.gripper_mount.is_empty() {
         let explicit = !rc.gripper_link.is_empty();
         let link = gripper_link_name(config);
         if robot.link_index(link).is_some() {

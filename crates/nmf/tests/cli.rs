@@ -288,6 +288,23 @@ fn robot_info_and_bad_urdfs() {
     assert_eq!(small["dof"], 1);
     let fk = json(&["robot", "fk", "--urdf", &planar, "--q", "0.5"]);
     assert!((fk["tcp"]["position"][0].as_f64().unwrap() - 0.3).abs() < 1e-12);
+    // The Franka hand mounted on its tip: the TCP moves 0.1034 m along the hand's z.
+    let mounted = write(
+        "mounted.toml",
+        &format!(
+            "[robot]\nurdf = {planar:?}\ngripper_mount = [0, 0, 0, 1, 0, 0, 0]\nacceleration_limits = [5.0]\njerk_limits = [100.0]\n"
+        ),
+    );
+    let info = json(&["--config", &mounted, "robot", "info"]);
+    assert_eq!(info["tip"], "nmf_tcp");
+    let fk = json(&["--config", &mounted, "robot", "fk", "--q", "0"]);
+    let z = fk["tcp"]["position"][2].as_f64().unwrap();
+    assert!(
+        (z - nmf_core::Gripper::tcp().translation.vector.z).abs() < 1e-12,
+        "{z}"
+    );
+    let bad = write("bad-mount.toml", "[robot]\ngripper_mount = [0, 0, 0]\n");
+    assert!(fails(&["--config", &bad, "robot", "info"]).contains("robot.gripper_mount"));
     let broken = write("broken.urdf", "<robot name=\"x\"><link");
     let err = fails(&["robot", "info", &broken]);
     assert!(err.contains("broken.urdf: malformed URDF"), "{err}");
