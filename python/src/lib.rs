@@ -1,6 +1,8 @@
 //! The native part of the `nmf` Python package (`nmf._nmf`): the learned fields
-//! ([`Model`], [`Embedded`]), the robot's kinematics ([`Robot`]) and the grasp controller
-//! ([`Controller`]) as a robot loop calls it. Arrays go in and out as numpy float64
+//! ([`Model`], [`Embedded`]), the robot's kinematics ([`Robot`]), the grasp controller
+//! ([`Controller`]) as a robot loop calls it, and the pipeline's stages (`grasps`,
+//! `generate`, `train`, `eval_reach`, `eval_grasp`, `costmap`) with the CLI's
+//! configuration. Arrays go in and out as numpy float64
 //! arrays; poses are `(4, 4)` homogeneous matrices or `(7,)` vectors
 //! `[x, y, z, qw, qx, qy, qz]`, one or a stack of them. Every library error becomes an
 //! `nmf.Error` with the message the command line prints; bad arrays raise `ValueError`.
@@ -626,8 +628,310 @@ impl Controller {
     }
 }
 
+/// The pipeline's configuration from a dict (the TOML file's tables as dicts) or the
+/// path of a TOML file; `None`: the defaults. Checked as `nmf config --check` checks it.
+fn pipeline_config(config: Option<&Bound<'_, PyAny>>) -> PyResult<nmf_pipeline::Config> {
+    let Some(config) = config else {
+        return Ok(nmf_pipeline::Config::default());
+    };
+    if let Ok(d) = config.cast::<PyDict>() {
+        let json: String = config
+            .py()
+            .import("json")?
+            .call_method1("dumps", (d,))?
+            .extract()?;
+        let value: serde_json::Value =
+            serde_json::from_str(&json).map_err(|e| Error::new_err(format!("config: {e}")))?;
+        let text = toml::Table::try_from(value)
+            .and_then(|t| toml::to_string(&t))
+            .map_err(|e| Error::new_err(format!("config: not a TOML table: {e}")))?;
+        return nmf_pipeline::Config::parse(&text)
+            .map_err(|e| Error::new_err(format!("config: {}", nmf_core::explain(&e))));
+    }
+    let path: PathBuf = config
+        .extract()
+        .map_err(|_| invalid("config: a dict or the path of a TOML file"))?;
+    nmf_pipeline::Config::load(&path).map_err(error)
+}
+
+/// A stage's typed result as Python objects (its JSON form: dicts, lists, numbers).
+fn to_python<'py, T: serde::Serialize>(py: Python<'py>, value: &T) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(value).map_err(error)?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
+/// Runs a stage with the configuration given (outside the GIL) and returns its result as
+/// Python objects.
+fn stage<'py, Q: Send + Sync, R: serde::Serialize + Send>(
+    py: Python<'py>,
+    config: Option<&Bound<'py, PyAny>>,
+    request: Q,
+    run: impl FnOnce(&nmf_pipeline::Config, &Q) -> nmf_pipeline::Result<R> + Send,
+) -> PyResult<Bound<'py, PyAny>> {
+    let config = pipeline_config(config)?;
+    let r = py.detach(|| run(&config, &request)).map_err(error)?;
+    to_python(py, &r)
+}
+
+fn object_ref(name: Option<String>, scale: f64) -> Option<nmf_pipeline::ObjectRef> {
+    name.map(|n| nmf_pipeline::ObjectRef::new(n, scale))
+}
+
+fn mode(name: &str) -> PyResult<nmf_sim::Mode> {
+    match name {
+        "static" => Ok(nmf_sim::Mode::Static),
+        "dynamic" | "moving" => Ok(nmf_sim::Mode::Dynamic),
+        _ => Err(invalid(format!(
+            "mode: {name:?}, expected \"static\" or \"dynamic\""
+        ))),
+    }
+}
+
+/// `nmf grasps`: the grasps of `object` in a stable pose and its anchor goals, written
+/// to `out` (JSON). Returns the counts (grasps, anchors, goals, …).
+#[pyfunction]
+#[pyo3(signature = (object, out, config = None, scale = 1.0, stable_pose = None, anchors = None, seed = None, physics = false))]
+#[allow(clippy::too_many_arguments)]
+fn grasps<'py>(
+    py: Python<'py>,
+    object: String,
+    out: PathBuf,
+    config: Option<&Bound<'py, PyAny>>,
+    scale: f64,
+    stable_pose: Option<usize>,
+    anchors: Option<usize>,
+    seed: Option<u64>,
+    physics: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    stage(
+        py,
+        config,
+        nmf_pipeline::grasps::GraspsRequest {
+            object: nmf_pipeline::ObjectRef::new(object, scale),
+            stable_pose,
+            anchors,
+            seed,
+            out,
+            physics,
+        },
+        nmf_pipeline::grasps::grasps,
+    )
+}
+
+/// `nmf generate`: a trajectory dataset of `object` in the directory `out`. `shard`:
+/// `(index, count)`. Returns the manifest's counts, the goals' count, the files and the
+/// time taken.
+#[pyfunction]
+#[pyo3(signature = (object, out, config = None, scale = 1.0, trajectories = None, planner = None, shard = None, resume = false, threads = None, seed = None))]
+#[allow(clippy::too_many_arguments)]
+fn generate<'py>(
+    py: Python<'py>,
+    object: String,
+    out: PathBuf,
+    config: Option<&Bound<'py, PyAny>>,
+    scale: f64,
+    trajectories: Option<u64>,
+    planner: Option<String>,
+    shard: Option<(u64, u64)>,
+    resume: bool,
+    threads: Option<usize>,
+    seed: Option<u64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let planner = match planner.as_deref() {
+        None => None,
+        Some("rrt") => Some(nmf_plan::PlannerKind::Rrt),
+        Some("rrt-connect") => Some(nmf_plan::PlannerKind::RrtConnect),
+        Some(p) => {
+            return Err(invalid(format!(
+                "planner: {p:?}, expected \"rrt\" or \"rrt-connect\""
+            )));
+        }
+    };
+    let shard = match shard {
+        None => nmf_data::Shard::WHOLE,
+        Some((i, n)) => nmf_data::Shard::parse(&format!("{i}/{n}")).map_err(error)?,
+    };
+    let request = nmf_pipeline::generate::GenerateRequest {
+        object: nmf_pipeline::ObjectRef::new(object, scale),
+        trajectories,
+        out,
+        planner,
+        shard,
+        resume,
+        threads,
+        seed,
+    };
+    stage(py, config, request, |config, request| {
+        let r = nmf_pipeline::generate::generate(config, request)?;
+        Ok(serde_json::json!({
+            "out": request.out,
+            "counts": r.manifest.counts,
+            "goals": r.manifest.goals.len(),
+            "files": r.manifest.files.keys().collect::<Vec<_>>(),
+            "seconds": r.seconds,
+        }))
+    })
+}
+
+/// `nmf train`: both fields trained on the datasets `data` (a path or a list of them),
+/// checkpointed in `out` after every epoch. Returns the model's description (epochs,
+/// steps, every epoch's metrics, …); `Model.load(out)` loads it.
+#[pyfunction]
+#[pyo3(signature = (data, out, config = None, epochs = None, resume = false, devices = None, seed = None))]
+#[allow(clippy::too_many_arguments)]
+fn train<'py>(
+    py: Python<'py>,
+    data: &Bound<'py, PyAny>,
+    out: PathBuf,
+    config: Option<&Bound<'py, PyAny>>,
+    epochs: Option<usize>,
+    resume: bool,
+    devices: Option<Vec<String>>,
+    seed: Option<u64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let data: Vec<PathBuf> = match data.extract::<PathBuf>() {
+        Ok(d) => vec![d],
+        Err(_) => data
+            .extract()
+            .map_err(|_| invalid("data: a dataset directory or a list of them"))?,
+    };
+    let request = nmf_pipeline::train::TrainRequest {
+        data,
+        out,
+        epochs,
+        resume,
+        devices: devices.unwrap_or_default(),
+        seed,
+    };
+    stage(py, config, request, nmf_pipeline::train::train)
+}
+
+/// `nmf eval reach`: reaching episodes with the learned cost of the model in `model`
+/// (a directory) or, with `oracle`, pose reaching on `object`; files in `out`. `mode`:
+/// "static" or "dynamic". Returns the run's summary and the control step's timing.
+#[pyfunction]
+#[pyo3(signature = (out, model = None, object = None, scale = 1.0, mode = "static", episodes = 50, steps = None, seed = None, oracle = false, config = None))]
+#[allow(clippy::too_many_arguments)]
+fn eval_reach<'py>(
+    py: Python<'py>,
+    out: PathBuf,
+    model: Option<PathBuf>,
+    object: Option<String>,
+    scale: f64,
+    mode: &str,
+    episodes: usize,
+    steps: Option<usize>,
+    seed: Option<u64>,
+    oracle: bool,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    stage(
+        py,
+        config,
+        nmf_pipeline::eval::ReachRequest {
+            model,
+            object: object_ref(object, scale),
+            mode: self::mode(mode)?,
+            episodes,
+            steps,
+            seed,
+            out,
+            oracle,
+            record: false,
+        },
+        nmf_pipeline::eval::reach,
+    )
+}
+
+/// `nmf eval grasp`: grasp trials in physics on the models' objects (or `objects`, names
+/// or mesh paths), learned and oracle (only the oracle with `oracle`); files in `out`.
+/// Returns table.json's content.
+#[pyfunction]
+#[pyo3(signature = (out, models = Vec::new(), objects = Vec::new(), trials = 10, mode = "static", seed = None, oracle = false, config = None))]
+#[allow(clippy::too_many_arguments)]
+fn eval_grasp<'py>(
+    py: Python<'py>,
+    out: PathBuf,
+    models: Vec<PathBuf>,
+    objects: Vec<String>,
+    trials: usize,
+    mode: &str,
+    seed: Option<u64>,
+    oracle: bool,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    stage(
+        py,
+        config,
+        nmf_pipeline::eval::GraspRequest {
+            models,
+            objects: objects
+                .into_iter()
+                .map(|o| nmf_pipeline::ObjectRef::new(o, 1.0))
+                .collect(),
+            trials,
+            seed,
+            out,
+            oracle,
+            mode: self::mode(mode)?,
+        },
+        nmf_pipeline::eval::grasp,
+    )
+}
+
+/// `nmf costmap`: the model's learned path length over the table plane in one grasp's
+/// orientation, as a PNG in `out`. Returns what the map shows.
+#[pyfunction]
+#[pyo3(signature = (model, out, object = None, scale = 1.0, grasp = 0, extent = 0.25, cells = 100, seed = None, config = None))]
+#[allow(clippy::too_many_arguments)]
+fn costmap<'py>(
+    py: Python<'py>,
+    model: PathBuf,
+    out: PathBuf,
+    object: Option<String>,
+    scale: f64,
+    grasp: usize,
+    extent: f64,
+    cells: usize,
+    seed: Option<u64>,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    stage(
+        py,
+        config,
+        nmf_pipeline::costmap::CostmapRequest {
+            model,
+            object: object_ref(object, scale),
+            grasp,
+            extent,
+            cells,
+            seed,
+            out,
+        },
+        nmf_pipeline::costmap::costmap,
+    )
+}
+
+/// `nmf config`: the configuration a dict or TOML file gives, checked, as a dict of its
+/// tables (every field, the defaults filled in).
+#[pyfunction]
+#[pyo3(signature = (config = None))]
+fn check_config<'py>(
+    py: Python<'py>,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    to_python(py, &pipeline_config(config)?)
+}
+
 #[pymodule]
 fn _nmf(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(grasps, m)?)?;
+    m.add_function(wrap_pyfunction!(generate, m)?)?;
+    m.add_function(wrap_pyfunction!(train, m)?)?;
+    m.add_function(wrap_pyfunction!(eval_reach, m)?)?;
+    m.add_function(wrap_pyfunction!(eval_grasp, m)?)?;
+    m.add_function(wrap_pyfunction!(costmap, m)?)?;
+    m.add_function(wrap_pyfunction!(check_config, m)?)?;
     m.add("Error", m.py().get_type::<Error>())?;
     m.add_class::<Robot>()?;
     m.add_class::<Model>()?;

@@ -239,3 +239,53 @@ def test_a_third_party_urdf_with_mesh_collisions():
     pose[:3, 3] += [0.5, 0.0, 0.0]
     c = ctrl.step(robot.home, np.zeros(7), pose)
     assert np.all(np.isfinite(c["q"]))
+
+
+def _tiny_dict():
+    """TINY as the dict of tables the stages take."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        return None
+    return tomllib.loads(TINY)
+
+
+def test_stages_write_what_the_cli_writes(model_dir, tmp_path):
+    """The same stage with the same configuration, once from Python and once from the
+    binary, gives the same files, byte for byte."""
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY)
+    as_dict = _tiny_dict()
+    given = as_dict if as_dict is not None else str(config)
+    r = nmf.grasps("box_a", tmp_path / "py.json", config=given)
+    cli("--config", str(config), "grasps", "box_a", "--out", str(tmp_path / "cli.json"))
+    assert (tmp_path / "py.json").read_bytes() == (tmp_path / "cli.json").read_bytes()
+    assert r["object"] == "box_a" and r["goals"] == 2 * r["anchors"] > 0
+    # The fixture's dataset was made by the binary with the same configuration.
+    g = nmf.generate("box_a", tmp_path / "data", config=str(config), trajectories=16)
+    ours = json.loads((tmp_path / "data" / "manifest.json").read_text())
+    theirs = json.loads((model_dir.parent / "data" / "manifest.json").read_text())
+    assert ours["files"] == theirs["files"] and ours["counts"] == theirs["counts"]
+    assert g["counts"]["accepted"] == theirs["counts"]["accepted"]
+    # Reaching with the oracle: the summary the binary writes.
+    steps = ["--episodes", "1", "--steps", "20", "--object", "box_a", "--oracle"]
+    cli("--config", str(config), "eval", "reach", *steps, "--out", str(tmp_path / "r-cli"))
+    r = nmf.eval_reach(tmp_path / "r-py", object="box_a", oracle=True, episodes=1, steps=20, config=str(config))
+    summary = json.loads((tmp_path / "r-cli" / "summary.json").read_text())["summary"]
+    assert r["summary"] == summary
+
+
+def test_stages_check_their_configuration(tmp_path):
+    with pytest.raises(nmf.Error, match="sdf.resolution"):
+        nmf.check_config({"sdf": {"resolution": 0.0}})
+    with pytest.raises(nmf.Error, match="resolutoin"):
+        nmf.grasps("box_a", tmp_path / "g.json", config={"sdf": {"resolutoin": 0.1}})
+    with pytest.raises(nmf.Error, match="densify.waypoint_spacing"):
+        nmf.generate("box_a", tmp_path / "d", config={"densify": {"waypoint_spacing": 0.0}})
+    with pytest.raises(nmf.Error, match="missing"):
+        nmf.train(tmp_path / "missing", tmp_path / "m")
+    with pytest.raises(ValueError, match="mode"):
+        nmf.eval_reach(tmp_path / "r", object="box_a", oracle=True, mode="sideways")
+    assert not (tmp_path / "g.json").exists() and not (tmp_path / "d").exists()
+    defaults = nmf.check_config()
+    assert defaults["mpc"]["particles"] == 256 and defaults["seed"] == 0

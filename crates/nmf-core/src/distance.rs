@@ -11,10 +11,14 @@ use crate::{Error, Object, Result};
 const MAX_NODES: usize = 64_000_000;
 
 /// How an [`SdfGrid`] is laid out: node spacing and the margin around the object (m).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GridSpec {
+    /// Spacing (m) of the precomputed signed-distance grid used by the fast collision
+    /// check. The fast check pads every sphere by the grid's error bound (√3/2 · spacing =
+    /// 3.5 mm at 4 mm), so a finer grid is less pessimistic and slower to build.
     pub resolution: f64,
+    /// Margin (m) by which the grid extends past the object's bounding box on every side.
     pub padding: f64,
 }
 

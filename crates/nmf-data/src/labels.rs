@@ -10,27 +10,26 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the collision-label samples.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CollisionLabelConfig {
-    /// Labelled poses per trajectory slot.
+    /// Poses labelled with the exact gripper-object collision check per trajectory slot.
     pub per_trajectory: usize,
     /// Share of colliding poses among them (class balance).
     pub positive_fraction: f64,
-    /// Standard deviations of the perturbations of waypoints and grasps: translation (m),
-    /// rotation (rad).
+    /// Standard deviation of the translation perturbation of waypoints and grasps (m).
     pub translation_sigma: f64,
+    /// Standard deviation of their rotation perturbation about the TCP (rad).
     pub rotation_sigma: f64,
     /// Uniform poses: TCPs in the object's bounding box grown by this much (m).
     pub margin: f64,
-    /// Draws per wanted sample before the slot settles for an imbalanced set.
+    /// Draws per wanted pose before a slot settles for an imbalanced set.
     pub draws_per_sample: usize,
-    /// Of the `per_trajectory` poses, this many are the trajectory's own last waypoints
-    /// (one of the last `approach_waypoints`, unperturbed): the poses right at the grasp,
-    /// free by construction and rare among the perturbed draws, so the collision field
-    /// does not mark the goals themselves (without them it gave p ≥ 0.5 at 9 of box_a's
-    /// 32 goals, which pushed the controller off them).
+    /// Of the poses, this many are the trajectory's own waypoints right at the grasp:
+    /// unperturbed, free by construction and rare among the perturbed draws, they keep the
+    /// collision field from marking the goals themselves.
     pub approach: usize,
+    /// ... each one of the trajectory's last this many waypoints.
     pub approach_waypoints: usize,
 }
 
@@ -194,25 +193,25 @@ pub(crate) fn collision_samples(
 /// and not only along the trajectories that converge on it. Within a few centimetres of
 /// a goal those arrive from few directions, and the field, fitted to them alone, stays
 /// near zero over a basin wider than a grasp's tolerance.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct NearGoalConfig {
-    /// Near-goal trajectories per trajectory slot; the goals take turns (slot k's j-th
-    /// goes to goal (k · per_trajectory + j) mod goals), so every goal has its share
-    /// whichever goals the planned trajectories end at. 0: none (the paper's data).
+    /// Near-goal trajectories: per trajectory slot, this many short trajectories from a pose
+    /// drawn around a goal straight to it (densified and checked as any trajectory; the goals
+    /// take turns, so each has its share whichever goals the planned trajectories end at).
+    /// They give the path-length field labels all around each grasp: the planned
+    /// trajectories reach a goal from few directions, and a field fitted to them alone stays
+    /// near zero over a basin wider than a grasp's tolerance. 0 keeps the paper's data.
     pub per_trajectory: usize,
-    /// Standard deviations of the start's offset from the goal: translation of the TCP
-    /// (m) and rotation about it (rad).
+    /// Standard deviation of the start's TCP offset from the goal's (m).
     pub translation_sigma: f64,
+    /// Standard deviation of its rotation about the TCP (rad).
     pub rotation_sigma: f64,
-    /// Draws before a near-goal trajectory is given up (a start that collides or does
-    /// not densify is drawn again).
+    /// Draws before one is given up (a start that collides or does not densify is redrawn).
     pub attempts: usize,
-    /// Whether each near-goal trajectory's start is also a collision label (free, by
-    /// the collision labels' check): free poses around every goal, so the collision
-    /// field does not mark the goals' neighbourhood — where the grasp is — as colliding
-    /// and wall the learned optimum off from it. Added to `collision_labels`'
-    /// per-trajectory ones.
+    /// Each one's start is also a collision label (free): free poses around every goal, so
+    /// the collision field does not mark the grasp's neighbourhood as colliding and wall the
+    /// learned optimum off from it. Added to collision_labels.per_trajectory.
     #[serde(default)]
     pub collision_labels: bool,
 }

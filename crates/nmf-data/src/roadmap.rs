@@ -27,21 +27,23 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How the roadmap is built.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RoadmapConfig {
-    /// Nearest waypoints each waypoint is joined to; 0 keeps every label its own
-    /// trajectory's (the paper's labels).
+    /// Roadmap labels: once all trajectories are made, every waypoint is joined to its
+    /// nearest waypoints (keypoint metric) by edges the open gripper can follow straight
+    /// (checked against object, table and bounds), and its label becomes its shortest path
+    /// length to a grasp through all trajectories; each trajectory's own length stays in
+    /// the files as trajectory_length. A planner's detours otherwise give nearby poses very
+    /// different labels (see BENCHMARKS.md). 0 neighbours keeps the paper's labels.
     pub neighbours: usize,
-    /// Longest edge (keypoint metric, m): about the waypoint spacing, so an edge is as
-    /// short as a step of a trajectory.
+    /// Longest edge (keypoint metric, m): about densify.waypoint_spacing.
     pub radius: f64,
-    /// An edge's interpolation is checked for collision at poses this far apart (m).
+    /// Spacing (m) of the collision checks along an edge.
     pub check_spacing: f64,
-    /// Every `stride`-th waypoint of each trajectory (and its last) is joined to its
-    /// neighbours; 1 joins all. Dense waypoints are ~1 cm apart, so with stride 1 most of
-    /// a waypoint's nearest are its own trajectory's; a larger stride makes the k-NN,
-    /// the roadmap's main cost, that many times cheaper.
+    /// Every stride-th waypoint of each trajectory (and its last) is joined to its
+    /// neighbours; 1 joins all. Larger is faster (the k-NN is the roadmap's main cost; see
+    /// BENCHMARKS.md for what 4 gives).
     #[serde(default = "one")]
     pub stride: usize,
 }

@@ -6,28 +6,28 @@ use serde::{Deserialize, Serialize};
 use crate::{Error, Result};
 
 /// The networks of one field: a DGCNN encoder and an MLP head on [feature ‖ pose9].
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelConfig {
-    /// Points per object cloud.
+    /// Points per object cloud the encoders take (paper: 1,024).
     pub points: usize,
-    /// Neighbours of each point in every EdgeConv graph.
+    /// Neighbours per point in each EdgeConv graph (DGCNN: 20).
     pub k: usize,
-    /// Output channels of the EdgeConv blocks (the graph is rebuilt in each block's input
-    /// feature space: the "dynamic" graph of DGCNN).
+    /// Output channels of the EdgeConv blocks; each block rebuilds the k-NN graph in its
+    /// input's feature space (DGCNN's dynamic graph).
     pub edge_channels: Vec<usize>,
-    /// Size of the global point-cloud feature (the paper's d = 512).
+    /// Size of the global point-cloud feature (paper: d = 512).
     pub feature: usize,
-    /// Fully connected layers of the head, output layer included (the paper's 20).
+    /// Fully connected layers of each field's head, output layer included (paper: 20 of
+    /// width 256; 8 of 128 run 12x faster on a CPU, which the 50 Hz controller needs).
     pub layers: usize,
-    /// Width of the head's hidden layers (the paper's 256). The default head, 8 × 128,
-    /// is the controller's trade: a pose through both of the paper's 20 × 256 heads costs
-    /// ~60 µs on two cores, 12× what 8 × 128 costs (1,280 poses: 80.6 against 6.4 ms),
-    /// and a 50 Hz control step has room for ~12 ms of model time.
+    /// Width of the heads' hidden layers (paper: 256).
     pub hidden: usize,
-    /// Negative slope of the encoder's LeakyReLU (DGCNN's 0.2).
+    /// Negative slope of the encoders' LeakyReLU (DGCNN: 0.2).
     pub leaky_slope: f64,
-    /// What turns the path-length head's output into V̂.
+    /// V-hat from the path-length head's output z: "linear" (V = s z: keeps a slope right
+    /// down to each goal, where a ReLU head can make a sharp minimum), or "softplus"
+    /// (positive, but flat over a basin around each goal: V -> 0 needs z -> -inf).
     pub path_output: PathOutput,
 }
 
@@ -49,7 +49,7 @@ pub(crate) fn checkpoint_model<'de, D: serde::Deserializer<'de>>(
 /// z → −∞, so a head fitting the many label-0 poses at the goals settles into the flat
 /// tail and leaves V̂ ≈ 0 over a basin around each goal (BENCHMARKS.md: box_a's local
 /// minima 5.9 against 4.0 mm from the goals, validation L1 4.0 against 3.6 mm).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum PathOutput {
     Softplus,
@@ -151,37 +151,45 @@ impl ModelConfig {
 }
 
 /// How the fields are trained.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
+    /// Epochs of `nmf train` (--epochs overrides); a checkpoint is written after each.
     pub epochs: usize,
-    /// Adam with PyTorch's semantics: L2 weight decay added to the gradient, epsilon 1e-8.
+    /// Adam with PyTorch's semantics: the learning rate (paper: 2e-3) ...
     pub learning_rate: f64,
+    /// ... weight decay added to the gradient as an L2 term (paper: 1e-6) ...
     pub weight_decay: f64,
+    /// ... the decay rate of the gradient's running mean ...
     pub beta1: f64,
+    /// ... and of its running square ...
     pub beta2: f64,
+    /// ... and PyTorch's epsilon 1e-8 (burn's default is 1e-5).
     pub epsilon: f64,
-    /// Point clouds per step (the paper's batch size of 32 counts clouds; on a CPU the
-    /// encoder dominates, so the default shares few fresh clouds among many poses).
+    /// Point clouds per step, each a fresh surface sample of a dataset's object. The paper's
+    /// batch of 32 counts clouds; on a CPU the encoders dominate a step (a cloud costs as
+    /// much as ~1,000 poses), so the default encodes 1 cloud and pairs it with
+    /// poses_per_cloud poses. With several datasets, raise it so steps mix objects.
     pub clouds_per_step: usize,
     /// Poses per cloud and step, for each field.
     pub poses_per_cloud: usize,
-    /// Fraction of trajectories (and of collision samples) held out for validation.
+    /// Share of trajectories (path-length field) and of collision samples held out for
+    /// validation.
     pub validation_fraction: f64,
-    /// Share of the remaining (training) trajectories and collision samples trained on,
-    /// chosen by trajectory with the seed (the paper's training-set fraction ablation);
-    /// the validation set does not depend on it.
+    /// Share of the other trajectories (and collision samples) trained on, drawn by
+    /// trajectory with the seed; the validation set does not depend on it (the paper's
+    /// training-set fraction ablation: `nmf experiment fraction`).
     pub data_fraction: f64,
-    /// At most this many validation poses per field are evaluated each epoch.
+    /// Validation poses evaluated per field after each epoch (evenly strided subset).
     pub validation_max: usize,
-    /// Training poses per epoch and field (0: one pass over the path-length training
-    /// set). The default, 200 steps, checkpoints every few minutes on a CPU.
+    /// Training poses per epoch and field (0: one pass over the path-length training set).
+    /// The default, 200 steps, checkpoints every few minutes on a CPU.
     pub samples_per_epoch: usize,
-    /// The path-length loss weighs a pose with label y by 1 + `near_goal_weight` ·
-    /// exp(−y / `near_goal_scale`) (a weighted mean of |V̂ − y|): the grasp search needs
-    /// the field sharpest in the last centimetres, which a plain L1 averages away. 0: plain
-    /// L1.
+    /// The path-length loss weighs a pose with label y (m) by
+    /// 1 + near_goal_weight * exp(-y / near_goal_scale): the grasp search needs the field
+    /// sharp in the last centimetres before a grasp. 0 is a plain L1.
     pub near_goal_weight: f64,
+    /// The label (m) over which that extra weight falls by a factor e.
     pub near_goal_scale: f64,
 }
 

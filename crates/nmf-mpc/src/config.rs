@@ -5,32 +5,33 @@ use serde::{Deserialize, Serialize};
 use crate::{Error, Result};
 
 /// MPPI over joint accelerations.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MppiConfig {
-    /// Sampled acceleration sequences per control step (STORM: 500; 256 here, as each
-    /// costs `horizon / task_every` poses through the learned fields on the CPU, and a
-    /// 50 Hz step has 20 ms; 128 held a goal worse: BENCHMARKS.md).
+    /// MPPI in joint space over joint accelerations (STORM's Franka reacher where it has a
+    /// number). Sampled acceleration sequences per control step (STORM: 500; fewer here,
+    /// since each costs 10 poses through both fields, and a step has 20 ms: BENCHMARKS.md).
     pub particles: usize,
     /// Steps of the horizon (STORM: 30).
     pub horizon: usize,
-    /// Step length of the first half of the horizon (s; also the control period).
+    /// Step length (s) of the first half of the horizon; also the control and simulation
+    /// period (50 Hz).
     pub dt: f64,
-    /// Step length the second half ramps up to, linearly (s).
+    /// Step length (s) the second half of the horizon ramps up to (a 2.04 s look-ahead).
     pub dt_last: f64,
     /// B-spline knots per joint of the Halton noise over the horizon.
     pub knots: usize,
-    /// Discount of the cost along the horizon (STORM: 0.98).
+    /// Discount of the cost along the horizon.
     pub gamma: f64,
-    /// Temperature λ of the exponential weights (STORM: 1.0).
+    /// Temperature of the exponential sample weights.
     pub temperature: f64,
-    /// Step size of the mean update (STORM: 0.98).
+    /// Step size of the mean update.
     pub step_size: f64,
-    /// Variance of the acceleration noise, per joint ((rad/s²)²).
+    /// Variance of the acceleration noise per joint ((rad/s²)²).
     pub covariance: f64,
-    /// Share of the particles that apply zero acceleration (the "null action").
+    /// Share of the samples that apply zero acceleration.
     pub zero_fraction: f64,
-    /// Updates of the mean per control step (STORM: 1).
+    /// Updates of the mean per control step.
     pub iterations: usize,
     /// Seed of the (fixed) noise samples: the run's seed, not a config key.
     #[serde(skip)]
@@ -57,54 +58,57 @@ impl Default for MppiConfig {
 }
 
 /// Weights and parameters of the cost terms.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CostConfig {
-    /// Weight of the task cost: the learned grasp cost, or the oracle's pose reaching.
+    /// Weight of the task cost: the learned grasp cost V + w_c [p >= tau] (metres of path
+    /// length), or the oracle's pose reaching (metres).
     pub task: f64,
-    /// The task cost is evaluated at every `task_every`-th horizon step (and the last):
-    /// a pose through both default 8 × 128 heads costs ~5 µs on two cores (the paper's
-    /// 20 × 256, ~60 µs), and a step evaluates `particles × horizon / task_every` poses.
-    /// Sparse evaluation reaches poorly: the plan defers the approach to the steps it
-    /// does not see.
+    /// The task cost is evaluated at every task_every-th horizon step and the last: a step
+    /// evaluates particles x horizon / task_every poses through both fields (~5 us a pose
+    /// on two cores with the default 8 x 128 heads). Sparser than 3 steps reaches poorly
+    /// (the plan defers the approach to the unevaluated long steps).
     pub task_every: usize,
-    /// Weight w_c of the collision indicator inside the grasp cost, and its threshold τ.
+    /// Weight w_c of the collision indicator inside the grasp cost, and its threshold tau.
     pub grasp_collision: f64,
+    /// Threshold tau on the predicted collision probability.
     pub grasp_threshold: f64,
-    /// Where the controller knows the object's mesh (the grasp trials and the reach
-    /// episodes do), the hand counts as in collision inside the grasp cost it drives on
-    /// also where the exact gripper–object check says so, not only where p̂ ≥ τ: near
-    /// the goals the collision field gives p̂ < τ to poses a few millimetres into the
-    /// object, and a controller on it alone pushes a moving object with the palm. The
-    /// static trials' grasp search ranks poses by the learned fields alone. Off: the
-    /// paper's cost, the learned fields alone.
+    /// In the controller, the hand also counts as in collision where the exact
+    /// gripper-object check on the object's mesh says so (the evaluations know the mesh;
+    /// the static trials' grasp search does not use it); false: the learned collision
+    /// field alone, as in the paper.
     pub grasp_geometry: bool,
-    /// Weight of the stop cost: a joint faster than `stop_deceleration` × its
-    /// acceleration limit could stop before the horizon ends. 1: at 10 (and more so
-    /// at 100) the learned controller drifted off goals it had reached.
+    /// Weight of the stop cost: joint speed a stop_deceleration share of the acceleration
+    /// limit could not bring to rest before the horizon ends (squared excess). Heavier
+    /// stop costs let the arm drift off a goal it reached (BENCHMARKS.md: 1 holds best).
     pub stop: f64,
+    /// Share of the acceleration limit the stop cost assumes for braking.
     pub stop_deceleration: f64,
-    /// Weight of the joint-limit cost: positions within `limit_margin` (rad) of a limit,
-    /// speeds above `velocity_fraction` of the limit.
+    /// Weight of the joint-limit cost (linear excess past the margins).
     pub joint_limits: f64,
+    /// Margin (rad) inside the position limits where the joint-limit cost starts.
     pub limit_margin: f64,
+    /// Share of the velocity limit above which the joint-limit cost starts.
     pub velocity_fraction: f64,
-    /// Weights of self-collision and of collision of the arm's spheres with the table
-    /// and the object, checked at every `collision_every`-th horizon step (and the
-    /// last). The gripper's contact with the object is the learned collision field's.
+    /// Cost of a sample state in self-collision (sphere model).
     pub self_collision: f64,
+    /// Cost of a sample state whose arm spheres touch the table or the object (the gripper's
+    /// contact with the object is the learned collision field's).
     pub world_collision: f64,
+    /// Collision and manipulability terms are checked at every collision_every-th horizon
+    /// step and the last.
     pub collision_every: usize,
-    /// Weight of the manipulability cost, positive below `manipulability_threshold` of
-    /// √det(J Jᵀ) (STORM: 0.1), at the collision steps.
+    /// Weight of the manipulability cost, (t - m) / t below t = manipulability_threshold of
+    /// m = sqrt(det(J J^T)).
     pub manipulability: f64,
+    /// Manipulability threshold t (STORM: 0.1 for its normalisation).
     pub manipulability_threshold: f64,
-    /// Weight of the rotation part of the oracle's pose-reaching cost relative to its
-    /// translation (both as keypoint distance, metres).
+    /// Oracle pose reaching: weight of the rotation part (keypoint distance about the TCP)
+    /// beside the TCP translation.
     pub reach_rotation: f64,
-    /// Carry the target along the horizon at the velocity observed between the last two
-    /// control steps (a moving object is reached where it will be, not where it was);
-    /// off, every horizon step sees the object where it is now, as in the paper.
+    /// Carry the object along the horizon at the velocity observed between the last two
+    /// control steps, so a moving object is reached where it will be (false: where it is
+    /// now, as in the paper).
     pub predict_motion: bool,
 }
 

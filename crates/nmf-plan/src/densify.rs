@@ -9,23 +9,21 @@ use serde::{Deserialize, Serialize};
 use crate::Scene;
 
 /// Densification settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DensifyConfig {
-    /// Planner edges are cut so that IK waypoints are at most this far apart (keypoint
-    /// metric, m), keeping the joint-space interpolation close to the planned edge.
+    /// Largest keypoint distance between IK waypoints along the planned path (m).
     pub waypoint_spacing: f64,
-    /// Largest joint change between dense waypoints (rad or m).
+    /// Largest joint change between dense waypoints (rad).
     pub max_joint_step: f64,
-    /// Largest joint change between consecutive IK solutions before the solution is
-    /// taken to have jumped to another IK branch (rad or m).
+    /// Largest joint change between consecutive IK solutions before it counts as a jump to
+    /// another IK branch, and the attempt is rejected (rad).
     pub max_ik_jump: f64,
-    /// Trajectories whose start has a longer remaining path are dropped (paper: φ = 1).
+    /// Trajectories whose start has a longer remaining path are dropped (paper: phi = 1.0 m).
     pub phi: f64,
-    /// The motion between dense waypoints is checked too, at configurations along the
-    /// joint-space line close enough that no point of the gripper or centre of an arm
-    /// sphere moves more than this (m) between two checked ones: a collision that starts
-    /// and ends between checks reaches at most half of it into the object.
+    /// The motion between dense waypoints is checked too, at joint-space steps small enough
+    /// that no point of the gripper and no arm sphere's centre moves more than this (m): a
+    /// collision between two checks reaches at most half of it into the object.
     pub motion_resolution: f64,
 }
 

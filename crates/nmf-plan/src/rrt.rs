@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Scene;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlannerKind {
     /// RRT with goal bias (the paper's planner).
@@ -22,19 +22,22 @@ pub enum PlannerKind {
 }
 
 /// Planner settings; distances in the keypoint metric (m).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerConfig {
+    /// "rrt-connect" (default: bidirectional, with shortcutting) or "rrt" (the paper's,
+    /// with goal bias; set shortcut_attempts = 0 for the paper's unshortened paths).
     pub planner: PlannerKind,
-    /// Longest edge, as a fraction of the space's extent (OMPL: 0.2).
+    /// Longest tree edge as a fraction of the space's extent (OMPL: 0.2). Distances are the
+    /// mean keypoint distance.
     pub range: f64,
-    /// Probability of sampling the goal (RRT only; OMPL: 0.05).
+    /// Probability of sampling the goal, RRT only (OMPL: 0.05).
     pub goal_bias: f64,
-    /// Motion-check spacing, as a fraction of the extent (OMPL: 0.01).
+    /// Motion-check spacing as a fraction of the extent (OMPL: 0.01).
     pub resolution: f64,
     /// Samples before a query fails.
     pub max_iterations: usize,
-    /// Shortcut the path: attempts at joining two random points of it directly (0: off).
+    /// Random shortcut attempts on each path (0: no shortcutting).
     pub shortcut_attempts: usize,
 }
 

@@ -112,20 +112,19 @@ impl Scene {
 }
 
 /// How starts are drawn around a goal.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct StartConfig {
-    /// Range of the TCP's distance from the goal's TCP (m).
+    /// Range of the start TCP's distance from the goal's TCP (m).
     pub translation: [f64; 2],
-    /// Largest rotation about the TCP away from the goal's orientation (rad).
+    /// Largest rotation of the start about the TCP away from the goal's orientation (rad).
     pub rotation: f64,
-    /// Draws before giving up on a goal.
+    /// Draws of a valid start before the attempt gives up.
     pub attempts: usize,
-    /// Goals nearest the start (mean keypoint distance) that the generator plans to,
-    /// keeping the shortest plan that densifies, so a waypoint's label is its path
-    /// length to the nearest goal rather than to the one its start was drawn around.
-    /// 1 is the paper's (one plan, to that goal); datasets made before this field read
-    /// as 1.
+    /// Goals nearest the start (mean keypoint distance) that each attempt plans to; the
+    /// shortest plan that densifies is kept, so every label is a path length to the
+    /// nearest goal. 1 is the paper's: one plan, to the goal the start was drawn around,
+    /// which labels nearby poses with lengths to different goals (see BENCHMARKS.md).
     #[serde(default = "one_goal")]
     pub goals: usize,
 }

@@ -20,50 +20,55 @@ use crate::reach::{Mode, uniform};
 use crate::{Bench, Error, Result};
 
 /// How grasp trials choose, reach and test a grasp.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GraspTrialConfig {
-    /// Cross-entropy search over SE(3) on the learned grasp cost: poses per iteration,
-    /// iterations, and the elite count the next distribution is fitted to.
+    /// `nmf eval grasp`: the learned grasp pose by cross-entropy search over SE(3) on the
+    /// grasp cost: poses per iteration, ...
     pub samples: usize,
+    /// ... iterations, ...
     pub iterations: usize,
+    /// ... and the elite count each next distribution is fitted to.
     pub elites: usize,
     /// The first iteration draws TCP positions within this distance (m) of the object's
-    /// centre and orientations uniformly.
+    /// centre, orientations uniformly. (The object's place is drawn from [reach].)
     pub search_radius: f64,
-    /// The pre-grasp: the grasp backed off this far (m) along its approach axis; the arm
-    /// reaches it first (within 1 cm and 10°, or for at most half of `reach_seconds`),
-    /// then the grasp.
+    /// The arm reaches a pre-grasp this far (m) back along the approach first, then the grasp.
     pub pregrasp: f64,
-    /// The MPPI noise variance ((rad/s²)²) from the pre-grasp on, in place of
-    /// `mpc.covariance`: the broad noise that brings the hand across the workspace
-    /// jitters it on the last centimetres, where a finger that strays knocks the object.
+    /// The MPC's noise variance ((rad/s^2)^2) from the pre-grasp on, in place of
+    /// mpc.covariance: the broad noise that crosses the workspace fast jitters the hand on
+    /// the last centimetres, where a finger that strays knocks the object.
     pub approach_covariance: f64,
-    /// Simulated time the arm gets to reach the grasp (s), and the errors at which it
-    /// counts as there (the trial starts then, or at the time limit).
+    /// Simulated time (s) the pose-reaching MPC gets to bring the hand from home to the grasp.
     pub reach_seconds: f64,
+    /// The hand is there when its TCP is within this distance (m) ...
     pub settle_translation: f64,
+    /// ... and rotation (degrees) of the grasp; the physics trial closes the fingers there.
     pub settle_rotation_deg: f64,
-    /// Robustness: the physics trial also runs this many times with the whole approach
-    /// moved rigidly so the grasp pose shifts by `perturb_translation` (m, a random
-    /// direction) and turns by `perturb_rotation_deg` (a random axis through the TCP); the
-    /// record says how many of them hold.
+    /// Robustness: the physics trial also runs this many times with the whole reach moved
+    /// rigidly, so the grasp pose shifts by ...
     pub perturbations: usize,
+    /// ... this distance (m, a random direction) ...
     pub perturb_translation: f64,
+    /// ... and turns this much (degrees, a random axis through the TCP); trials.json says how
+    /// many of them hold.
     pub perturb_rotation_deg: f64,
-    /// The search's result is refined by gradient descent on the field: at most this
-    /// many steps, the first `refine_step` long (m; the step adapts); 0 steps: off.
+    /// The search's result is then refined by gradient descent on the learned path length
+    /// (steps that would raise the cost, the collision term included, are not taken): at
+    /// most this many steps ...
     pub refine_steps: usize,
+    /// ... the first this long (m of hand motion; longer after a step that helps, halved
+    /// after one that does not). 0 steps: the search's result as it is.
     pub refine_step: f64,
-    /// A moving-object trial (`Mode::Dynamic`): the object rides a conveyor belt at a
-    /// speed in `reach.speed`, in a direction that keeps it inside the placement area for
-    /// `moving_seconds`, the time the arm gets before the fingers close regardless.
+    /// `nmf eval grasp --mode dynamic`: the object rides a conveyor belt (at a speed in
+    /// reach.speed, in a direction that keeps it in the placement area this long); the arm
+    /// gets this many seconds before the fingers close regardless ...
     pub moving_seconds: f64,
-    /// The close rule of a moving-object trial: the fingers close once the cost of the
-    /// hand's pose — the learned V̂ + w_c·[p̂ ≥ τ], or for the oracle the mean keypoint
-    /// distance to its grasp, both a path length (m) — is at most `close_cost` and the
-    /// TCP moves at most `close_speed` (m/s) relative to the object.
+    /// ... and closes them once the cost of the hand's pose (the learned V̂ + w_c·[p̂ ≥ τ];
+    /// the oracle: the mean keypoint distance to its grasp; both a path length, m) is at most
+    /// this ...
     pub close_cost: f64,
+    /// ... and the TCP moves at most this fast (m/s) relative to the object.
     pub close_speed: f64,
 }
 

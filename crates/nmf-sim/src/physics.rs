@@ -21,39 +21,44 @@ use serde::{Deserialize, Serialize};
 use crate::{Error, Result};
 
 /// How a physics trial runs and is judged.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
-    /// Simulation time step (s): 1/240, the step of PyBullet and of Isaac Gym's examples.
+    /// The physics grasp trial (rapier3d; also `nmf grasps --physics`): the object resting on
+    /// the table, the open hand (and the arm's spheres near the object) following the reach in
+    /// physics, then closing, lifting and holding. Time step (s): 1/240, PyBullet's and Isaac
+    /// Gym's examples'.
     pub dt: f64,
-    /// Coulomb friction coefficient of every contact (finger pads, object, table): 0.5,
-    /// the coefficient the grasp sampler's friction cones assume (`grasps.friction`).
+    /// Coulomb friction coefficient of every contact (finger pads, object, table): the
+    /// coefficient the grasp sampler's friction cones assume (grasps.friction).
     pub friction: f64,
-    /// Object density (kg/m³); the mass follows from the mesh's volume. 1000 (water: a
-    /// filled carton or bottle) is the load case: box_b then weighs 0.47 kg, and a grasp
-    /// off its centre of mass must resist a torque its pads' friction may not hold.
+    /// Object density (kg/m³): water, a filled carton or bottle; the load case, in which a grasp
+    /// far from the centre of mass must resist a torque (box_a weighs 0.3 kg, box_b 0.47 kg).
     pub density: f64,
-    /// Most force each finger pushes with (N): 20, a grasp for a box that must not be
-    /// crushed; the Franka hand holds up to 70 N continuously (Franka's datasheet, and the
-    /// bound of franka_gripper's Grasp action).
+    /// Most force (N) each finger pushes with when closing: a grasp that does not crush a box
+    /// (the Franka hand holds up to 70 N continuously; franka_gripper's Grasp action: 0-70 N).
     pub grip_force: f64,
-    /// Closing speed of each finger (m/s): 0.05, half the Franka hand's 0.1 m/s maximum.
+    /// Closing speed of each finger (m/s; the Franka hand's maximum is 0.1).
     pub finger_speed: f64,
-    /// Time the fingers get to close before the lift (s).
+    /// Time (s) the fingers get to close.
     pub close_seconds: f64,
-    /// How far the hand lifts (m), over `lift_seconds`, then holds for `hold_seconds`.
+    /// The hand then lifts this far (m) ...
     pub lift: f64,
+    /// ... over this time (s) ...
     pub lift_seconds: f64,
+    /// ... and holds for this time (s).
     pub hold_seconds: f64,
-    /// Speed (m/s) of the hand along its approach axis from the pre-grasp
-    /// (`trial.pregrasp` back) to the grasp: the set-point's in a grasp trial's reach, the
-    /// hand's in the straight approach `nmf grasps --physics` gives every grasp.
+    /// The hand comes in from the pre-grasp (trial.pregrasp back along its approach axis) at
+    /// this speed (m/s): the set-point of a grasp trial's reach moves along that line at it
+    /// (while the hand keeps within 1 cm and 10 deg of it), and `nmf grasps --physics` moves
+    /// the hand straight in at it.
     pub approach_speed: f64,
-    /// How far (m, its centre of mass) and how much (degrees) the object may move: before
-    /// the fingers close (more: it was knocked), and in the hand's frame between closing
-    /// and the end of the hold (more: it slipped). 10 mm and 10°, the stable-hold bound of
-    /// grasp benchmarks that judge the object in the hand, not only that it rose.
+    /// Held: the object's lowest point rose at least half the lift, both fingers still touch it,
+    /// and between closing and the end of the hold it moved less than this (m, its centre of
+    /// mass) ...
     pub tolerance_translation: f64,
+    /// ... and turned less than this (degrees) in the hand's frame. The same bounds before the
+    /// fingers close: beyond them the object was knocked.
     pub tolerance_rotation_deg: f64,
 }
 

@@ -16,23 +16,24 @@ use serde::{Deserialize, Serialize};
 use crate::{Error, Result};
 
 /// How episodes are drawn and judged.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReachConfig {
-    /// Simulation (= control) steps per episode (paper: 1,000).
+    /// Simulation (= control) steps per episode of `nmf eval reach` (paper: 1,000).
     pub steps: usize,
-    /// Where the object's frame may be placed on the table (world x and y ranges, m);
-    /// its yaw is uniform. A moving object stays inside this area all episode.
+    /// World x range (m) of the object's place; its yaw is uniform.
     pub place_x: [f64; 2],
+    /// World y range (m) of the object's place. A moving object stays in this area.
     pub place_y: [f64; 2],
-    /// Speed range of a moving object (m/s), in a random direction in the table plane.
+    /// Speed range (m/s) of a moving object, in a random direction in the table plane.
     pub speed: [f64; 2],
-    /// The start: the TCP this far (m) from a random grasp's TCP, turned up to
-    /// `start_rotation` (rad) away from its orientation, solved by IK from home.
+    /// Distance range (m) of the start TCP from a random grasp's TCP.
     pub start_translation: [f64; 2],
+    /// Largest rotation (rad) of the start away from that grasp's orientation.
     pub start_rotation: f64,
-    /// A grasp counts as reached within these errors at the episode's last step.
+    /// A grasp is reached when the last step is within this TCP distance (m) ...
     pub reach_translation: f64,
+    /// ... and this rotation (degrees) of the closest grasp, with no collision.
     pub reach_rotation_deg: f64,
 }
 

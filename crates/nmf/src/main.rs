@@ -2,7 +2,6 @@
 //! parsing, configuration, output. Results go to stdout (human text, or one JSON
 //! document with `--json`); logs, warnings and progress go to stderr.
 
-mod config;
 mod costmap;
 mod dataset;
 mod demo;
@@ -10,20 +9,18 @@ mod eval;
 mod experiment;
 mod grasps;
 mod model;
-mod report;
 mod robot;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::Result;
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use nmf_core::object::{BUILTIN_OBJECTS, BuiltinInfo, PlyFormat};
-use nmf_core::{Gripper, Object};
+use nmf_core::Gripper;
 use serde::Serialize;
 use serde_json::json;
 
-use config::{Config, DEFAULT_TOML};
+use nmf_pipeline::config::{Config, documented_toml};
 
 #[derive(Parser)]
 #[command(
@@ -125,6 +122,12 @@ pub(crate) struct ObjectArg {
     scale: f64,
 }
 
+impl ObjectArg {
+    pub(crate) fn to_ref(&self) -> nmf_pipeline::ObjectRef {
+        nmf_pipeline::ObjectRef::new(&self.object, self.scale)
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum Encoding {
     Ascii,
@@ -158,7 +161,7 @@ fn main() -> ExitCode {
         .format_timestamp(None)
         .init();
     let cli = parse_cli();
-    match run(cli, false) {
+    match run(cli) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("error: {}", nmf_core::explain(e.as_ref()));
@@ -168,22 +171,18 @@ fn main() -> ExitCode {
 }
 
 /// Runs the command; returns the exit status (0, or a command's documented status).
-/// `quiet` keeps results off stdout (the demo's stages when it prints one JSON document).
-fn run(cli: Cli, quiet: bool) -> Result<u8> {
+fn run(cli: Cli) -> Result<u8> {
     let config = match &cli.config {
         Some(path) => Config::load(path)?,
         None => Config::default(),
     };
-    let out = Output {
-        json: cli.json,
-        quiet,
-    };
+    let out = Output { json: cli.json };
     let done = |r: Result<()>| r.map(|()| 0);
     match cli.command {
         Command::Config { check } => done(match check {
             None if out.json => out.json_doc(&config),
             None => {
-                print!("{DEFAULT_TOML}");
+                print!("{}", documented_toml());
                 Ok(())
             }
             Some(path) => {
@@ -211,9 +210,23 @@ fn run(cli: Cli, quiet: bool) -> Result<u8> {
             out: path,
             format,
         }) => {
-            let points = points.unwrap_or(config.object.cloud_points);
-            let seed = seed.unwrap_or(config.seed);
-            done(objects_sample(&out, &object, points, seed, &path, format))
+            let request = nmf_pipeline::objects::SampleRequest {
+                object: object.to_ref(),
+                points,
+                seed,
+                out: path,
+                ascii: matches!(format, Encoding::Ascii),
+            };
+            let r = nmf_pipeline::objects::sample(&config, &request)?;
+            done(out.emit(&r, || {
+                format!(
+                    "wrote {} surface points with normals of {} (seed {}) to {}",
+                    r.points,
+                    r.object,
+                    r.seed,
+                    r.out.display()
+                )
+            }))
         }
         Command::Demo(args) => done(demo::run(&out, &config, &args)),
         Command::Grasps(args) => done(grasps::run(&out, &config, &args)),
@@ -228,20 +241,14 @@ fn run(cli: Cli, quiet: bool) -> Result<u8> {
     }
 }
 
-/// The error of a recording asked of a build without the Rerun SDK.
-pub(crate) const NO_RERUN: &str = "this nmf was built without Rerun recordings; rebuild it with `cargo build --release --features rerun`";
-
-/// Where results go: text for people, or one JSON document; nowhere when quiet.
+/// Where results go: text for people, or one JSON document.
 struct Output {
     json: bool,
-    quiet: bool,
 }
 
 impl Output {
     fn emit<T: Serialize>(&self, value: &T, text: impl FnOnce() -> String) -> Result<()> {
-        if self.quiet {
-            Ok(())
-        } else if self.json {
+        if self.json {
             self.json_doc(value)
         } else {
             println!("{}", text());
@@ -253,14 +260,6 @@ impl Output {
         println!("{}", serde_json::to_string_pretty(value)?);
         Ok(())
     }
-}
-
-pub(crate) fn load_object(arg: &ObjectArg) -> Result<Object> {
-    let object = Object::resolve(&arg.object, arg.scale)?;
-    for w in object.warnings() {
-        log::warn!("{}: {w}", object.name());
-    }
-    Ok(object)
 }
 
 fn gripper(out: &Output, opening: f64, export: Option<&Path>) -> Result<()> {
@@ -307,36 +306,14 @@ fn gripper(out: &Output, opening: f64, export: Option<&Path>) -> Result<()> {
     })
 }
 
-fn size_of(o: &Object) -> [f64; 3] {
-    o.extents().into()
-}
-
 fn objects_list(out: &Output) -> Result<()> {
-    let mut rows = Vec::new();
-    for info in BuiltinInfo::all() {
-        let o = Object::builtin(info.name)?;
-        rows.push(json!({
-            "name": info.name,
-            "size": size_of(&o),
-            "volume": o.volume(),
-            "description": info.description,
-        }));
-    }
+    let rows = nmf_pipeline::objects::builtins()?;
     out.emit(&json!({ "objects": rows }), || {
         let mut s = format!("{:<7} {:<23} description\n", "name", "size x × y × z (m)");
         for r in &rows {
-            let e = &r["size"];
-            s += &format!(
-                "{:<7} {:<23} {}\n",
-                r["name"].as_str().unwrap_or_default(),
-                format!(
-                    "{:.3} × {:.3} × {:.3}",
-                    e[0].as_f64().unwrap_or(0.0),
-                    e[1].as_f64().unwrap_or(0.0),
-                    e[2].as_f64().unwrap_or(0.0)
-                ),
-                r["description"].as_str().unwrap_or_default()
-            );
+            let e = r.size;
+            let size = format!("{:.3} × {:.3} × {:.3}", e[0], e[1], e[2]);
+            s += &format!("{:<7} {size:<23} {}\n", r.name, r.description);
         }
         s += "Any OBJ or STL mesh (in metres, or with --scale) can be given by path instead.";
         s
@@ -344,74 +321,21 @@ fn objects_list(out: &Output) -> Result<()> {
 }
 
 fn objects_info(out: &Output, arg: &ObjectArg) -> Result<()> {
-    let o = load_object(arg)?;
-    let (lo, hi) = o.bounds();
-    let doc = json!({
-        "name": o.name(),
-        "builtin": BUILTIN_OBJECTS.contains(&arg.object.as_str()),
-        "vertices": o.vertices().len(),
-        "triangles": o.triangles().len(),
-        "size": size_of(&o),
-        "bounds": [[lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]],
-        "area": o.area(),
-        "volume": o.volume(),
-        "watertight": o.is_watertight(),
-        "warnings": o.warnings(),
-    });
-    out.emit(&doc, || {
-        let e = o.extents();
+    let o = nmf_pipeline::objects::describe(&arg.to_ref())?;
+    out.emit(&o, || {
+        let e = o.size;
         format!(
             "{}\n  {} vertices, {} triangles\n  size {:.4} × {:.4} × {:.4} m, area {:.5} m², volume {:.3e} m³\n  watertight: {}{}",
-            o.name(),
-            o.vertices().len(),
-            o.triangles().len(),
-            e.x,
-            e.y,
-            e.z,
-            o.area(),
-            o.volume(),
-            if o.is_watertight() { "yes" } else { "no" },
-            o.warnings().iter().map(|w| format!("\n  warning: {w}")).collect::<String>()
-        )
-    })
-}
-
-fn objects_sample(
-    out: &Output,
-    arg: &ObjectArg,
-    points: usize,
-    seed: u64,
-    path: &Path,
-    encoding: Encoding,
-) -> Result<()> {
-    if !(1..=nmf_core::Object::MAX_SAMPLES).contains(&points) {
-        bail!(
-            "--points = {points} is out of range 1 ..= {}",
-            nmf_core::Object::MAX_SAMPLES
-        );
-    }
-    let o = load_object(arg)?;
-    let sample = o.sample_surface(points, seed)?;
-    let format = match encoding {
-        Encoding::Ascii => PlyFormat::Ascii,
-        Encoding::Binary => PlyFormat::BinaryLittleEndian,
-    };
-    sample
-        .write_ply(path, format)
-        .with_context(|| format!("cannot write the sample of {}", o.name()))?;
-    let doc = json!({
-        "object": o.name(),
-        "points": sample.len(),
-        "seed": seed,
-        "format": match encoding { Encoding::Ascii => "ascii", Encoding::Binary => "binary_little_endian" },
-        "out": path.display().to_string(),
-    });
-    out.emit(&doc, || {
-        format!(
-            "wrote {} surface points with normals of {} (seed {seed}) to {}",
-            sample.len(),
-            o.name(),
-            path.display()
+            o.name,
+            o.vertices,
+            o.triangles,
+            e[0],
+            e[1],
+            e[2],
+            o.area,
+            o.volume,
+            if o.watertight { "yes" } else { "no" },
+            o.warnings.iter().map(|w| format!("\n  warning: {w}")).collect::<String>()
         )
     })
 }

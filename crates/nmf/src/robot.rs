@@ -1,16 +1,17 @@
 //! `nmf robot …`: describe the arm, forward and inverse kinematics.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
+use nmf_core::Pose;
 use nmf_core::se3::{pose_from_parts, pose_to_matrix};
-use nmf_core::{Gripper, Pose};
-use nmf_robot::{JointKind, PANDA_URDF, Robot};
+use nmf_pipeline::robot::{PoseParts, describe_robot};
+use nmf_pipeline::{Config, load_robot};
+use nmf_robot::Robot;
 use serde_json::json;
 
 use crate::Output;
-use crate::config::Config;
 
 #[derive(Subcommand)]
 pub enum RobotCommand {
@@ -79,18 +80,18 @@ pub const IK_FAILED: u8 = 3;
 pub fn run(out: &Output, config: &Config, command: RobotCommand) -> Result<u8> {
     match command {
         RobotCommand::Info { urdf, tip } => {
-            let robot = load(config, urdf.as_deref(), tip.tip.as_deref())?;
+            let robot = load_robot(config, urdf.as_deref(), tip.tip.as_deref())?;
             info(out, config, &robot).map(|_| 0)
         }
         RobotCommand::Fk { q, robot } => {
-            let robot = load(config, robot.urdf.as_deref(), robot.tip.tip.as_deref())?;
+            let robot = load_robot(config, robot.urdf.as_deref(), robot.tip.tip.as_deref())?;
             robot.check_configuration(&q)?;
             if !robot.within_limits(&q) {
                 log::warn!("the configuration is outside the joint limits");
             }
             let tcp = robot.tcp(&q);
             out.emit(
-                &json!({ "tcp": pose_json(&tcp), "within_limits": robot.within_limits(&q) }),
+                &json!({ "tcp": PoseParts::from(&tcp), "within_limits": robot.within_limits(&q) }),
                 || pose_text(&tcp),
             )?;
             Ok(0)
@@ -101,7 +102,7 @@ pub fn run(out: &Output, config: &Config, command: RobotCommand) -> Result<u8> {
             seed,
             robot,
         } => {
-            let robot = load(config, robot.urdf.as_deref(), robot.tip.tip.as_deref())?;
+            let robot = load_robot(config, robot.urdf.as_deref(), robot.tip.tip.as_deref())?;
             if pose.len() != 7 {
                 bail!(
                     "--pose needs 7 numbers x,y,z,qw,qx,qy,qz; {} given",
@@ -122,7 +123,7 @@ pub fn run(out: &Output, config: &Config, command: RobotCommand) -> Result<u8> {
                 "position_error": r.position_error,
                 "rotation_error": r.rotation_error,
                 "iterations": r.iterations,
-                "tcp": pose_json(&robot.tcp(&r.q)),
+                "tcp": PoseParts::from(&robot.tcp(&r.q)),
             });
             out.emit(&doc, || {
                 format!(
@@ -138,72 +139,6 @@ pub fn run(out: &Output, config: &Config, command: RobotCommand) -> Result<u8> {
             Ok(if r.success { 0 } else { IK_FAILED })
         }
     }
-}
-
-/// The link that carries the gripper's spheres: `robot.gripper_link`, or nmf_gripper.
-pub fn gripper_link_name(config: &Config) -> &str {
-    if config.robot.gripper_link.is_empty() {
-        "nmf_gripper"
-    } else {
-        &config.robot.gripper_link
-    }
-}
-
-/// The robot the configuration describes, with `urdf` / `tip` overriding it.
-pub fn load(config: &Config, urdf: Option<&Path>, tip: Option<&str>) -> Result<Robot> {
-    let rc = &config.robot;
-    let path = urdf
-        .map(Path::to_path_buf)
-        .or_else(|| (!rc.urdf.is_empty()).then(|| PathBuf::from(&rc.urdf)));
-    let tip = tip.or((!rc.tip.is_empty()).then_some(rc.tip.as_str()));
-    // Robot::panda() comes with the gripper spheres and the ready pose as home.
-    let builtin = path.is_none() && tip.is_none();
-    let mut robot = match (&path, tip) {
-        (None, None) => Robot::panda(),
-        (None, Some(t)) => Robot::from_urdf_str(PANDA_URDF, "panda.urdf (built-in)", Some(t))?,
-        (Some(p), t) => Robot::from_urdf_file(p, t)?,
-    };
-    if let [x, y, z, qw, qx, qy, qz] = rc.gripper_mount[..] {
-        if builtin {
-            bail!("robot.gripper_mount is for a URDF arm; the built-in Panda has its hand");
-        }
-        robot.mount_gripper(
-            pose_from_parts([x, y, z], [qw, qx, qy, qz])?,
-            &Gripper::default(),
-        )?;
-    }
-    // A mounted hand brings its spheres; otherwise they go on the gripper link.
-    if !builtin && rc.gripper_mount.is_empty() {
-        let explicit = !rc.gripper_link.is_empty();
-        let link = gripper_link_name(config);
-        if robot.link_index(link).is_some() {
-            robot.attach_spheres(link, Gripper::default().spheres())?;
-        } else if explicit {
-            bail!(
-                "robot.gripper_link = {link:?} is not a link of the chain to {:?}",
-                robot.tip()
-            );
-        }
-    }
-    let b = rc.base;
-    robot.set_base(pose_from_parts(
-        [b[0], b[1], b[2]],
-        [b[3], b[4], b[5], b[6]],
-    )?);
-    for w in robot.warnings() {
-        log::warn!("{}: {w}", robot.name());
-    }
-    Ok(robot)
-}
-
-fn pose_json(p: &Pose) -> serde_json::Value {
-    let q = p.rotation.quaternion();
-    let t = p.translation.vector;
-    json!({
-        "position": [t.x, t.y, t.z],
-        "quaternion": [q.w, q.i, q.j, q.k],
-        "matrix": pose_to_matrix(p),
-    })
 }
 
 fn pose_text(p: &Pose) -> String {
@@ -233,104 +168,35 @@ fn pose_text(p: &Pose) -> String {
 }
 
 fn info(out: &Output, config: &Config, robot: &Robot) -> Result<()> {
-    let dof = robot.dof();
-    let limits_for = |key: &str, v: &Vec<f64>| {
-        if v.len() == dof {
-            Some(v.clone())
-        } else {
-            log::warn!(
-                "{key} has {} values but the robot has {dof} joints; not shown",
-                v.len()
-            );
-            None
-        }
-    };
-    let acc = limits_for(
-        "robot.acceleration_limits",
-        &config.robot.acceleration_limits,
-    );
-    let jerk = limits_for("robot.jerk_limits", &config.robot.jerk_limits);
-    let joints: Vec<_> = robot
-        .joints()
-        .iter()
-        .enumerate()
-        .map(|(i, j)| {
-            json!({
-                "name": j.name,
-                "type": match j.kind { JointKind::Revolute => "revolute", JointKind::Prismatic => "prismatic" },
-                "lower": finite_or_null(j.lower),
-                "upper": finite_or_null(j.upper),
-                "velocity": j.velocity,
-                "acceleration": acc.as_ref().map(|a| a[i]),
-                "jerk": jerk.as_ref().map(|a| a[i]),
-            })
-        })
-        .collect();
-    let m = robot.spheres();
-    let links: Vec<_> = robot
-        .links()
-        .iter()
-        .enumerate()
-        .map(|(i, l)| json!({ "name": l.name, "spheres": m.link_spheres(i) }))
-        .collect();
-    let pairs: Vec<_> = m
-        .self_collision_pairs()
-        .iter()
-        .map(|&(a, b)| [robot.links()[a].name.clone(), robot.links()[b].name.clone()])
-        .collect();
-    let doc = json!({
-        "name": robot.name(),
-        "dof": dof,
-        "tip": robot.tip(),
-        "base": pose_json(robot.base()),
-        "home": robot.home(),
-        "joints": joints,
-        "links": links,
-        "spheres": m.len(),
-        "self_collision_pairs": pairs,
-        "warnings": robot.warnings(),
-    });
-    out.emit(&doc, || {
-        let mut s = format!("{}: {dof} joints, tip {}\n", robot.name(), robot.tip());
+    let info = describe_robot(config, robot);
+    out.emit(&info, || {
+        let mut s = format!("{}: {} joints, tip {}\n", info.name, info.dof, info.tip);
         s += &format!(
             "{:<14} {:<9} {:>9} {:>9} {:>8} {:>8} {:>8}\n",
             "joint", "type", "lower", "upper", "vel", "acc", "jerk"
         );
-        for (i, j) in robot.joints().iter().enumerate() {
-            let opt =
-                |a: &Option<Vec<f64>>| a.as_ref().map_or("-".to_string(), |a| format!("{}", a[i]));
+        let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v}"));
+        for (j, joint) in info.joints.iter().zip(robot.joints()) {
             s += &format!(
                 "{:<14} {:<9} {:>9.4} {:>9.4} {:>8.3} {:>8} {:>8}\n",
                 j.name,
-                if j.kind == JointKind::Revolute {
-                    "revolute"
-                } else {
-                    "prismatic"
-                },
-                j.lower,
-                j.upper,
+                j.kind,
+                joint.lower,
+                joint.upper,
                 j.velocity,
-                opt(&acc),
-                opt(&jerk)
+                opt(j.acceleration),
+                opt(j.jerk)
             );
         }
         s += "links (collision spheres):\n";
-        for (i, l) in robot.links().iter().enumerate() {
-            s += &format!("  {:<14} {}\n", l.name, m.link_spheres(i).len());
+        for l in &info.links {
+            s += &format!("  {:<14} {}\n", l.name, l.spheres.len());
         }
         s += &format!(
             "{} spheres, {} self-collision link pairs",
-            m.len(),
-            pairs.len()
+            info.spheres,
+            info.self_collision_pairs.len()
         );
         s
     })
-}
-
-fn finite_or_null(v: f64) -> serde_json::Value {
-    if v.is_finite() {
-        json!(v)
-    } else {
-        serde_json::Value::Null
-    }
 }
