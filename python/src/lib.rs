@@ -144,15 +144,19 @@ impl Robot {
 
     /// A robot from a URDF file; `tip` names the TCP link (default: the chain's end);
     /// `gripper_mount` (a pose: the gripper frame in the tip link's frame) mounts the
-    /// Franka hand there, as the CLI's `[robot] gripper_mount`.
+    /// Franka hand there, as the CLI's `[robot] gripper_mount`; `packages`: directories
+    /// where `package://` meshes are looked for first, as `[robot] packages`.
     #[staticmethod]
-    #[pyo3(signature = (path, tip = None, gripper_mount = None))]
+    #[pyo3(signature = (path, tip = None, gripper_mount = None, packages = None))]
     fn from_urdf(
         path: PathBuf,
         tip: Option<String>,
         gripper_mount: Option<&Bound<'_, PyAny>>,
+        packages: Option<Vec<PathBuf>>,
     ) -> PyResult<Robot> {
-        let mut inner = nmf_robot::Robot::from_urdf_file(&path, tip.as_deref()).map_err(error)?;
+        let meshes = nmf_robot::MeshPaths::for_urdf(&path, &packages.unwrap_or_default());
+        let mut inner =
+            nmf_robot::Robot::from_urdf_file_in(&path, tip.as_deref(), &meshes).map_err(error)?;
         if let Some(m) = gripper_mount {
             inner
                 .mount_gripper(pose(m, "gripper_mount")?, &Gripper::default())

@@ -260,6 +260,10 @@ pub struct RobotConfig {
     /// x, y, z, qw, qx, qy, qz (a flange adapter); the hand's links nmf_gripper (with its
     /// spheres) and nmf_tcp (the TCP) are added there. Empty: no hand is mounted.
     pub gripper_mount: Vec<f64>,
+    /// Directories where the URDF's `package://NAME/...` meshes are looked for, before the
+    /// directories above the URDF and those of ROS_PACKAGE_PATH: each is the package NAME
+    /// or holds it. Relative mesh paths are taken from the URDF's directory.
+    pub packages: Vec<String>,
     /// Pose of the robot base in the world frame: x, y, z, qw, qx, qy, qz. The table top is
     /// the plane z = 0 of the world.
     pub base: [f64; 7],
@@ -276,6 +280,7 @@ impl Default for RobotConfig {
             tip: String::new(),
             gripper_link: String::new(),
             gripper_mount: Vec::new(),
+            packages: Vec::new(),
             base: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
             acceleration_limits: nmf_robot::PANDA_ACCELERATION_LIMITS.to_vec(),
             jerk_limits: vec![7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0],

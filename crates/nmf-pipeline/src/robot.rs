@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use nmf_core::se3::{pose_from_parts, pose_to_matrix};
 use nmf_core::{Gripper, Pose};
-use nmf_robot::{JointKind, PANDA_URDF, Robot};
+use nmf_robot::{JointKind, MeshPaths, PANDA_URDF, Robot};
 use serde::Serialize;
 
 use crate::config::Config;
@@ -32,7 +32,10 @@ pub fn load_robot(config: &Config, urdf: Option<&Path>, tip: Option<&str>) -> Re
     let mut robot = match (&path, tip) {
         (None, None) => Robot::panda(),
         (None, Some(t)) => Robot::from_urdf_str(PANDA_URDF, "panda.urdf (built-in)", Some(t))?,
-        (Some(p), t) => Robot::from_urdf_file(p, t)?,
+        (Some(p), t) => {
+            let packages: Vec<PathBuf> = rc.packages.iter().map(PathBuf::from).collect();
+            Robot::from_urdf_file_in(p, t, &MeshPaths::for_urdf(p, &packages))?
+        }
     };
     if let [x, y, z, qw, qx, qy, qz] = rc.gripper_mount[..] {
         if builtin {

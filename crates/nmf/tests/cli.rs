@@ -305,6 +305,38 @@ fn robot_info_and_bad_urdfs() {
     );
     let bad = write("bad-mount.toml", "[robot]\ngripper_mount = [0, 0, 0]\n");
     assert!(fails(&["--config", &bad, "robot", "info"]).contains("robot.gripper_mount"));
+    // A package:// mesh found through [robot] packages (the package is not above the URDF).
+    let package = dir.path().join("elsewhere").join("arm_description");
+    std::fs::create_dir_all(package.join("meshes")).unwrap();
+    let cube = nmf_core::Object::builtin("box_a").unwrap();
+    let mut stl = String::from("solid cube\n");
+    for t in cube.triangles() {
+        stl += "facet normal 0 0 0\nouter loop\n";
+        for &i in t {
+            let v = cube.vertices()[i as usize];
+            stl += &format!("vertex {} {} {}\n", v.x, v.y, v.z);
+        }
+        stl += "endloop\nendfacet\n";
+    }
+    std::fs::write(package.join("meshes/link.stl"), stl + "endsolid cube\n").unwrap();
+    let meshed = write(
+        "meshed.urdf",
+        r#"<robot name="meshed"><link name="a"/><link name="b"><collision><geometry>
+        <mesh filename="package://arm_description/meshes/link.stl"/></geometry></collision></link>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0.3 0 0"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>"#,
+    );
+    let err = fails(&["robot", "info", &meshed]);
+    assert!(err.contains("arm_description"), "{err}");
+    let found = write(
+        "packages.toml",
+        &format!(
+            "[robot]\npackages = [{:?}]\n",
+            dir.path().join("elsewhere").to_str().unwrap()
+        ),
+    );
+    let info = json(&["--config", &found, "robot", "info", &meshed]);
+    assert!(info["links"][1]["spheres"].as_array().unwrap().len() > 1, "{info}");
     let broken = write("broken.urdf", "<robot name=\"x\"><link");
     let err = fails(&["robot", "info", &broken]);
     assert!(err.contains("broken.urdf: malformed URDF"), "{err}");
