@@ -916,6 +916,37 @@ fn costmap<'py>(
     )
 }
 
+/// `nmf demo`: the whole pipeline on one object into `out` (grasps, dataset, training,
+/// reaching, grasp trials, cost map) and its report; an interrupted demo continues.
+/// Returns the report's paths and the time taken.
+#[pyfunction]
+#[pyo3(signature = (out = PathBuf::from("nmf-demo"), object = "box_a".to_string(), trajectories = 15_000, epochs = 2, episodes = 2, steps = 300, trials = 3, seed = None, config = None))]
+#[allow(clippy::too_many_arguments)]
+fn demo<'py>(
+    py: Python<'py>,
+    out: PathBuf,
+    object: String,
+    trajectories: u64,
+    epochs: usize,
+    episodes: usize,
+    steps: usize,
+    trials: usize,
+    seed: Option<u64>,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let request = nmf_pipeline::demo::DemoRequest {
+        out,
+        object,
+        trajectories,
+        epochs,
+        episodes,
+        steps,
+        trials,
+        seed,
+    };
+    stage(py, config, request, nmf_pipeline::demo::demo)
+}
+
 /// `nmf config`: the configuration a dict or TOML file gives, checked, as a dict of its
 /// tables (every field, the defaults filled in).
 #[pyfunction]
@@ -935,6 +966,7 @@ fn _nmf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(eval_reach, m)?)?;
     m.add_function(wrap_pyfunction!(eval_grasp, m)?)?;
     m.add_function(wrap_pyfunction!(costmap, m)?)?;
+    m.add_function(wrap_pyfunction!(demo, m)?)?;
     m.add_function(wrap_pyfunction!(check_config, m)?)?;
     m.add("Error", m.py().get_type::<Error>())?;
     m.add_class::<Robot>()?;

@@ -284,6 +284,9 @@ def test_stages_check_their_configuration(tmp_path):
         nmf.generate("box_a", tmp_path / "d", config={"densify": {"waypoint_spacing": 0.0}})
     with pytest.raises(nmf.Error, match="missing"):
         nmf.train(tmp_path / "missing", tmp_path / "m")
+    with pytest.raises(nmf.Error, match="grasps.anchors"):
+        nmf.demo(tmp_path / "demo", config={"grasps": {"anchors": 0}})
+    assert not (tmp_path / "demo").exists()
     with pytest.raises(ValueError, match="mode"):
         nmf.eval_reach(tmp_path / "r", object="box_a", oracle=True, mode="sideways")
     assert not (tmp_path / "g.json").exists() and not (tmp_path / "d").exists()

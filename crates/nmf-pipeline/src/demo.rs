@@ -26,7 +26,7 @@ use crate::report::{self, Block};
 pub struct DemoRequest {
     /// Output directory (created; a demo there is continued).
     pub out: PathBuf,
-    /// The object (a built-in name or an OBJ/STL path, unscaled).
+    /// The object (a built-in name or an OBJ/STL/DAE path, unscaled).
     pub object: String,
     /// Trajectories in the dataset.
     pub trajectories: u64,

@@ -52,7 +52,7 @@ pub struct ExperimentRequest {
     /// Output directory: results in OUT/EXPERIMENT/, runs in OUT/runs/ (shared by the
     /// experiments, so keep one for all three).
     pub out: PathBuf,
-    /// The object: a built-in name or an OBJ/STL path (unscaled).
+    /// The object: a built-in name or an OBJ/STL/DAE path (unscaled).
     pub object: String,
     /// Random seed of every stage (`seed`).
     pub seed: Option<u64>,

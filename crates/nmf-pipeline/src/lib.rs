@@ -40,7 +40,7 @@ pub use robot::load_robot;
 /// The error of a recording asked of a build without the Rerun SDK.
 pub const NO_RERUN: &str = "this nmf was built without Rerun recordings; rebuild it with `cargo build --release --features rerun`";
 
-/// An object as a user names it: a built-in name or an OBJ/STL path, and the factor its
+/// An object as a user names it: a built-in name or an OBJ/STL/DAE path, and the factor its
 /// mesh coordinates are multiplied by (0.001 for a mesh in millimetres).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ObjectRef {

@@ -684,7 +684,8 @@ fn build(urdf: &urdf_rs::Robot, src: &str, tip: Option<&str>, meshes: &MeshPaths
 
 /// Collision spheres of a link (link frame) from its URDF collision geometry: spheres as
 /// they are, cylinders and capsules by [`cover_cylinder`], boxes by [`cover_box`] in
-/// near-cubic cells, meshes (OBJ or STL, found through `meshes`) by [`mesh_spheres`].
+/// near-cubic cells, meshes (OBJ, STL or COLLADA, found through `meshes`) by
+/// [`mesh_spheres`].
 /// Sizes must be finite and positive, and a geometry may need at most
 /// [`MAX_SPHERES_PER_GEOMETRY`] spheres.
 fn link_spheres(link: &urdf_rs::Link, src: &str, meshes: &MeshPaths) -> Result<Vec<Sphere>> {

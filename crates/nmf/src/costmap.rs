@@ -15,7 +15,7 @@ pub struct CostmapArgs {
     /// Model directory written by `nmf train`.
     #[arg(long, value_name = "MODEL_DIR")]
     model: PathBuf,
-    /// The object: a built-in name or an OBJ/STL path (default: the model's first
+    /// The object: a built-in name or an OBJ/STL/DAE path (default: the model's first
     /// dataset's object).
     #[arg(long)]
     object: Option<String>,

@@ -14,7 +14,7 @@ pub struct DemoArgs {
     /// Output directory (created; a demo there is continued).
     #[arg(long, value_name = "DIR", default_value = "nmf-demo")]
     out: PathBuf,
-    /// The object: a built-in name or an OBJ/STL path.
+    /// The object: a built-in name or an OBJ/STL/DAE path.
     #[arg(long, default_value = "box_a")]
     object: String,
     /// Trajectories in the dataset.

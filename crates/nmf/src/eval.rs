@@ -59,7 +59,7 @@ pub struct GraspArgs {
     /// uses the model trained on it). Not needed with --oracle.
     #[arg(long, value_name = "MODEL_DIR")]
     model: Vec<PathBuf>,
-    /// Objects (built-in names or OBJ/STL paths; repeat for several; `all` = the five
+    /// Objects (built-in names or OBJ/STL/DAE paths; repeat for several; `all` = the five
     /// built-ins). Default: the models' objects.
     #[arg(long)]
     object: Vec<String>,
@@ -107,7 +107,7 @@ pub struct ReachArgs {
     /// Model directory written by `nmf train` (not needed with --oracle).
     #[arg(long, value_name = "MODEL_DIR")]
     model: Option<PathBuf>,
-    /// The object: a built-in name or an OBJ/STL path (default: the model's first
+    /// The object: a built-in name or an OBJ/STL/DAE path (default: the model's first
     /// dataset's object).
     #[arg(long)]
     object: Option<String>,

@@ -29,7 +29,7 @@ pub struct ExperimentArgs {
     /// experiments, so keep one DIR for all three).
     #[arg(long, value_name = "DIR", default_value = "nmf-experiments")]
     out: PathBuf,
-    /// The object: a built-in name or an OBJ/STL path.
+    /// The object: a built-in name or an OBJ/STL/DAE path.
     #[arg(long, default_value = "box_a")]
     object: String,
     /// Random seed of every stage (default: the config's seed).

@@ -92,7 +92,7 @@ enum Command {
 enum ObjectsCommand {
     /// List the built-in objects with their sizes.
     List,
-    /// Load an object (built-in name or OBJ/STL path), validate it and describe it.
+    /// Load an object (built-in name or OBJ/STL/DAE path), validate it and describe it.
     Info(ObjectArg),
     /// Write an area-weighted surface sample (points and normals, object frame) as PLY.
     Sample {
@@ -115,7 +115,7 @@ enum ObjectsCommand {
 
 #[derive(Args)]
 pub(crate) struct ObjectArg {
-    /// A built-in object (box_a, box_b, box_c, box_d, bowl) or a path to an OBJ/STL mesh.
+    /// A built-in object (box_a, box_b, box_c, box_d, bowl) or a path to an OBJ/STL/DAE mesh.
     object: String,
     /// Multiply mesh coordinates by this factor (0.001 for a mesh in millimetres).
     #[arg(long, default_value_t = 1.0)]
@@ -315,7 +315,7 @@ fn objects_list(out: &Output) -> Result<()> {
             let size = format!("{:.3} × {:.3} × {:.3}", e[0], e[1], e[2]);
             s += &format!("{:<7} {size:<23} {}\n", r.name, r.description);
         }
-        s += "Any OBJ or STL mesh (in metres, or with --scale) can be given by path instead.";
+        s += "Any OBJ, STL or COLLADA mesh (in metres, or with --scale) can be given by path instead.";
         s
     })
 }

@@ -41,7 +41,7 @@ pub struct QueryArgs {
     /// Model directory written by `nmf train`.
     #[arg(long, value_name = "MODEL_DIR")]
     model: PathBuf,
-    /// The object whose cloud is encoded: a built-in name or an OBJ/STL path (default:
+    /// The object whose cloud is encoded: a built-in name or an OBJ/STL/DAE path (default:
     /// the model's first dataset's object).
     #[arg(long)]
     object: Option<String>,

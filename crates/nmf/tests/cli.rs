@@ -336,7 +336,10 @@ fn robot_info_and_bad_urdfs() {
         ),
     );
     let info = json(&["--config", &found, "robot", "info", &meshed]);
-    assert!(info["links"][1]["spheres"].as_array().unwrap().len() > 1, "{info}");
+    assert!(
+        info["links"][1]["spheres"].as_array().unwrap().len() > 1,
+        "{info}"
+    );
     let broken = write("broken.urdf", "<robot name=\"x\"><link");
     let err = fails(&["robot", "info", &broken]);
     assert!(err.contains("broken.urdf: malformed URDF"), "{err}");

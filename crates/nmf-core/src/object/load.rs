@@ -1,4 +1,7 @@
-//! Reading OBJ (tobj) and STL (stl_io, ASCII or binary) into raw triangles. Validation
+//! Reading OBJ (tobj), STL (stl_io, ASCII or binary) and COLLADA (mesh-loader: every
+//! geometry of the file, scaled by its `<unit meter>` and placed by its scene's node
+//! transforms, whose translations mesh-loader takes unscaled; `up_axis` is not applied)
+//! into raw triangles. Validation
 //! happens afterwards, the same for every source, in `Object::from_triangles`.
 
 use std::fs::File;
@@ -24,9 +27,10 @@ pub(super) fn read_mesh(path: &Path) -> Result<RawMesh> {
     match ext.as_deref() {
         Some("obj") => read_obj(&name, &mut reader),
         Some("stl") => read_stl(&name, &mut reader),
+        Some("dae") => read_dae(&name, &mut reader),
         _ => Err(Error::mesh(
             name,
-            "unknown mesh format (expected a .obj or .stl file, or a built-in object name)",
+            "unknown mesh format (expected a .obj, .stl or .dae file, or a built-in object name)",
         )),
     }
 }
@@ -110,6 +114,37 @@ fn read_stl(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
     Ok((vertices, triangles))
 }
 
+fn read_dae(name: &str, reader: &mut BufReader<File>) -> Result<RawMesh> {
+    let mut bytes = Vec::new();
+    reader
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::mesh(name, e.to_string()))?;
+    let scene = mesh_loader::Loader::default()
+        .load_collada_from_slice(&bytes, name)
+        .map_err(|e| Error::Malformed {
+            source_name: name.to_string(),
+            format: "COLLADA",
+            source: Box::new(e),
+        })?;
+    let mut vertices = Vec::new();
+    let mut triangles = Vec::new();
+    for mesh in &scene.meshes {
+        let Ok(base) = u32::try_from(vertices.len()) else {
+            return Err(Error::mesh(name, "too many vertices"));
+        };
+        vertices.extend(
+            mesh.vertices
+                .iter()
+                .map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64)),
+        );
+        triangles.extend(mesh.faces.iter().map(|f| f.map(|i| base + i)));
+    }
+    if triangles.is_empty() {
+        return Err(Error::mesh(name, "the COLLADA file has no triangles"));
+    }
+    Ok((vertices, triangles))
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::Object;
@@ -146,6 +181,52 @@ f 1 5 7 3\nf 2 4 8 6\nf 1 2 6 5\nf 3 7 8 4\nf 1 3 4 2\nf 5 6 8 7
                 .contains("in metres")
         );
         assert!((Object::load(&p, 0.001).unwrap().extents().x - 0.04).abs() < 1e-6);
+    }
+
+    /// A cube of 10 units (UNIT m each), moved UP units up by its scene node.
+    const CUBE_DAE: &str = r##"<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit meter="UNIT"/><up_axis>Z_UP</up_axis></asset>
+  <library_geometries><geometry id="cube-mesh" name="cube"><mesh>
+    <source id="cube-positions">
+      <float_array id="cube-positions-array" count="24">0 0 0 10 0 0 10 10 0 0 10 0 0 0 10 10 0 10 10 10 10 0 10 10</float_array>
+      <technique_common><accessor source="#cube-positions-array" count="8" stride="3">
+        <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+      </accessor></technique_common>
+    </source>
+    <vertices id="cube-vertices"><input semantic="POSITION" source="#cube-positions"/></vertices>
+    <triangles count="12"><input semantic="VERTEX" source="#cube-vertices" offset="0"/>
+      <p>0 2 1 0 3 2 4 5 6 4 6 7 0 1 5 0 5 4 2 3 7 2 7 6 0 4 7 0 7 3 1 2 6 1 6 5</p>
+    </triangles>
+  </mesh></geometry></library_geometries>
+  <library_visual_scenes><visual_scene id="Scene" name="Scene">
+    <node id="cube" name="cube"><translate>0 0 UP</translate><instance_geometry url="#cube-mesh"/></node>
+  </visual_scene></library_visual_scenes>
+  <scene><instance_visual_scene url="#Scene"/></scene>
+</COLLADA>
+"##;
+
+    #[test]
+    fn collada_loads_in_metres_where_its_scene_places_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let cube = |unit: &str, up: &str, scale: f64| {
+            let text = CUBE_DAE.replace("UNIT", unit).replace("UP", up);
+            Object::load(&write(&dir, "cube.dae", text.as_bytes()), scale).unwrap()
+        };
+        // Centimetres: a 10 cm cube.
+        let o = cube("0.01", "0", 1.0);
+        assert_eq!(o.triangles().len(), 12);
+        assert!(o.is_watertight(), "{:?}", o.warnings());
+        assert!((o.volume() - 0.1f64.powi(3)).abs() < 1e-6, "{}", o.volume());
+        // Metres, its node 1 m up, then scaled by 0.01: the node's move is applied.
+        let (lo, hi) = cube("1", "1", 0.01).bounds();
+        assert!(
+            (lo.z - 0.01).abs() < 1e-6 && (hi.z - 0.11).abs() < 1e-6,
+            "{lo} {hi}"
+        );
+        let broken = write(&dir, "broken.dae", b"<COLLADA><library_geometries>");
+        let e = Object::load(&broken, 1.0).unwrap_err().to_string();
+        assert!(e.contains("broken.dae") && e.contains("COLLADA"), "{e}");
     }
 
     #[test]
