@@ -394,7 +394,7 @@ impl MeshPaths {
                 }
             }
             return Err(format!(
-                "package {package:?} not found (looked above the URDF's directory and in {:?}; set ROS_PACKAGE_PATH or give its directory)",
+                "package {package:?} not found (looked above the URDF's directory and in {:?}; add the directory that holds it to `[robot] packages`, or to ROS_PACKAGE_PATH)",
                 self.packages
             ));
         }
