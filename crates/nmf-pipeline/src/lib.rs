@@ -18,6 +18,51 @@
 //!
 //! Every stage writes its files atomically and marks a finished run by the file it
 //! writes last; long stages show progress on stderr.
+//!
+//! A dataset and a model of a built-in object, then a moving-object reaching run:
+//!
+//! ```no_run
+//! use nmf_pipeline::eval::{ReachRequest, reach};
+//! use nmf_pipeline::generate::{GenerateRequest, generate};
+//! use nmf_pipeline::train::{TrainRequest, train};
+//! use nmf_pipeline::{Config, Mode, ObjectRef};
+//!
+//! # fn main() -> nmf_pipeline::Result<()> {
+//! let config = Config::default(); // or Config::load(path), as `nmf --config`
+//! let mut data = GenerateRequest::new(ObjectRef::new("box_a", 1.0), "data");
+//! data.trajectories = Some(2_000);
+//! let dataset = generate(&config, &data)?;
+//! println!("{} trajectories", dataset.manifest.counts.accepted);
+//! let model = train(
+//!     &config,
+//!     &TrainRequest {
+//!         data: vec!["data".into()],
+//!         out: "model".into(),
+//!         epochs: Some(2),
+//!         resume: false,
+//!         devices: Vec::new(),
+//!         seed: None,
+//!     },
+//! )?;
+//! println!("validation L1 {:?}", model.metrics.last().map(|m| m.val_path_l1));
+//! let run = reach(
+//!     &config,
+//!     &ReachRequest {
+//!         model: Some("model".into()),
+//!         object: None,
+//!         mode: Mode::Dynamic,
+//!         episodes: 5,
+//!         steps: None,
+//!         seed: None,
+//!         out: "reach".into(),
+//!         oracle: false,
+//!         record: false,
+//!     },
+//! )?;
+//! println!("reached {}/{}", run.summary.reached, run.summary.episodes);
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod config;
 pub mod costmap;
@@ -35,6 +80,8 @@ pub mod train;
 
 pub use config::Config;
 pub use error::{Context, Error, Result};
+/// Static object, or one moving (reaching runs, grasp trials).
+pub use nmf_sim::Mode;
 pub use robot::load_robot;
 
 /// The error of a recording asked of a build without the Rerun SDK.
