@@ -424,9 +424,15 @@ struct RobotLimits {
     acceleration_limits: Option<Vec<f64>>,
 }
 
-fn controller_config(config: Option<&Bound<'_, PyAny>>) -> PyResult<ControllerConfig> {
+/// A configuration as Python gives it: a dict of the TOML file's tables, or a file path.
+enum ConfigSource {
+    Tables(serde_json::Value),
+    File(PathBuf),
+}
+
+fn config_source(config: Option<&Bound<'_, PyAny>>) -> PyResult<Option<ConfigSource>> {
     let Some(config) = config else {
-        return Ok(ControllerConfig::default());
+        return Ok(None);
     };
     if let Ok(d) = config.cast::<PyDict>() {
         let json: String = config
@@ -434,14 +440,28 @@ fn controller_config(config: Option<&Bound<'_, PyAny>>) -> PyResult<ControllerCo
             .import("json")?
             .call_method1("dumps", (d,))?
             .extract()?;
-        return serde_json::from_str(&json).map_err(|e| Error::new_err(format!("config: {e}")));
+        let value =
+            serde_json::from_str(&json).map_err(|e| Error::new_err(format!("config: {e}")))?;
+        return Ok(Some(ConfigSource::Tables(value)));
     }
     let path: PathBuf = config
         .extract()
         .map_err(|_| invalid("config: a dict or the path of a TOML file"))?;
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| Error::new_err(format!("{}: {e}", path.display())))?;
-    toml::from_str(&text).map_err(|e| Error::new_err(format!("{}: {e}", path.display())))
+    Ok(Some(ConfigSource::File(path)))
+}
+
+fn controller_config(config: Option<&Bound<'_, PyAny>>) -> PyResult<ControllerConfig> {
+    match config_source(config)? {
+        None => Ok(ControllerConfig::default()),
+        Some(ConfigSource::Tables(value)) => {
+            serde_json::from_value(value).map_err(|e| Error::new_err(format!("config: {e}")))
+        }
+        Some(ConfigSource::File(path)) => {
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| Error::new_err(format!("{}: {e}", path.display())))?;
+            toml::from_str(&text).map_err(|e| Error::new_err(format!("{}: {e}", path.display())))
+        }
+    }
 }
 
 /// The grasp controller as a robot loop calls it: one `step` per control period
@@ -635,27 +655,17 @@ impl Controller {
 /// The pipeline's configuration from a dict (the TOML file's tables as dicts) or the
 /// path of a TOML file; `None`: the defaults. Checked as `nmf config --check` checks it.
 fn pipeline_config(config: Option<&Bound<'_, PyAny>>) -> PyResult<nmf_pipeline::Config> {
-    let Some(config) = config else {
-        return Ok(nmf_pipeline::Config::default());
-    };
-    if let Ok(d) = config.cast::<PyDict>() {
-        let json: String = config
-            .py()
-            .import("json")?
-            .call_method1("dumps", (d,))?
-            .extract()?;
-        let value: serde_json::Value =
-            serde_json::from_str(&json).map_err(|e| Error::new_err(format!("config: {e}")))?;
-        let text = toml::Table::try_from(value)
-            .and_then(|t| toml::to_string(&t))
-            .map_err(|e| Error::new_err(format!("config: not a TOML table: {e}")))?;
-        return nmf_pipeline::Config::parse(&text)
-            .map_err(|e| Error::new_err(format!("config: {}", nmf_core::explain(&e))));
+    match config_source(config)? {
+        None => Ok(nmf_pipeline::Config::default()),
+        Some(ConfigSource::Tables(value)) => {
+            let text = toml::Table::try_from(value)
+                .and_then(|t| toml::to_string(&t))
+                .map_err(|e| Error::new_err(format!("config: not a TOML table: {e}")))?;
+            nmf_pipeline::Config::parse(&text)
+                .map_err(|e| Error::new_err(format!("config: {}", nmf_core::explain(&e))))
+        }
+        Some(ConfigSource::File(path)) => nmf_pipeline::Config::load(&path).map_err(error),
     }
-    let path: PathBuf = config
-        .extract()
-        .map_err(|_| invalid("config: a dict or the path of a TOML file"))?;
-    nmf_pipeline::Config::load(&path).map_err(error)
 }
 
 /// A stage's typed result as Python objects (its JSON form: dicts, lists, numbers).

@@ -34,15 +34,16 @@ pub fn documented_toml() -> String {
     let defaults =
         toml::to_string(&Config::default()).expect("the default configuration serialises");
     let mut text = String::from(HEADER);
-    let mut current = root;
+    // The top-level keys come first; each stands apart, as each table does.
+    let (mut current, mut top_level) = (root, true);
     for line in defaults.lines() {
         if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
-            current = section(name);
+            (current, top_level) = (section(name), false);
             text.push('\n');
         } else if let Some((key, _)) = line.split_once(" = ")
             && let Some(field) = current["properties"].get(key.trim())
         {
-            if std::ptr::eq(current, root) {
+            if top_level {
                 text.push('\n');
             }
             text.push_str(&comment(&describe(field)));

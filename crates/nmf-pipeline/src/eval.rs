@@ -103,16 +103,41 @@ impl GraspTable {
     /// The table in Markdown: success per object and source with its 95 % interval,
     /// then every run's outcomes.
     pub fn markdown(&self) -> String {
-        let runs: Vec<(String, &str, &GraspSummary)> = self
-            .table
-            .iter()
-            .flat_map(|r| {
-                [("oracle", &r.oracle), ("learned", &r.learned)]
-                    .into_iter()
-                    .filter_map(|(source, s)| s.as_ref().map(|s| (r.object.clone(), source, s)))
-            })
-            .collect();
-        grasp_table(&runs)
+        let text = |s: &Option<GraspSummary>| s.as_ref().map_or("—".to_string(), rate_cell);
+        let mut t = String::from(
+            "| object | oracle (95 % interval) | learned (95 % interval) |\n|---|---:|---:|\n",
+        );
+        for r in &self.table {
+            t.push_str(&format!(
+                "| {} | {} | {} |\n",
+                r.object,
+                text(&r.oracle),
+                text(&r.learned)
+            ));
+        }
+        t.push_str(
+            "\n| object | source | held | knocked | missed | dropped | slipped | no grasp | held after a knock | robust | perturbations held |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        );
+        for r in &self.table {
+            for (src, s) in [("oracle", &r.oracle), ("learned", &r.learned)] {
+                let Some(s) = s else { continue };
+                t.push_str(&format!(
+                    "| {} | {src} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} |\n",
+                    r.object,
+                    s.held,
+                    s.knocked,
+                    s.missed,
+                    s.dropped,
+                    s.slipped,
+                    s.no_grasp,
+                    s.held_after_knock,
+                    s.robust,
+                    s.perturbations_held,
+                    s.perturbations
+                ));
+            }
+        }
+        t
     }
 }
 
@@ -661,50 +686,4 @@ pub fn rate_cell(s: &GraspSummary) -> String {
         100.0 * s.success_interval[0],
         100.0 * s.success_interval[1]
     )
-}
-
-/// The grasp-trial tables in Markdown: success per object and source with its 95 %
-/// interval, then every run's outcomes.
-fn grasp_table(runs: &[(String, &str, &GraspSummary)]) -> String {
-    let mut objects: Vec<&str> = Vec::new();
-    for (o, _, _) in runs {
-        if !objects.contains(&o.as_str()) {
-            objects.push(o);
-        }
-    }
-    let find = |o: &str, src: &str| {
-        runs.iter()
-            .find(|(ro, rs, _)| ro == o && *rs == src)
-            .map(|r| r.2)
-    };
-    let mut t = String::from(
-        "| object | oracle (95 % interval) | learned (95 % interval) |\n|---|---:|---:|\n",
-    );
-    for o in &objects {
-        let text = |s: Option<&GraspSummary>| s.map_or("—".to_string(), rate_cell);
-        t.push_str(&format!(
-            "| {o} | {} | {} |\n",
-            text(find(o, "oracle")),
-            text(find(o, "learned"))
-        ));
-    }
-    t.push_str(
-        "\n| object | source | held | knocked | missed | dropped | slipped | no grasp | held after a knock | robust | perturbations held |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
-    );
-    for (o, src, s) in runs {
-        t.push_str(&format!(
-            "| {o} | {src} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} |\n",
-            s.held,
-            s.knocked,
-            s.missed,
-            s.dropped,
-            s.slipped,
-            s.no_grasp,
-            s.held_after_knock,
-            s.robust,
-            s.perturbations_held,
-            s.perturbations
-        ));
-    }
-    t
 }

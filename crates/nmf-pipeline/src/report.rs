@@ -81,19 +81,12 @@ pub fn html(title: &str, markdown: &str, dir: &Path) -> Result<String> {
     if let Some(e) = failed {
         return Err(e).context("cannot inline an image of the report");
     }
-    let title = pulldown_cmark_escape_title(title);
+    let mut escaped = String::new();
+    pulldown_cmark_escape::escape_html(&mut escaped, title).expect("writing to a String");
+    let title = escaped;
     Ok(format!(
         "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title><style>{STYLE}</style></head><body>\n{body}</body></html>\n"
     ))
-}
-
-fn pulldown_cmark_escape_title(title: &str) -> String {
-    let mut s = String::new();
-    pulldown_cmark::html::push_html(
-        &mut s,
-        std::iter::once(pulldown_cmark::Event::Text(title.into())),
-    );
-    s
 }
 
 /// Writes `report.md` and `report.html` into `dir`.
