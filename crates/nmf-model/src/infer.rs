@@ -2,7 +2,8 @@
 //! and the input normalisation are folded into the first layer of each head, which then
 //! takes the 9 pose numbers alone. Poses are evaluated by a fused f32 kernel — GEMM with
 //! the bias preloaded, then ReLU, layer after layer, on chunks of poses in parallel — that
-//! also back-propagates to the pose for the gradient of the grasp cost.
+//! also back-propagates to the pose for the gradient of the grasp cost. Subnormal numbers
+//! compute as zeros there (flush-to-zero and denormals-are-zero, set per chunk).
 
 use std::path::Path;
 
@@ -132,6 +133,11 @@ impl ValueField {
 
     pub fn config(&self) -> &ModelConfig {
         &self.description.model
+    }
+
+    /// The parameters of both fields, as loaded (PyTorch's layout, [`crate::weights`]).
+    pub fn weights(&self) -> &Weights {
+        &self.weights
     }
 
     /// Encodes a cloud (object frame, at least `k` points; the model was trained on
@@ -334,6 +340,7 @@ impl FoldedHead {
     /// Raw outputs for one chunk; with `keep`, the post-ReLU activations of every hidden
     /// layer are kept for the backward pass.
     fn forward_chunk(&self, poses: &[[f32; 9]], keep: Option<&mut Vec<Vec<f32>>>) -> Vec<f32> {
+        let _flush = crate::flush::Flushing::new();
         let rows = poses.len();
         let mut x: Vec<f32> = poses.iter().flatten().copied().collect();
         let mut kept = Vec::new();
@@ -375,6 +382,7 @@ impl FoldedHead {
         poses
             .par_chunks(chunk_rows(poses.len()))
             .flat_map_iter(|c| {
+                let _flush = crate::flush::Flushing::new();
                 let rows = c.len();
                 let mut acts = Vec::new();
                 let z = self.forward_chunk(c, Some(&mut acts));
@@ -517,4 +525,36 @@ pub fn twist_gradient(pose: &[f32; 9], gradient: &[f32; 9]) -> [f32; 6] {
         r1[1] + r2[1],
         r1[2] + r2[2],
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny_product() -> f32 {
+        std::hint::black_box(1e-20f32) * std::hint::black_box(1e-20f32)
+    }
+
+    #[test]
+    fn the_kernel_computes_subnormal_products_as_zeros_and_leaves_the_caller_as_it_was() {
+        // Every product is 1e-40, below f32's normal range: flushed, the output is the bias.
+        let head = FoldedHead {
+            layers: vec![Dense {
+                w: vec![1e-20; 9],
+                b: vec![0.0],
+                fan_in: 9,
+                fan_out: 1,
+            }],
+        };
+        let out = head.forward(&[[1e-20f32; 9]; 4]);
+        if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+            assert_eq!(out, vec![0.0; 4]);
+        }
+        let (out, gradient) = head.forward_backward(&[[1e-20f32; 9]], |_| 1.0)[0];
+        if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+            assert_eq!(out, 0.0);
+        }
+        assert_eq!(gradient, [1e-20; 9]);
+        assert!(tiny_product() > 0.0);
+    }
 }

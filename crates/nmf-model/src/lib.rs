@@ -12,6 +12,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod data;
 pub mod device;
+mod flush;
 pub mod infer;
 pub mod metrics;
 pub mod net;

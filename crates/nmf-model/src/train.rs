@@ -134,6 +134,9 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         )));
     }
     let _lock = nmf_core::io::lock_dir(&opts.out)?;
+    // Weights, moments and gradients that fall into the subnormal range would slow every
+    // operation on them on Intel cores; they compute as zeros instead.
+    let _flush = crate::flush::PoolFlushing::new();
     let started = Instant::now();
     let objects: Vec<ObjectData> = opts
         .data

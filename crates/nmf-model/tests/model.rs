@@ -263,6 +263,48 @@ fn folded_inference_equals_the_plain_forward() {
     }
 }
 
+/// A trained model whose small head weights (one in twenty) are set to `value` with
+/// their sign: the weights long training leaves below f32's normal range.
+fn with_tiny_head_weights(field: &ValueField, value: f32) -> ValueField {
+    let mut weights = field.weights().clone();
+    let mut changed = 0;
+    for (name, array) in weights.iter_mut() {
+        if name.contains(".head.") {
+            for (i, w) in array.data.iter_mut().enumerate() {
+                if i % 20 == 0 {
+                    *w = value.copysign(*w);
+                    changed += 1;
+                }
+            }
+        }
+    }
+    assert!(changed > 100);
+    ValueField::new(field.description.clone(), weights)
+}
+
+#[test]
+fn subnormal_weights_answer_as_zeros_within_tolerance() {
+    let (_, field) = trained();
+    let subnormal = with_tiny_head_weights(field, 1e-39);
+    let zero = with_tiny_head_weights(field, 0.0);
+    assert!(1e-39f32.is_subnormal());
+    let cloud = nmf_model::data::cloud(&Object::builtin("box_a").unwrap(), 96, 9);
+    let poses = random_poses(500, 3);
+    let fused = subnormal.embed(&cloud).unwrap().query(&poses);
+    let as_zeros = zero.embed(&cloud).unwrap().query(&poses);
+    // burn's forward computes with the subnormal weights as they are.
+    let plain = subnormal.forward_plain(&cloud, &poses);
+    for ((f, z), p) in fused.iter().zip(&as_zeros).zip(&plain) {
+        assert!(
+            (f.path_length - z.path_length).abs() <= 1e-6,
+            "{f:?} vs {z:?}"
+        );
+        assert!((f.collision - z.collision).abs() <= 1e-6, "{f:?} vs {z:?}");
+        assert!((f.path_length - p.path_length).abs() <= 1e-4 * (1.0 + p.path_length.abs()));
+        assert!((f.collision - p.collision).abs() <= 1e-4, "{f:?} vs {p:?}");
+    }
+}
+
 #[test]
 fn grasp_cost_gradient_matches_finite_differences() {
     let (_, field) = trained();
