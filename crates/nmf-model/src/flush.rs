@@ -138,14 +138,15 @@ pub(crate) fn flushing() -> bool {
     mode::FLUSH != 0 && mode::get() & mode::FLUSH == mode::FLUSH
 }
 
+/// A product whose exact value is subnormal: zero when flushed.
+#[cfg(test)]
+pub(crate) fn tiny_product() -> f32 {
+    std::hint::black_box(1e-20f32) * std::hint::black_box(1e-20f32)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A product whose exact value is subnormal: zero when flushed.
-    fn tiny_product() -> f32 {
-        std::hint::black_box(1e-20f32) * std::hint::black_box(1e-20f32)
-    }
 
     #[test]
     fn a_guard_flushes_until_dropped() {

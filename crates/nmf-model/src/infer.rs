@@ -530,10 +530,7 @@ pub fn twist_gradient(pose: &[f32; 9], gradient: &[f32; 9]) -> [f32; 6] {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn tiny_product() -> f32 {
-        std::hint::black_box(1e-20f32) * std::hint::black_box(1e-20f32)
-    }
+    use crate::flush::tiny_product;
 
     #[test]
     fn the_kernel_computes_subnormal_products_as_zeros_and_leaves_the_caller_as_it_was() {
