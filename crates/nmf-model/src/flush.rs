@@ -85,12 +85,17 @@ pub(crate) struct Flushing {
     _thread: PhantomData<*const ()>,
 }
 
+/// Sets the flush flags on the current thread; returns its mode before.
+fn enable() -> mode::Word {
+    let previous = mode::get();
+    mode::set(previous | mode::FLUSH);
+    previous
+}
+
 impl Flushing {
     pub(crate) fn new() -> Flushing {
-        let previous = mode::get();
-        mode::set(previous | mode::FLUSH);
         Flushing {
-            previous,
+            previous: enable(),
             _thread: PhantomData,
         }
     }
@@ -113,11 +118,7 @@ pub(crate) struct PoolFlushing {
 
 impl PoolFlushing {
     pub(crate) fn new() -> PoolFlushing {
-        let previous = rayon::broadcast(|_| {
-            let word = mode::get();
-            mode::set(word | mode::FLUSH);
-            word
-        });
+        let previous = rayon::broadcast(|_| enable());
         PoolFlushing {
             previous,
             _here: rayon::current_thread_index().is_none().then(Flushing::new),

@@ -338,9 +338,8 @@ fn dense_backward(d: &Dense, rows: usize, g: &[f32], gin: &mut [f32]) {
 
 impl FoldedHead {
     /// Raw outputs for one chunk; with `keep`, the post-ReLU activations of every hidden
-    /// layer are kept for the backward pass.
+    /// layer are kept for the backward pass. The caller flushes subnormals on the thread.
     fn forward_chunk(&self, poses: &[[f32; 9]], keep: Option<&mut Vec<Vec<f32>>>) -> Vec<f32> {
-        let _flush = crate::flush::Flushing::new();
         let rows = poses.len();
         let mut x: Vec<f32> = poses.iter().flatten().copied().collect();
         let mut kept = Vec::new();
@@ -368,7 +367,10 @@ impl FoldedHead {
     fn forward(&self, poses: &[[f32; 9]]) -> Vec<f32> {
         poses
             .par_chunks(chunk_rows(poses.len()))
-            .flat_map_iter(|c| self.forward_chunk(c, None))
+            .flat_map_iter(|c| {
+                let _flush = crate::flush::Flushing::new();
+                self.forward_chunk(c, None)
+            })
             .collect()
     }
 
