@@ -110,6 +110,15 @@ pub struct CostConfig {
     /// control steps, so a moving object is reached where it will be (false: where it is
     /// now, as in the paper).
     pub predict_motion: bool,
+    /// The learned controller also samples, each step, one plan that descends the learned
+    /// path length: the hand along -grad V at min(guide_speed, C / guide_time_constant)
+    /// (m/s; C the grasp cost), through the arm's damped least-squares inverse (0: off,
+    /// noise samples only, as in the paper). Noise alone stalls a few centimetres from a
+    /// grasp, where the way down is narrow; the weighting takes the plan only where it
+    /// costs less.
+    pub guide_speed: f64,
+    /// Time constant (s) of that descent: the speed falls with the cost near a grasp.
+    pub guide_time_constant: f64,
 }
 
 impl Default for CostConfig {
@@ -132,6 +141,8 @@ impl Default for CostConfig {
             manipulability_threshold: 0.05,
             reach_rotation: 3.0,
             predict_motion: true,
+            guide_speed: 0.1,
+            guide_time_constant: 0.5,
         }
     }
 }
@@ -292,6 +303,18 @@ impl CostConfig {
             (0.0..=10.0).contains(&self.manipulability_threshold),
             "in [0, 10]",
             self.manipulability_threshold,
+        )?;
+        check(
+            "cost.guide_speed",
+            (0.0..=10.0).contains(&self.guide_speed),
+            "in [0, 10]",
+            self.guide_speed,
+        )?;
+        check(
+            "cost.guide_time_constant",
+            self.guide_time_constant > 0.0 && self.guide_time_constant <= 100.0,
+            "in (0, 100]",
+            self.guide_time_constant,
         )
     }
 }

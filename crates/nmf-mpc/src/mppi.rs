@@ -53,6 +53,8 @@ pub struct Mppi {
     /// Which horizon steps evaluate the task, and the collision terms.
     task_steps: Vec<bool>,
     check_steps: Vec<bool>,
+    /// An acceleration sequence the next step samples beside the noise ([`Mppi::set_guide`]).
+    guide: Option<Vec<f64>>,
 }
 
 /// One rollout's output: its summed state costs and the gripper poses at task steps.
@@ -100,6 +102,7 @@ impl Mppi {
             mean: vec![0.0; h * dof],
             task_steps: every(costs.task_every),
             check_steps: every(costs.collision_every),
+            guide: None,
             config,
             costs,
         })
@@ -117,6 +120,7 @@ impl Mppi {
     pub fn reset(&mut self) {
         self.mean.iter_mut().for_each(|v| *v = 0.0);
         self.updates = 0;
+        self.guide = None;
         self.sigma.fill(self.config.covariance.sqrt());
     }
 
@@ -129,6 +133,22 @@ impl Mppi {
             )));
         }
         self.sigma.fill(covariance.sqrt());
+        Ok(())
+    }
+
+    /// An acceleration sequence (`horizon × dof`, clamped to the limits) that the next
+    /// [`Mppi::step`] rolls out and weighs in place of one noise sample in each of its
+    /// updates — a plan from outside the sampling (a descent of the task cost's
+    /// gradient), which the weighting takes only where it costs less.
+    pub fn set_guide(&mut self, guide: Vec<f64>) -> Result<()> {
+        if guide.len() != self.config.horizon * self.dof || guide.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Config(format!(
+                "an MPPI guide must hold horizon x dof = {} finite accelerations, not {}",
+                self.config.horizon * self.dof,
+                guide.len()
+            )));
+        }
+        self.guide = Some(guide);
         Ok(())
     }
 
@@ -162,13 +182,21 @@ impl Mppi {
         self.task_steps.iter().filter(|&&b| b).count()
     }
 
-    /// The acceleration sequence of particle `i` (the mean for 0, zero for the last
-    /// `zero_fraction`, else mean + noise), clamped to the limits, into `u`.
+    /// The acceleration sequence of particle `i` (the mean for 0, the guide if one is set
+    /// for 1, zero for the last `zero_fraction`, else mean + noise), clamped to the
+    /// limits, into `u`.
     fn particle(&self, i: usize, u: &mut [f64]) {
         let (h, dof) = (self.config.horizon, self.dof);
         let zeros = (self.config.particles as f64 * self.config.zero_fraction).round() as usize;
         if i >= self.config.particles - zeros {
             u.iter_mut().for_each(|v| *v = 0.0);
+            return;
+        }
+        if let (1, Some(guide)) = (i, &self.guide) {
+            for (k, (v, g)) in u.iter_mut().zip(guide).enumerate() {
+                let a = self.acceleration_limits[k % dof];
+                *v = g.clamp(-a, a);
+            }
             return;
         }
         for (k, v) in u.iter_mut().enumerate() {
@@ -324,6 +352,7 @@ impl Mppi {
                 .map(|(c, w)| c * w / total)
                 .sum();
         }
+        self.guide = None;
         let action: Vec<f64> = self.mean[..dof]
             .iter()
             .zip(&self.acceleration_limits)

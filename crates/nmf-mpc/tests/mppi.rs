@@ -194,3 +194,49 @@ fn a_set_covariance_holds_until_the_next_reset() {
         fine.step(&world, &task, &state).action
     );
 }
+
+#[test]
+fn a_guide_that_reaches_the_goal_is_taken_and_a_malformed_one_refused() {
+    let robot = Robot::panda();
+    let home = robot.home().to_vec();
+    let task = reaching_from_home(&robot, &[0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    // Noise too fine to find the goal within the horizon on its own.
+    let config = MppiConfig {
+        covariance: 1e-6,
+        ..small()
+    };
+    let dts = config.step_lengths();
+    let horizon: f64 = dts.iter().sum();
+    // Bang-bang on the first joint: 0.3 rad in the horizon, at rest at its end.
+    let a = 0.3 / (horizon / 2.0).powi(2);
+    let mut guide = vec![0.0; dts.len() * 7];
+    let mut start = 0.0;
+    for (t, dt) in dts.iter().enumerate() {
+        guide[t * 7] = if start + dt / 2.0 < horizon / 2.0 {
+            a
+        } else {
+            -a
+        };
+        start += dt;
+    }
+    let world = World {
+        robot: &robot,
+        object: None,
+        gripper_link: None,
+    };
+    let state = State {
+        q: home.clone(),
+        qd: vec![0.0; 7],
+    };
+    let mut plain = Mppi::new(&robot, &ACC, config.clone(), CostConfig::default()).unwrap();
+    let alone = plain.step(&world, &task, &state).action;
+    let mut guided = Mppi::new(&robot, &ACC, config.clone(), CostConfig::default()).unwrap();
+    guided.set_guide(guide.clone()).unwrap();
+    let taken = guided.step(&world, &task, &state).action;
+    assert!(alone[0].abs() < 0.1 * a, "{alone:?}");
+    assert!(taken[0] > 0.5 * a, "{taken:?} against a guide of {a}");
+    assert!(taken[1..].iter().all(|v| v.abs() < 0.1 * a), "{taken:?}");
+    assert!(guided.set_guide(vec![0.0; 7]).is_err());
+    guide[3] = f64::NAN;
+    assert!(guided.set_guide(guide).is_err());
+}

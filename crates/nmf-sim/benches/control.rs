@@ -1,10 +1,11 @@
 //! MPC control-step latency at the default settings (`MppiConfig::default()`,
 //! `CostConfig::default()`) with the learned grasp cost of the default architecture,
 //! along a real box_a reaching episode. Prints the median, p99 and the model's share over
-//! 300 steps of one episode for an untrained field, for the same field with one head
-//! weight in 30 made subnormal (as long training leaves them: the latency depends on the
-//! weights only through such values), and for a trained model when `NMF_BENCH_MODEL`
-//! names its directory; then criterion's estimate of one step from a fixed state.
+//! 300 steps of one episode for an untrained field (with and without the descent guide,
+//! `[cost] guide_speed`), for the same field with one head weight in 30 made subnormal
+//! (as long training leaves them: the latency depends on the weights only through such
+//! values), and for a trained model when `NMF_BENCH_MODEL` names its directory; then
+//! criterion's estimate of one step from a fixed state.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nmf_core::Object;
@@ -76,6 +77,19 @@ fn bench(c: &mut Criterion) {
         .draw_episode(&config, Mode::Static, mpc.config().dt, 0, 0)
         .unwrap();
     episode("untrained", &bench, &mut mpc, &embedded, &config, &spec);
+    // The same without the descent guide: what its one extra plan a step costs.
+    let mut unguided = Mppi::new(
+        &bench.robot,
+        &bench.acceleration_limits,
+        MppiConfig::default(),
+        CostConfig {
+            guide_speed: 0.0,
+            ..costs.clone()
+        },
+    )
+    .unwrap();
+    let name = "untrained, noise samples only (cost.guide_speed = 0)";
+    episode(name, &bench, &mut unguided, &embedded, &config, &spec);
     let subnormal = with_subnormal_head_weights(&field)
         .embed_object(&bench.object, 0)
         .unwrap();

@@ -322,21 +322,21 @@ fn refine(
     clear: &dyn Fn(&Pose) -> bool,
     config: &GraspTrialConfig,
 ) -> (Pose, f64, usize) {
-    const LEVER: f64 = 0.1;
+    const LEVER: f64 = ROTATION_LEVER;
     let cost_at = |g: &Pose| learned_cost(field, g, collision);
     let mut pose = object_pose.inverse() * start;
     let (mut cost, mut grad) = cost_at(&pose);
     let mut step = config.refine_step;
     let mut taken = 0;
     for _ in 0..config.refine_steps {
-        let t = Vector3::new(grad[0], grad[1], grad[2]).cast::<f64>();
-        let w = Vector3::new(grad[3], grad[4], grad[5]).cast::<f64>() / LEVER;
-        let norm = (t.norm_squared() + w.norm_squared()).sqrt();
-        if !norm.is_finite() || norm == 0.0 || step < config.refine_step * 1e-3 {
+        let Some((down, turn, norm)) = descent(&grad) else {
+            break;
+        };
+        if step < config.refine_step * 1e-3 {
             break;
         }
-        let dt = -t * (step / norm);
-        let dw = -w * (step / norm / LEVER);
+        let dt = down * (step / norm);
+        let dw = turn * (step / norm / LEVER);
         let next = Pose::from_parts(
             Translation3::from(pose.translation.vector + dt),
             UnitQuaternion::from_scaled_axis(dw) * pose.rotation,
@@ -356,9 +356,23 @@ fn refine(
     (object_pose * pose, cost, taken)
 }
 
+/// The lever (m) that weighs a rotation against a translation of the hand in a descent
+/// of the learned field: a turn of 1 rad moves as much as 0.1 m of translation.
+pub(crate) const ROTATION_LEVER: f64 = 0.1;
+
+/// The way down a twist gradient ([`learned_cost`]): minus its translation, minus its
+/// rotation divided by [`ROTATION_LEVER`], and the norm of the two together (the
+/// gradient's per metre of hand motion); `None` where it vanishes or is not finite.
+pub(crate) fn descent(gradient: &[f32; 6]) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
+    let t = Vector3::new(gradient[0], gradient[1], gradient[2]).cast::<f64>();
+    let w = Vector3::new(gradient[3], gradient[4], gradient[5]).cast::<f64>() / ROTATION_LEVER;
+    let norm = (t.norm_squared() + w.norm_squared()).sqrt();
+    (norm.is_finite() && norm > 0.0).then_some((-t, -w, norm))
+}
+
 /// The learned grasp cost C = V̂ + w_c·[p̂ ≥ τ] of gripper pose `g` (object frame;
 /// `collision` = (w_c, τ)) and its gradient as a twist about the gripper's origin.
-fn learned_cost(field: &Embedded, g: &Pose, collision: (f64, f64)) -> (f64, [f32; 6]) {
+pub(crate) fn learned_cost(field: &Embedded, g: &Pose, collision: (f64, f64)) -> (f64, [f32; 6]) {
     let p = nmf_model::infer::pose9(g);
     let c = field.grasp_cost(&[p], collision.0 as f32, collision.1 as f32)[0];
     (
@@ -871,9 +885,7 @@ impl Bench {
             qd: vec![0.0; self.robot.dof()],
         };
         let costs = mpc.costs().clone();
-        let task = |t: f64, velocity: Vector3<f64>| {
-            self.grasp_cost(field, motion.at(t) * object_pose, velocity, &costs)
-        };
+        let controller = crate::Controller::Learned(field);
         let predicted = motion.predicted(mpc);
         let steps = (motion.seconds(config) / dt).ceil() as usize;
         let mut path = vec![state.q.clone()];
@@ -883,18 +895,27 @@ impl Bench {
         let mut settled = false;
         for step in 0..steps {
             let t = step as f64 * dt;
-            // The hand's closeness to the object is the grasp cost's to judge (the
-            // collision field's, and the mesh check's); the arm's spheres count against it.
-            let world = World {
-                robot: &self.robot,
-                object: Some((&self.grid, motion.at(t) * object_pose)),
-                gripper_link: self.gripper_link,
-            };
-            let report = mpc.step(&world, &task(t, predicted) as &dyn TaskCost, &state);
-            self.integrate(&mut state, &report.action, dt);
+            // The robot loop's step: the hand's closeness to the object is the grasp
+            // cost's to judge (the collision field's, and the mesh check's); the arm's
+            // spheres count against it.
+            let command = self.control(
+                mpc,
+                &controller,
+                &state,
+                &(motion.at(t) * object_pose),
+                &predicted,
+            );
+            state.q.clone_from(&command.q);
+            state.qd.clone_from(&command.qd);
             path.push(state.q.clone());
             let now = gripper(&state.q);
-            task(t + dt, Vector3::zeros()).evaluate(std::slice::from_ref(&now), &[0.0], &mut cost);
+            self.grasp_cost(
+                field,
+                motion.at(t + dt) * object_pose,
+                Vector3::zeros(),
+                &costs,
+            )
+            .evaluate(std::slice::from_ref(&now), &[0.0], &mut cost);
             let speed = motion.relative_speed(&before, &now, dt);
             before = now;
             if step % 25 == 0 && log::log_enabled!(log::Level::Debug) {
@@ -909,7 +930,7 @@ impl Bench {
                     cost[0],
                     p.path_length,
                     p.collision,
-                    report.best_cost,
+                    command.best_cost,
                     tcp.as_slice(),
                     axis.as_slice()
                 );
@@ -1350,6 +1371,72 @@ mod tests {
             nmf_mpc::CostConfig::default(),
         )
         .unwrap()
+    }
+
+    /// Rolls a guide out from `state` as the controller's double integrator does; the
+    /// gripper pose at the horizon's end.
+    fn guided_end(bench: &Bench, mpc: &Mppi, state: &State, guide: &[f64]) -> Pose {
+        let dof = bench.robot.dof();
+        let (mut q, mut qd) = (state.q.clone(), state.qd.clone());
+        for (t, dt) in mpc.config().step_lengths().iter().enumerate() {
+            for j in 0..dof {
+                qd[j] += guide[t * dof + j] * dt;
+                q[j] += qd[j] * dt;
+            }
+        }
+        bench.robot.tcp(&q) * Gripper::tcp().inverse()
+    }
+
+    #[test]
+    fn the_guide_descends_the_learned_path_length_and_moves_with_the_object() {
+        let (object, field) = untrained_box_a();
+        let bench = Bench::panda(object).unwrap();
+        let costs = nmf_mpc::CostConfig {
+            guide_speed: 0.02,
+            ..Default::default()
+        };
+        let mpc = Mppi::new(
+            &bench.robot,
+            &bench.acceleration_limits,
+            nmf_mpc::MppiConfig::default(),
+            costs,
+        )
+        .unwrap();
+        let state = State {
+            q: bench.robot.home().to_vec(),
+            qd: vec![0.0; bench.robot.dof()],
+        };
+        let object_pose = Translation3::new(0.5, 0.05, 0.0) * bench.rest;
+        let v = |g: &Pose| {
+            let local = object_pose.inverse() * g;
+            f64::from(field.query(&[nmf_model::infer::pose9(&local)])[0].path_length)
+        };
+        let start = bench.home_gripper();
+        let still = bench.descent_guide(&field, &mpc, &state, &object_pose, &Vector3::zeros());
+        assert_eq!(still.len(), mpc.config().horizon * bench.robot.dof());
+        assert!(still.iter().all(|a| a.is_finite()));
+        let end = guided_end(&bench, &mpc, &state, &still);
+        let moved = (end.translation.vector - start.translation.vector).norm();
+        assert!(moved > 0.005, "the hand moved {moved} m");
+        assert!(
+            v(&end) < v(&start) - 0.005,
+            "V {} -> {}",
+            v(&start),
+            v(&end)
+        );
+        // On a belt, the same descent carried along: the hand ends further by about the
+        // belt's travel over the horizon (less the 0.1 s the joints take to follow).
+        let belt = Vector3::new(0.0, 0.05, 0.0);
+        let carried = bench.descent_guide(&field, &mpc, &state, &object_pose, &belt);
+        let shift = guided_end(&bench, &mpc, &state, &carried)
+            .translation
+            .vector
+            - end.translation.vector;
+        let travel = belt * mpc.config().step_lengths().iter().sum::<f64>();
+        assert!(
+            (shift - travel).norm() < 0.2 * travel.norm(),
+            "{shift:?} against the belt's {travel:?}"
+        );
     }
 
     #[test]

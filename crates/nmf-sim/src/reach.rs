@@ -445,6 +445,71 @@ impl Bench {
         }
     }
 
+    /// The controller's guide ([`Mppi::set_guide`], `[cost] guide_speed`): a plan that
+    /// descends the learned path length from `state` over the horizon — the gripper frame
+    /// along −∇V̂ (object frame, rotation weighed by [`crate::grasp::ROTATION_LEVER`]) at
+    /// min(guide_speed, C / guide_time_constant), C = V̂ + w_c·[p̂ ≥ τ] the grasp cost
+    /// there, carried with the object at `velocity`
+    /// (its pose now `object_pose`, world), the joints accelerating within their limits
+    /// towards the damped least-squares joint velocity of that twist (in 0.1 s).
+    pub(crate) fn descent_guide(
+        &self,
+        field: &Embedded,
+        mpc: &Mppi,
+        state: &State,
+        object_pose: &Pose,
+        velocity: &Vector3<f64>,
+    ) -> Vec<f64> {
+        const LEVER: f64 = crate::grasp::ROTATION_LEVER;
+        const DAMPING: f64 = 1e-4;
+        const ACCELERATE: f64 = 0.1;
+        let costs = mpc.costs();
+        let (speed, time_constant) = (costs.guide_speed, costs.guide_time_constant);
+        let collision = (costs.grasp_collision, costs.grasp_threshold);
+        let dof = self.robot.dof();
+        let dts = mpc.config().step_lengths();
+        let (mut q, mut qd) = (state.q.clone(), state.qd.clone());
+        let mut guide = Vec::with_capacity(dts.len() * dof);
+        let mut elapsed = 0.0;
+        for dt in dts {
+            let (tcp, jac) = self.robot.tcp_and_jacobian(&q);
+            let g = tcp * Gripper::tcp().inverse();
+            let object = Translation3::from(velocity * elapsed) * object_pose;
+            let (c, grad) = crate::grasp::learned_cost(field, &(object.inverse() * g), collision);
+            // Slower as the grasp cost falls (and never up the slope where a linear V̂
+            // dips below zero).
+            let v = if c.is_finite() {
+                (c / time_constant).clamp(0.0, speed)
+            } else {
+                0.0
+            };
+            let (origin, omega) = match crate::grasp::descent(&grad) {
+                Some((down, turn, norm)) => (down * (v / norm), turn * (v / norm / LEVER)),
+                None => (Vector3::zeros(), Vector3::zeros()),
+            };
+            let r = object.rotation;
+            let omega = r * omega;
+            let lever = tcp.translation.vector - g.translation.vector;
+            let linear = r * origin + velocity + omega.cross(&lever);
+            let twist =
+                nalgebra::Vector6::new(linear.x, linear.y, linear.z, omega.x, omega.y, omega.z);
+            let jjt = &jac * jac.transpose() + nalgebra::Matrix6::identity() * DAMPING;
+            let want = jjt
+                .cholesky()
+                .map(|ch| jac.transpose() * ch.solve(&twist))
+                .unwrap_or_else(|| nalgebra::DVector::zeros(dof));
+            for j in 0..dof {
+                let limit = self.acceleration_limits[j];
+                let a = ((want[j] - qd[j]) / ACCELERATE.max(dt)).clamp(-limit, limit);
+                guide.push(a);
+                qd[j] += a * dt;
+                q[j] += qd[j] * dt;
+            }
+            elapsed += dt;
+        }
+        guide
+    }
+
     /// One control step, as a robot loop calls it: from the measured joint state and the
     /// object's observed pose and velocity (world), the command for the next control
     /// period — MPPI on the learned grasp cost, or the oracle's pose reaching to the
@@ -465,6 +530,14 @@ impl Bench {
         let gripper = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
         let (report, predicted) = match controller {
             Controller::Learned(field) => {
+                if mpc.costs().guide_speed > 0.0 {
+                    let guide = self.descent_guide(field, mpc, state, object_pose, velocity);
+                    // Finite and of the horizon's length by construction; were it not,
+                    // the step samples the noise alone.
+                    if let Err(e) = mpc.set_guide(guide) {
+                        log::warn!("{e}");
+                    }
+                }
                 let task = self.grasp_cost(field, *object_pose, *velocity, mpc.costs());
                 let predicted = field
                     .query(&[nmf_model::infer::pose9(&(object_pose.inverse() * gripper))])
