@@ -23,15 +23,7 @@ fn drive(
     q: &[f64],
     steps: usize,
 ) -> (State, usize) {
-    let world = World {
-        robot,
-        object: None,
-        gripper_link: None,
-    };
-    let mut s = State {
-        q: q.to_vec(),
-        qd: vec![0.0; 7],
-    };
+    let (world, mut s) = free_at_rest(robot, q);
     let mut discarded = 0;
     for _ in 0..steps {
         let r = mpc.step(&world, task, &s);
@@ -42,6 +34,20 @@ fn drive(
         }
     }
     (s, discarded)
+}
+
+/// A world without an object, and the arm at rest at `q`.
+fn free_at_rest<'a>(robot: &'a Robot, q: &[f64]) -> (World<'a>, State) {
+    let world = World {
+        robot,
+        object: None,
+        gripper_link: None,
+    };
+    let state = State {
+        q: q.to_vec(),
+        qd: vec![0.0; 7],
+    };
+    (world, state)
 }
 
 fn gripper_at(robot: &Robot, q: &[f64]) -> Pose {
@@ -166,15 +172,7 @@ fn a_set_covariance_holds_until_the_next_reset() {
     let robot = Robot::panda();
     let home = robot.home().to_vec();
     let task = reaching_from_home(&robot, &[0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-    let world = World {
-        robot: &robot,
-        object: None,
-        gripper_link: None,
-    };
-    let state = State {
-        q: home.clone(),
-        qd: vec![0.0; 7],
-    };
+    let (world, state) = free_at_rest(&robot, &home);
     let costs = CostConfig::default();
     let mut plain = Mppi::new(&robot, &ACC, small(), costs.clone()).unwrap();
     let mut fine = Mppi::new(&robot, &ACC, small(), costs).unwrap();
@@ -219,15 +217,7 @@ fn a_guide_that_reaches_the_goal_is_taken_and_a_malformed_one_refused() {
         };
         start += dt;
     }
-    let world = World {
-        robot: &robot,
-        object: None,
-        gripper_link: None,
-    };
-    let state = State {
-        q: home.clone(),
-        qd: vec![0.0; 7],
-    };
+    let (world, state) = free_at_rest(&robot, &home);
     let mut plain = Mppi::new(&robot, &ACC, config.clone(), CostConfig::default()).unwrap();
     let alone = plain.step(&world, &task, &state).action;
     let mut guided = Mppi::new(&robot, &ACC, config.clone(), CostConfig::default()).unwrap();
