@@ -251,7 +251,8 @@ pub struct Command {
     pub predicted: Option<nmf_model::Prediction>,
     /// MPPI samples discarded for a NaN or infinite cost.
     pub discarded: usize,
-    /// Wall time of the step and its task-cost (model) part, seconds.
+    /// Wall time of the step (the descent guide's included) and its task-cost (model)
+    /// part, the guide's descent of the field counted in it, seconds.
     pub seconds: f64,
     pub task_seconds: f64,
 }
@@ -528,10 +529,13 @@ impl Bench {
             gripper_link: self.gripper_link,
         };
         let gripper = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
+        let mut guide_seconds = 0.0;
         let (report, predicted) = match controller {
             Controller::Learned(field) => {
                 if mpc.costs().guide_speed > 0.0 {
+                    let started = std::time::Instant::now();
                     let guide = self.descent_guide(field, mpc, state, object_pose, velocity);
+                    guide_seconds = started.elapsed().as_secs_f64();
                     // Finite and of the horizon's length by construction; were it not,
                     // the step samples the noise alone.
                     if let Err(e) = mpc.set_guide(guide) {
@@ -567,8 +571,8 @@ impl Bench {
             mean_cost: report.mean_cost,
             predicted,
             discarded: report.discarded,
-            seconds: report.seconds,
-            task_seconds: report.task_seconds,
+            seconds: report.seconds + guide_seconds,
+            task_seconds: report.task_seconds + guide_seconds,
         }
     }
 
