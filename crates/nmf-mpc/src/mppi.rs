@@ -53,7 +53,8 @@ pub struct Mppi {
     /// Which horizon steps evaluate the task, and the collision terms.
     task_steps: Vec<bool>,
     check_steps: Vec<bool>,
-    /// An acceleration sequence the next step samples beside the noise ([`Mppi::set_guide`]).
+    /// An acceleration sequence the next step samples in place of one noise sample
+    /// ([`Mppi::set_guide`]).
     guide: Option<Vec<f64>>,
 }
 

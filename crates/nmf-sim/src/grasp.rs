@@ -322,7 +322,6 @@ fn refine(
     clear: &dyn Fn(&Pose) -> bool,
     config: &GraspTrialConfig,
 ) -> (Pose, f64, usize) {
-    const LEVER: f64 = ROTATION_LEVER;
     let cost_at = |g: &Pose| learned_cost(field, g, collision);
     let mut pose = object_pose.inverse() * start;
     let (mut cost, mut grad) = cost_at(&pose);
@@ -336,7 +335,7 @@ fn refine(
             break;
         }
         let dt = down * (step / norm);
-        let dw = turn * (step / norm / LEVER);
+        let dw = turn * (step / norm / ROTATION_LEVER);
         let next = Pose::from_parts(
             Translation3::from(pose.translation.vector + dt),
             UnitQuaternion::from_scaled_axis(dw) * pose.rotation,

@@ -450,9 +450,9 @@ impl Bench {
     /// descends the learned path length from `state` over the horizon — the gripper frame
     /// along −∇V̂ (object frame, rotation weighed by [`crate::grasp::ROTATION_LEVER`]) at
     /// min(guide_speed, C / guide_time_constant), C = V̂ + w_c·[p̂ ≥ τ] the grasp cost
-    /// there, carried with the object at `velocity`
-    /// (its pose now `object_pose`, world), the joints accelerating within their limits
-    /// towards the damped least-squares joint velocity of that twist (in 0.1 s).
+    /// there, carried with the object at `velocity` (its pose now `object_pose`, world),
+    /// the joints accelerating within their limits towards the damped least-squares joint
+    /// velocity of that twist (in 0.1 s).
     pub(crate) fn descent_guide(
         &self,
         field: &Embedded,
@@ -461,7 +461,6 @@ impl Bench {
         object_pose: &Pose,
         velocity: &Vector3<f64>,
     ) -> Vec<f64> {
-        const LEVER: f64 = crate::grasp::ROTATION_LEVER;
         const DAMPING: f64 = 1e-4;
         const ACCELERATE: f64 = 0.1;
         let costs = mpc.costs();
@@ -485,7 +484,10 @@ impl Bench {
                 0.0
             };
             let (origin, omega) = match crate::grasp::descent(&grad) {
-                Some((down, turn, norm)) => (down * (v / norm), turn * (v / norm / LEVER)),
+                Some((down, turn, norm)) => (
+                    down * (v / norm),
+                    turn * (v / norm / crate::grasp::ROTATION_LEVER),
+                ),
                 None => (Vector3::zeros(), Vector3::zeros()),
             };
             let r = object.rotation;
