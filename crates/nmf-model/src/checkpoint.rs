@@ -36,6 +36,8 @@ pub struct Description {
     /// Checkpoints without `path_output` predate it and used softplus.
     #[serde(deserialize_with = "crate::config::checkpoint_model")]
     pub model: ModelConfig,
+    /// Checkpoints without `lr_schedule` predate it and trained at a constant rate.
+    #[serde(deserialize_with = "crate::config::checkpoint_train")]
     pub train: TrainConfig,
     pub seed: u64,
     pub normalisation: Normalisation,
@@ -62,6 +64,36 @@ impl Description {
         };
         sha(&serde_json::to_vec(&blank).expect("serialisable"))
     }
+}
+
+/// The checksum of `model.json` as stored: its text without the whitespace outside
+/// strings (what `to_vec_pretty` adds to `to_vec`), the last `"sha256"` value (the
+/// description's own, its last field) emptied. For the text [`save`] writes this is
+/// [`Description::own_sha`]; unlike a checksum of the description read back, it does not
+/// change when a later version adds a field with a default.
+fn stored_sha(text: &[u8]) -> Option<String> {
+    let (mut compact, mut in_string, mut escaped) = (Vec::with_capacity(text.len()), false, false);
+    for &b in text {
+        if in_string {
+            if escaped {
+                escaped = false;
+            } else if b == b'\\' {
+                escaped = true;
+            } else if b == b'"' {
+                in_string = false;
+            }
+        } else if b.is_ascii_whitespace() {
+            continue;
+        } else {
+            in_string = b == b'"';
+        }
+        compact.push(b);
+    }
+    const KEY: &[u8] = b"\"sha256\":\"";
+    let start = compact.windows(KEY.len()).rposition(|w| w == KEY)? + KEY.len();
+    let end = start + compact[start..].iter().position(|&b| b == b'"')?;
+    compact.drain(start..end);
+    Some(sha(&compact))
 }
 
 /// The name a file of the next checkpoint has until the switch.
@@ -223,7 +255,7 @@ pub fn read_description(dir: &Path) -> Result<Description> {
         )));
     }
     if let Some(want) = &d.sha256
-        && *want != d.own_sha()
+        && Some(want) != stored_sha(&text).as_ref()
     {
         return Err(Error::Checkpoint(format!(
             "{}: its contents do not match its sha256 (altered after it was saved)",

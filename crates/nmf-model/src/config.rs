@@ -191,6 +191,56 @@ pub struct TrainConfig {
     pub near_goal_weight: f64,
     /// The label (m) over which that extra weight falls by a factor e.
     pub near_goal_scale: f64,
+    /// How the learning rate changes over the run: "cosine" (falls to lr_final_fraction of
+    /// learning_rate by the last step) or "constant" (the paper's).
+    pub lr_schedule: LrSchedule,
+    /// Cosine: the learning rate at the last step, as a fraction of learning_rate.
+    pub lr_final_fraction: f64,
+}
+
+/// The learning rate over a run. A constant rate leaves the weights jittering about the
+/// optimum at the step size, which blurs the field's minima at the goals; the cosine
+/// schedule falls from `learning_rate` to `learning_rate × lr_final_fraction` along half a
+/// cosine over all `epochs` of the run, so the last epochs settle. Its position is the
+/// step count, so an interrupted run resumes on the same curve; resuming with more epochs
+/// stretches the curve from there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    Constant,
+    Cosine,
+}
+
+impl TrainConfig {
+    /// The learning rate of 1-based optimiser step `step` of `total` steps.
+    pub fn learning_rate_at(&self, step: u64, total: u64) -> f64 {
+        match self.lr_schedule {
+            LrSchedule::Constant => self.learning_rate,
+            LrSchedule::Cosine => {
+                // Step 1 takes the full rate, step `total` the final one.
+                let t = if total > 1 {
+                    (step.saturating_sub(1)).min(total - 1) as f64 / (total - 1) as f64
+                } else {
+                    0.0
+                };
+                let f = self.lr_final_fraction;
+                self.learning_rate
+                    * (f + (1.0 - f) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos()))
+            }
+        }
+    }
+}
+
+/// A checkpoint's `train` section: one written before `lr_schedule` existed trained at a
+/// constant rate.
+pub(crate) fn checkpoint_train<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<TrainConfig, D::Error> {
+    let mut v = serde_json::Value::deserialize(d)?;
+    if let Some(m) = v.as_object_mut() {
+        m.entry("lr_schedule").or_insert("constant".into());
+    }
+    serde_json::from_value(v).map_err(serde::de::Error::custom)
 }
 
 impl Default for TrainConfig {
@@ -210,6 +260,8 @@ impl Default for TrainConfig {
             samples_per_epoch: 204_800,
             near_goal_weight: 0.0,
             near_goal_scale: 0.02,
+            lr_schedule: LrSchedule::Cosine,
+            lr_final_fraction: 0.05,
         }
     }
 }
@@ -264,6 +316,9 @@ impl TrainConfig {
         if !(self.near_goal_scale > 0.0 && self.near_goal_scale <= 1.0) {
             return bad("near_goal_scale", "must be in (0, 1] (m)");
         }
+        if !(self.lr_final_fraction > 0.0 && self.lr_final_fraction <= 1.0) {
+            return bad("lr_final_fraction", "must be in (0, 1]");
+        }
         Ok(())
     }
 }
@@ -295,5 +350,48 @@ mod tests {
         assert!((PathOutput::Softplus.apply(0.0) - 2f32.ln()).abs() < 1e-6);
         assert!((PathOutput::Softplus.derivative(0.0) - 0.5).abs() < 1e-6);
         assert_eq!(PathOutput::Linear.apply(-0.25), -0.25);
+    }
+
+    #[test]
+    fn the_cosine_schedule_falls_from_the_rate_to_its_final_fraction() {
+        let tc = TrainConfig::default();
+        assert_eq!(tc.lr_schedule, LrSchedule::Cosine);
+        let lr = tc.learning_rate;
+        assert!((tc.learning_rate_at(1, 2000) - lr).abs() < 1e-12);
+        assert!((tc.learning_rate_at(2000, 2000) - 0.05 * lr).abs() < 1e-12);
+        // Half way it is the mean of the two; it never rises, nor leaves the range.
+        let mid = tc.learning_rate_at(1000, 1999);
+        assert!((mid - 0.525 * lr).abs() < 1e-9, "{mid}");
+        let rates: Vec<f64> = (1..=2000).map(|s| tc.learning_rate_at(s, 2000)).collect();
+        assert!(rates.windows(2).all(|w| w[1] <= w[0]));
+        assert!(tc.learning_rate_at(5000, 2000) >= 0.05 * lr - 1e-12);
+        assert_eq!(tc.learning_rate_at(1, 1), lr);
+        let constant = TrainConfig {
+            lr_schedule: LrSchedule::Constant,
+            ..TrainConfig::default()
+        };
+        assert_eq!(
+            constant.learning_rate_at(1500, 2000),
+            constant.learning_rate
+        );
+        assert!(
+            TrainConfig {
+                lr_final_fraction: 0.0,
+                ..tc
+            }
+            .validate()
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn checkpoints_without_lr_schedule_read_as_constant() {
+        let read =
+            |text: &str| checkpoint_train(&mut serde_json::Deserializer::from_str(text)).unwrap();
+        assert_eq!(read(r#"{"epochs": 3}"#).lr_schedule, LrSchedule::Constant);
+        assert_eq!(
+            read(r#"{"lr_schedule": "cosine"}"#).lr_schedule,
+            LrSchedule::Cosine
+        );
     }
 }

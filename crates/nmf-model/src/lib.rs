@@ -20,7 +20,7 @@ pub mod train;
 pub mod weights;
 
 pub use checkpoint::Description;
-pub use config::{ModelConfig, PathOutput, TrainConfig};
+pub use config::{LrSchedule, ModelConfig, PathOutput, TrainConfig};
 pub use device::DeviceKind;
 pub use infer::{Answer, Embedded, Prediction, ValueField, answer};
 pub use train::{EpochMetrics, TrainOptions, train};

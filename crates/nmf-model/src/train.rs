@@ -211,6 +211,7 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         total_train
     };
     let steps_per_epoch = (per_epoch as u64).div_ceil(per_step).max(1);
+    let total_steps = steps_per_epoch * tc.epochs as u64;
 
     for epoch in desc.epochs..tc.epochs {
         progress(Event::EpochStart {
@@ -221,15 +222,8 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         for _ in 0..steps_per_epoch {
             let step = desc.steps + 1;
             let batch = Batch::sample(&objects, &desc.normalisation, cfg, tc, opts.seed, step);
-            let (next, l1, bce) = train_step(
-                model,
-                &mut optim,
-                &batch,
-                cfg,
-                tc,
-                desc.normalisation.path_length_scale as f64,
-                &devices,
-            );
+            let lr = tc.learning_rate_at(step, total_steps);
+            let (next, l1, bce) = train_step(model, &mut optim, &batch, &desc, lr, &devices);
             model = next;
             let l1_m = l1 * desc.normalisation.path_length_scale as f64;
             if !l1.is_finite() || !bce.is_finite() {
@@ -407,11 +401,12 @@ fn train_step(
     model: Fields,
     optim: &mut burn::optim::ModuleOptimizer,
     b: &Batch,
-    cfg: &ModelConfig,
-    tc: &TrainConfig,
-    path_length_scale: f64,
+    desc: &Description,
+    learning_rate: f64,
     devices: &[Device],
 ) -> (Fields, f64, f64) {
+    let (cfg, tc) = (&desc.model, &desc.train);
+    let path_length_scale = desc.normalisation.path_length_scale as f64;
     let (c, p) = (b.clouds.len(), tc.poses_per_cloud);
     let mut grads = Vec::with_capacity(devices.len());
     let (mut l1_sum, mut bce_sum) = (0.0, 0.0);
@@ -477,7 +472,7 @@ fn train_step(
         let g = (path_loss + bce).mul_scalar(share).backward();
         grads.push((GradientsParams::from_grads(g, &replica), device.clone()));
     }
-    let model = optim.step_multi(tc.learning_rate, model, MultiGradientsParams { grads });
+    let model = optim.step_multi(learning_rate, model, MultiGradientsParams { grads });
     (model, l1_sum, bce_sum)
 }
 

@@ -124,7 +124,17 @@ fn resume_equals_an_uninterrupted_run() {
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
     train(&options(a.path(), 2), &mut |_| {}).unwrap();
-    train(&options(b.path(), 1), &mut |_| {}).unwrap();
+    // The same run stopped after its first checkpoint (as a killed process would be),
+    // so that the learning-rate schedule is the same curve over both runs.
+    let stopped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train(&options(b.path(), 2), &mut |e| {
+            if let nmf_model::train::Event::EpochEnd(_) = e {
+                panic!("stopped after the first checkpoint, as if killed");
+            }
+        })
+    }));
+    assert!(stopped.is_err());
+    assert_eq!(checkpoint::read_description(b.path()).unwrap().epochs, 1);
     let mut resumed = options(b.path(), 2);
     resumed.resume = true;
     let desc = train(&resumed, &mut |_| {}).unwrap();
@@ -525,6 +535,26 @@ fn reader_errors_keep_their_cause() {
     let e = checkpoint::read_description(dir.path()).unwrap_err();
     assert!(matches!(e, nmf_model::Error::Description { .. }), "{e}");
     assert!(std::error::Error::source(&e).is_some(), "{e}");
+}
+
+/// A `model.json` written before `train.lr_schedule` existed (a box_b model of
+/// 2026-12-18) still passes its checksum and reads as trained at a constant rate; an
+/// edit of it does not pass.
+#[test]
+fn a_description_from_before_a_new_field_still_loads() {
+    let old = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/description-before-lr-schedule.json");
+    let text = std::fs::read_to_string(&old).unwrap();
+    assert!(!text.contains("lr_schedule"));
+    let dir = tempfile::tempdir().unwrap();
+    let j = dir.path().join("model.json");
+    std::fs::write(&j, &text).unwrap();
+    let d = checkpoint::read_description(dir.path()).unwrap();
+    assert_eq!(d.train.lr_schedule, nmf_model::LrSchedule::Constant);
+    assert_eq!(d.epochs, 10);
+    std::fs::write(&j, text.replacen("\"epochs\": 10", "\"epochs\": 11", 1)).unwrap();
+    let e = checkpoint::read_description(dir.path()).unwrap_err();
+    assert!(e.to_string().contains("sha256"), "{e}");
 }
 
 /// Fuzz targets of the model readers: a mutated `model.safetensors` (read past its
