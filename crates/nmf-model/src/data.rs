@@ -41,6 +41,11 @@ pub struct DatasetRef {
     pub scale: f64,
     /// SHA-256 of the dataset's `manifest.json`.
     pub manifest_sha256: String,
+    /// The dataset's seed (its manifest's `spec.seed`), which drew its grasp set: the
+    /// evaluations take their ground-truth grasps from the same draw, so that the goals
+    /// the field learned are among them. None in models trained before it was recorded.
+    #[serde(default)]
+    pub seed: Option<u64>,
 }
 
 /// One object's samples, split.
@@ -214,6 +219,7 @@ pub fn load(
             object: manifest.spec.object.clone(),
             scale: manifest.spec.scale,
             manifest_sha256: nmf_data::files::sha256_hex(&bytes),
+            seed: Some(manifest.spec.seed),
         },
         object,
         path_train: Samples::default(),

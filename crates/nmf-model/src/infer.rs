@@ -93,6 +93,11 @@ impl ValueField {
         (d.object.clone(), d.scale)
     }
 
+    /// The seed that drew the grasp set of the model's first dataset, when recorded.
+    pub fn grasp_seed(&self) -> Option<u64> {
+        self.description.datasets[0].seed
+    }
+
     /// From a description and weights that belong together.
     pub fn new(description: Description, weights: Weights) -> ValueField {
         let device = Device::flex();

@@ -252,6 +252,9 @@ fn save_load_gives_identical_outputs() {
     let mut d = desc.clone();
     checkpoint::save(copy.path(), &mut d, &weights, None).unwrap();
     let again = ValueField::load(copy.path()).unwrap();
+    // The dataset's seed (3), which drew the grasp set its goals came from, travels with
+    // the model; a description from before it was recorded has none.
+    assert_eq!((field.grasp_seed(), again.grasp_seed()), (Some(3), Some(3)));
     let cloud = nmf_model::data::cloud(&Object::builtin("box_a").unwrap(), 96, 5);
     let poses = random_poses(300, 1);
     let a = field.embed(&cloud).unwrap().query(&poses);
@@ -552,6 +555,7 @@ fn a_description_from_before_a_new_field_still_loads() {
     let d = checkpoint::read_description(dir.path()).unwrap();
     assert_eq!(d.train.lr_schedule, nmf_model::LrSchedule::Constant);
     assert_eq!(d.epochs, 10);
+    assert_eq!(d.datasets[0].seed, None);
     std::fs::write(&j, text.replacen("\"epochs\": 10", "\"epochs\": 11", 1)).unwrap();
     let e = checkpoint::read_description(dir.path()).unwrap_err();
     assert!(e.to_string().contains("sha256"), "{e}");

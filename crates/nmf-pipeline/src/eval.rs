@@ -348,16 +348,31 @@ fn unfinished(dir: &Path, marker: &str) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// The simulation bench of `object` (grasps, robot, limits) and the configuration's MPPI
-/// controller, seeded.
-pub fn make_bench(config: &Config, object: nmf_core::Object, seed: u64) -> Result<(Bench, Mppi)> {
+/// The seed of an evaluation's ground-truth grasp set: the draw the model's dataset made
+/// (so its goals are among them), or the configuration's seed, which `nmf generate` uses
+/// by default. Never the evaluation's `--seed`, which varies the placements, the search
+/// and the noise, not what counts as a grasp of the object.
+pub fn grasp_seed(config: &Config, field: Option<&ValueField>) -> u64 {
+    field
+        .and_then(ValueField::grasp_seed)
+        .unwrap_or(config.seed)
+}
+
+/// The simulation bench of `object` (its grasps drawn with `grasp_seed`, robot, limits)
+/// and the configuration's MPPI controller, seeded with `seed`.
+pub fn make_bench(
+    config: &Config,
+    object: nmf_core::Object,
+    seed: u64,
+    grasp_seed: u64,
+) -> Result<(Bench, Mppi)> {
     let robot = crate::robot::load_robot(config, None, None)?;
     let gripper_link = robot.link_index(crate::robot::gripper_link_name(config));
     let bench = Bench::new(
         object,
         config.grasps.stable_pose,
         Gripper::franka(config.gripper.opening)?,
-        &config.grasps.sampler(config.sdf, seed),
+        &config.grasps.sampler(config.sdf, grasp_seed),
         robot,
         config.robot.acceleration_limits.clone(),
         gripper_link,
@@ -413,7 +428,8 @@ pub fn reach(config: &Config, args: &ReachRequest) -> Result<ReachResult> {
         (Some(f), false) => Some(f.embed_object(&object, seed)?),
         _ => None,
     };
-    let (bench, mut mpc) = make_bench(config, object, seed)?;
+    let grasps_seed = grasp_seed(config, field.as_ref());
+    let (bench, mut mpc) = make_bench(config, object, seed, grasps_seed)?;
     let mode = args.mode;
     let controller = match &embedded {
         Some(e) => Controller::Learned(e),
@@ -587,7 +603,8 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
     for (name, scale) in &objects {
         let object = nmf_core::Object::resolve(name, *scale)?;
         let physics = PhysicsObject::new(&object)?;
-        let (bench, mut mpc) = make_bench(config, object, seed)?;
+        let grasps_seed = grasp_seed(config, model_for(name).map(|(_, f)| f));
+        let (bench, mut mpc) = make_bench(config, object, seed, grasps_seed)?;
         let embedded = match model_for(name) {
             Some((_, f)) if !args.oracle => Some(f.embed_object(&bench.object, seed)?),
             _ => None,
