@@ -210,6 +210,12 @@ pub struct GraspsConfig {
     /// an antipodal grasp may still drop or slip the object when lifted, and the learned
     /// cost leads the hand to the anchors. false: any antipodal grasp (the paper's).
     pub anchors_hold: bool,
+    /// With anchors_hold, an anchor must also hold at this many perturbations of it (the
+    /// grasp trials' robustness test: the TCP moved trial.perturb_translation and turned
+    /// trial.perturb_rotation_deg, in directions drawn from a fixed seed): a grasp that
+    /// holds only where it is slips once the hand closes a millimetre off it. 0: only the
+    /// grasp itself.
+    pub anchors_robust: usize,
     /// Stable pose the object rests in while grasps are checked against the table
     /// (0: the most likely; `nmf grasps` lists them).
     pub stable_pose: usize,
@@ -226,6 +232,7 @@ impl Default for GraspsConfig {
             min_width: g.min_width,
             anchors: 16,
             anchors_hold: true,
+            anchors_robust: 0,
             stable_pose: 0,
         }
     }
@@ -416,6 +423,7 @@ impl Config {
         g.sampler(nmf_core::distance::GridSpec::default(), 0)
             .validate()?;
         check_count("grasps.anchors", g.anchors as u64, 1, 100_000)?;
+        check_count("grasps.anchors_robust", g.anchors_robust as u64, 0, 100)?;
         if let Some(d) = g.depths.iter().find(|d| !(-0.0088..=0.019).contains(*d)) {
             invalid!(
                 "grasps.depths holds {d}, which moves the contacts off the finger pads (-0.0088 ..= 0.019 m)"

@@ -47,6 +47,8 @@ pub struct GraspsResult {
     pub physics_outcomes: Option<BTreeMap<String, usize>>,
     /// Whether the anchors were picked among the grasps that hold (`grasps.anchors_hold`).
     pub anchors_hold: bool,
+    /// The perturbations each anchor also held at (`grasps.anchors_robust`).
+    pub anchors_robust: usize,
     pub pregrasp: f64,
     pub seconds: f64,
     pub out: PathBuf,
@@ -105,9 +107,9 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
     };
     let robot = crate::robot::load_robot(config, None, None)?;
     // With --physics every grasp already has its verdict: the anchors' test reads it
-    // instead of running the trial again.
+    // instead of running the trial again (unless it also asks for the perturbations).
     let mut holds: AnchorTest = match trials {
-        Some(_) if config.grasps.anchors_hold => {
+        Some(_) if config.grasps.anchors_hold && config.grasps.anchors_robust == 0 => {
             let held: Vec<nmf_core::Pose> = set
                 .grasps
                 .iter()
@@ -181,6 +183,7 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
         physics_held: held,
         physics_outcomes: outcomes,
         anchors_hold: config.grasps.anchors_hold,
+        anchors_robust: config.grasps.anchors_robust,
         pregrasp: config.trial.pregrasp,
         seconds,
         out: args.out.clone(),
@@ -188,6 +191,9 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
 }
 
 /// A test of an anchor's grasp: its pose in the object frame, the object's rest pose.
+/// The seed of the anchors' perturbations (`[grasps] anchors_robust`).
+const ROBUST_SEED: u64 = 0x726f_6275_7374;
+
 pub type AnchorTest = Box<dyn FnMut(&nmf_core::Pose, &nmf_core::Pose) -> bool + Send>;
 
 /// The anchors' grasp test of `[grasps] anchors_hold`: the physics trial of
@@ -199,10 +205,25 @@ pub fn anchor_test(object: &nmf_core::Object, config: &Config) -> Result<AnchorT
     }
     let physics = nmf_sim::PhysicsObject::new(object)?;
     let (pregrasp, settings) = (config.trial.pregrasp, config.physics.clone());
+    // The same perturbations for every grasp (TCP frame), from a fixed stream.
+    let trial = nmf_sim::GraspTrialConfig {
+        perturbations: config.grasps.anchors_robust,
+        ..config.trial.clone()
+    };
+    let tcp = nmf_core::Gripper::tcp();
+    let moves: Vec<nmf_core::Pose> = trial
+        .perturbation_directions(ROBUST_SEED)
+        .iter()
+        .map(|(t, axis)| tcp * trial.tcp_perturbation(t, axis) * tcp.inverse())
+        .collect();
     Ok(Box::new(move |grasp, rest| {
-        physics
-            .straight_trial(grasp, rest, pregrasp, &settings)
-            .success
+        std::iter::once(*grasp)
+            .chain(moves.iter().map(|m| grasp * m))
+            .all(|g| {
+                physics
+                    .straight_trial(&g, rest, pregrasp, &settings)
+                    .success
+            })
     }))
 }
 

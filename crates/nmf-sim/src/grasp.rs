@@ -97,6 +97,30 @@ impl Default for GraspTrialConfig {
 }
 
 impl GraspTrialConfig {
+    /// `perturbations` directions of the robustness test, drawn with `seed`: a translation
+    /// of `perturb_translation` (TCP frame) and an axis to turn `perturb_rotation_deg` about.
+    pub fn perturbation_directions(&self, seed: u64) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..self.perturbations)
+            .map(|_| {
+                (
+                    random_rotation(&mut rng) * Vector3::x() * self.perturb_translation,
+                    random_rotation(&mut rng) * Vector3::x(),
+                )
+            })
+            .collect()
+    }
+
+    /// One perturbation as a motion in the TCP frame: a pose `g` perturbed is
+    /// `g · tcp · this · tcp⁻¹`.
+    pub fn tcp_perturbation(&self, translation: &Vector3<f64>, axis: &Vector3<f64>) -> Pose {
+        let turn = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(*axis),
+            self.perturb_rotation_deg.to_radians(),
+        );
+        Pose::from_parts(Translation3::from(*translation), turn)
+    }
+
     /// The close rule of a moving-object trial (see [`GraspTrialConfig::close_cost`]).
     fn closes(&self, cost: f64, relative_speed: f64) -> bool {
         cost <= self.close_cost && relative_speed <= self.close_speed
@@ -1127,26 +1151,13 @@ impl Bench {
         let (rt, rr) = tcp_errors(&reached, &target_then);
         // The perturbations draw from their own stream: their count leaves the trial's
         // placement, search and reach as they are.
-        let mut prng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
+        let tcp = reached * Gripper::tcp();
+        let deltas = config.perturbation_directions(nmf_core::seed::mix(
             seed ^ nmf_core::seed::mix(0x7065_7274_0000 + index as u64),
         ));
-        let tcp = reached * Gripper::tcp();
-        let deltas: Vec<(Vector3<f64>, Vector3<f64>)> = (0..config.perturbations)
-            .map(|_| {
-                (
-                    random_rotation(&mut prng) * Vector3::x() * config.perturb_translation,
-                    random_rotation(&mut prng) * Vector3::x(),
-                )
-            })
-            .collect();
         let mut runs = vec![approach.clone()];
         for (t, axis) in &deltas {
-            let turn = UnitQuaternion::from_axis_angle(
-                &nalgebra::Unit::new_normalize(*axis),
-                config.perturb_rotation_deg.to_radians(),
-            );
-            let delta = tcp * Pose::from_parts(Translation3::from(*t), turn) * tcp.inverse();
-            runs.push(approach.moved(&delta));
+            runs.push(approach.moved(&(tcp * config.tcp_perturbation(t, axis) * tcp.inverse())));
         }
         let mut results: Vec<TrialResult> = runs
             .par_iter()
@@ -1293,6 +1304,27 @@ pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn perturbations_move_the_tcp_by_their_size_and_repeat_with_their_seed() {
+        let config = GraspTrialConfig {
+            perturbations: 5,
+            ..GraspTrialConfig::default()
+        };
+        let directions = config.perturbation_directions(7);
+        assert_eq!(directions, config.perturbation_directions(7));
+        assert_ne!(directions, config.perturbation_directions(8));
+        assert_eq!(directions.len(), 5);
+        let grasp =
+            Pose::translation(0.3, -0.1, 0.2) * UnitQuaternion::from_euler_angles(0.4, -1.1, 2.0);
+        let tcp = Gripper::tcp();
+        for (t, axis) in &directions {
+            let moved = grasp * tcp * config.tcp_perturbation(t, axis) * tcp.inverse();
+            let (dt, dr) = tcp_errors(&moved, &grasp);
+            assert!((dt - config.perturb_translation).abs() < 1e-12, "{dt}");
+            assert!((dr - config.perturb_rotation_deg).abs() < 1e-9, "{dr}");
+        }
+    }
 
     #[test]
     fn the_hand_comes_in_along_its_approach_axis() {

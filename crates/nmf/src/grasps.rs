@@ -54,10 +54,10 @@ pub fn run(out: &Output, config: &Config, args: &GraspsArgs) -> Result<()> {
             parts.join(", ")
         )
     });
-    let holding = if r.anchors_hold {
-        ", holding in physics"
-    } else {
-        ""
+    let holding = match (r.anchors_hold, r.anchors_robust) {
+        (false, _) => String::new(),
+        (true, 0) => ", holding in physics".to_string(),
+        (true, n) => format!(", holding in physics, also at {n} perturbations"),
     };
     out.emit(&r, || {
         format!(
