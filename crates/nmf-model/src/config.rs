@@ -31,16 +31,26 @@ pub struct ModelConfig {
     pub path_output: PathOutput,
 }
 
+/// A checkpoint section read with `key` set to `before` where it is missing: what a
+/// checkpoint written before the key existed did, which may not be today's default.
+fn section_with<'de, D: serde::Deserializer<'de>, T: serde::de::DeserializeOwned>(
+    d: D,
+    key: &str,
+    before: &str,
+) -> std::result::Result<T, D::Error> {
+    let mut v = serde_json::Value::deserialize(d)?;
+    if let Some(m) = v.as_object_mut() {
+        m.entry(key).or_insert(before.into());
+    }
+    serde_json::from_value(v).map_err(serde::de::Error::custom)
+}
+
 /// A checkpoint's `model` section: one written before `path_output` existed used
 /// softplus.
 pub(crate) fn checkpoint_model<'de, D: serde::Deserializer<'de>>(
     d: D,
 ) -> std::result::Result<ModelConfig, D::Error> {
-    let mut v = serde_json::Value::deserialize(d)?;
-    if let Some(m) = v.as_object_mut() {
-        m.entry("path_output").or_insert("softplus".into());
-    }
-    serde_json::from_value(v).map_err(serde::de::Error::custom)
+    section_with(d, "path_output", "softplus")
 }
 
 /// The path-length head's output function. Linear (V̂ = s·z, the default) keeps a slope
@@ -236,11 +246,7 @@ impl TrainConfig {
 pub(crate) fn checkpoint_train<'de, D: serde::Deserializer<'de>>(
     d: D,
 ) -> std::result::Result<TrainConfig, D::Error> {
-    let mut v = serde_json::Value::deserialize(d)?;
-    if let Some(m) = v.as_object_mut() {
-        m.entry("lr_schedule").or_insert("constant".into());
-    }
-    serde_json::from_value(v).map_err(serde::de::Error::custom)
+    section_with(d, "lr_schedule", "constant")
 }
 
 impl Default for TrainConfig {
