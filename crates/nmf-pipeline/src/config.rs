@@ -213,8 +213,8 @@ pub struct GraspsConfig {
     /// With anchors_hold, an anchor must also hold at this many perturbations of it (the
     /// grasp trials' robustness test: the TCP moved trial.perturb_translation and turned
     /// trial.perturb_rotation_deg, in directions drawn from a fixed seed): a grasp that
-    /// holds only where it is slips once the hand closes a millimetre off it (BENCHMARKS.md:
-    /// static box_c 14 -> 18, box_d 12 -> 17 of 20). 0: only the grasp itself.
+    /// holds only where it is slips once the hand closes a millimetre off it (see
+    /// BENCHMARKS.md). 0: only the grasp itself.
     pub anchors_robust: usize,
     /// Stable pose the object rests in while grasps are checked against the table
     /// (0: the most likely; `nmf grasps` lists them).
