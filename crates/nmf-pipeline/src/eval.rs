@@ -348,24 +348,20 @@ fn unfinished(dir: &Path, marker: &str) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// The seed of an evaluation's ground-truth grasp set: the draw the model's dataset made
-/// (so its goals are among them), or the configuration's seed, which `nmf generate` uses
-/// by default. Never the evaluation's `--seed`, which varies the placements, the search
-/// and the noise, not what counts as a grasp of the object.
-pub fn grasp_seed(config: &Config, field: Option<&ValueField>) -> u64 {
-    field
-        .and_then(ValueField::grasp_seed)
-        .unwrap_or(config.seed)
-}
-
-/// The simulation bench of `object` (its grasps drawn with `grasp_seed`, robot, limits)
-/// and the configuration's MPPI controller, seeded with `seed`.
+/// The simulation bench of `object` (grasps, robot, limits) and the configuration's MPPI
+/// controller, seeded with `seed`. The ground-truth grasps are the draw the dataset of
+/// `field` made (so its goals are among them), or without a model the configuration's
+/// seed's, which `nmf generate` uses by default; never `seed`, which varies the
+/// placements, the search and the noise, not what counts as a grasp of the object.
 pub fn make_bench(
     config: &Config,
     object: nmf_core::Object,
     seed: u64,
-    grasp_seed: u64,
+    field: Option<&ValueField>,
 ) -> Result<(Bench, Mppi)> {
+    let grasp_seed = field
+        .and_then(ValueField::grasp_seed)
+        .unwrap_or(config.seed);
     let robot = crate::robot::load_robot(config, None, None)?;
     let gripper_link = robot.link_index(crate::robot::gripper_link_name(config));
     let bench = Bench::new(
@@ -428,8 +424,7 @@ pub fn reach(config: &Config, args: &ReachRequest) -> Result<ReachResult> {
         (Some(f), false) => Some(f.embed_object(&object, seed)?),
         _ => None,
     };
-    let grasps_seed = grasp_seed(config, field.as_ref());
-    let (bench, mut mpc) = make_bench(config, object, seed, grasps_seed)?;
+    let (bench, mut mpc) = make_bench(config, object, seed, field.as_ref())?;
     let mode = args.mode;
     let controller = match &embedded {
         Some(e) => Controller::Learned(e),
@@ -603,10 +598,10 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
     for (name, scale) in &objects {
         let object = nmf_core::Object::resolve(name, *scale)?;
         let physics = PhysicsObject::new(&object)?;
-        let grasps_seed = grasp_seed(config, model_for(name).map(|(_, f)| f));
-        let (bench, mut mpc) = make_bench(config, object, seed, grasps_seed)?;
-        let embedded = match model_for(name) {
-            Some((_, f)) if !args.oracle => Some(f.embed_object(&bench.object, seed)?),
+        let model = model_for(name).map(|(_, f)| f);
+        let (bench, mut mpc) = make_bench(config, object, seed, model)?;
+        let embedded = match model {
+            Some(f) if !args.oracle => Some(f.embed_object(&bench.object, seed)?),
             _ => None,
         };
         let mut list: Vec<(&'static str, GraspSource)> = vec![("oracle", GraspSource::Oracle)];

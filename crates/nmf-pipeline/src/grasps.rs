@@ -107,19 +107,15 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
     };
     let robot = crate::robot::load_robot(config, None, None)?;
     // With --physics every grasp already has its verdict: the anchors' test reads it
-    // instead of running the trial again (unless it also asks for the perturbations).
-    let mut holds: AnchorTest = match trials {
-        Some(_) if config.grasps.anchors_hold && config.grasps.anchors_robust == 0 => {
-            let held: Vec<nmf_core::Pose> = set
-                .grasps
-                .iter()
-                .filter(|g| g.physics == Some(true))
-                .map(|g| g.pose)
-                .collect();
-            Box::new(move |grasp, _| held.contains(grasp))
-        }
-        _ => anchor_test(&object, config)?,
-    };
+    // instead of running the trial at the grasp again.
+    let verdicts = trials.as_ref().map(|_| {
+        set.grasps
+            .iter()
+            .filter(|g| g.physics == Some(true))
+            .map(|g| g.pose)
+            .collect()
+    });
+    let mut holds = anchor_test(&object, config, verdicts)?;
     let reachable = nmf_data::reachable_goals(
         &object,
         &rest.pose,
@@ -190,40 +186,45 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
     })
 }
 
-/// A test of an anchor's grasp: its pose in the object frame, the object's rest pose.
 /// The seed of the anchors' perturbations (`[grasps] anchors_robust`).
 const ROBUST_SEED: u64 = 0x726f_6275_7374;
 
+/// A test of an anchor's grasp: its pose in the object frame, the object's rest pose.
 pub type AnchorTest = Box<dyn FnMut(&nmf_core::Pose, &nmf_core::Pose) -> bool + Send>;
 
 /// The anchors' grasp test of `[grasps] anchors_hold`: the physics trial of
-/// `nmf grasps --physics` (the hand straight in from `trial.pregrasp`); with it off, every
-/// grasp passes.
-pub fn anchor_test(object: &nmf_core::Object, config: &Config) -> Result<AnchorTest> {
+/// `nmf grasps --physics` (the hand straight in from `trial.pregrasp`) at the grasp and at
+/// `[grasps] anchors_robust` perturbations of it; with it off, every grasp passes.
+/// `held`, when given, lists the grasps already known to hold, so that the trial at the
+/// grasp itself is not run again.
+pub fn anchor_test(
+    object: &nmf_core::Object,
+    config: &Config,
+    held: Option<Vec<nmf_core::Pose>>,
+) -> Result<AnchorTest> {
     if !config.grasps.anchors_hold {
         return Ok(Box::new(|_, _| true));
     }
     let physics = nmf_sim::PhysicsObject::new(object)?;
     let (pregrasp, settings) = (config.trial.pregrasp, config.physics.clone());
-    // The same perturbations for every grasp (TCP frame), from a fixed stream.
+    // The same perturbations for every grasp (gripper frame), from a fixed stream.
     let trial = nmf_sim::GraspTrialConfig {
         perturbations: config.grasps.anchors_robust,
         ..config.trial.clone()
     };
-    let tcp = nmf_core::Gripper::tcp();
     let moves: Vec<nmf_core::Pose> = trial
         .perturbation_directions(ROBUST_SEED)
         .iter()
-        .map(|(t, axis)| tcp * trial.tcp_perturbation(t, axis) * tcp.inverse())
+        .map(|(t, axis)| trial.perturbation_move(t, axis))
         .collect();
     Ok(Box::new(move |grasp, rest| {
-        std::iter::once(*grasp)
-            .chain(moves.iter().map(|m| grasp * m))
-            .all(|g| {
-                physics
-                    .straight_trial(&g, rest, pregrasp, &settings)
-                    .success
-            })
+        let holds =
+            |g: &nmf_core::Pose| physics.straight_trial(g, rest, pregrasp, &settings).success;
+        let exact = match &held {
+            Some(held) => held.contains(grasp),
+            None => holds(grasp),
+        };
+        exact && moves.iter().all(|m| holds(&(grasp * m)))
     }))
 }
 

@@ -111,14 +111,15 @@ impl GraspTrialConfig {
             .collect()
     }
 
-    /// One perturbation as a motion in the TCP frame: a pose `g` perturbed is
-    /// `g · tcp · this · tcp⁻¹`.
-    pub fn tcp_perturbation(&self, translation: &Vector3<f64>, axis: &Vector3<f64>) -> Pose {
+    /// One perturbation as a motion of the gripper frame (a gripper pose `g` perturbed is
+    /// `g · this`): its TCP moved by `translation` (TCP frame) and turned about `axis`.
+    pub fn perturbation_move(&self, translation: &Vector3<f64>, axis: &Vector3<f64>) -> Pose {
         let turn = UnitQuaternion::from_axis_angle(
             &nalgebra::Unit::new_normalize(*axis),
             self.perturb_rotation_deg.to_radians(),
         );
-        Pose::from_parts(Translation3::from(*translation), turn)
+        let tcp = Gripper::tcp();
+        tcp * Pose::from_parts(Translation3::from(*translation), turn) * tcp.inverse()
     }
 
     /// The close rule of a moving-object trial (see [`GraspTrialConfig::close_cost`]).
@@ -1151,13 +1152,13 @@ impl Bench {
         let (rt, rr) = tcp_errors(&reached, &target_then);
         // The perturbations draw from their own stream: their count leaves the trial's
         // placement, search and reach as they are.
-        let tcp = reached * Gripper::tcp();
         let deltas = config.perturbation_directions(nmf_core::seed::mix(
             seed ^ nmf_core::seed::mix(0x7065_7274_0000 + index as u64),
         ));
         let mut runs = vec![approach.clone()];
         for (t, axis) in &deltas {
-            runs.push(approach.moved(&(tcp * config.tcp_perturbation(t, axis) * tcp.inverse())));
+            let m = config.perturbation_move(t, axis);
+            runs.push(approach.moved(&(reached * m * reached.inverse())));
         }
         let mut results: Vec<TrialResult> = runs
             .par_iter()
@@ -1317,9 +1318,8 @@ mod tests {
         assert_eq!(directions.len(), 5);
         let grasp =
             Pose::translation(0.3, -0.1, 0.2) * UnitQuaternion::from_euler_angles(0.4, -1.1, 2.0);
-        let tcp = Gripper::tcp();
         for (t, axis) in &directions {
-            let moved = grasp * tcp * config.tcp_perturbation(t, axis) * tcp.inverse();
+            let moved = grasp * config.perturbation_move(t, axis);
             let (dt, dr) = tcp_errors(&moved, &grasp);
             assert!((dt - config.perturb_translation).abs() < 1e-12, "{dt}");
             assert!((dr - config.perturb_rotation_deg).abs() < 1e-9, "{dr}");
