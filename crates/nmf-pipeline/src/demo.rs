@@ -488,7 +488,8 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoRequest) -> Result<Vec<
         outcomes,
     ));
     b.push(Block::Text(format!(
-        "Each trial: the object at a random place and yaw; the grasp from the learned cost (cross-entropy search over SE(3)) or the best reachable ground-truth grasp; pose-reaching MPC from home through a pre-grasp; then physics (rapier3d) replays that reach with the object resting on the table — a finger or the arm that meets the object pushes it —, the fingers close with at most {} N each, the hand lifts {} m and holds {} s. Held: the object rose with the hand and moved less than {} m and {}° in it; knocked: moved beyond that before the fingers closed; the same again at {} perturbations of the reached pose (±{} m, ±{}°). Moving: the object rides a conveyor belt at {}–{} m/s; the learned cost drives the arm itself (no search, no pre-grasp), the oracle reaches its grasp as it moves, and the fingers close once the cost (V̂, or the oracle's distance to its grasp) is at most {} m and the hand moves less than {} m/s relative to the object; the hand then moves with the belt while it closes and lifts. The paper's Table I (Isaac Gym, 10 trials an object) has the oracle at 40 % (bowl), 100 % (box A), 40 %, 30 %, 50 % (boxes B–D) and its learned cost at 30 %, 80 %, 40 %, 40 %, 30 %, failing mostly where the fingertips hit the object; BENCHMARKS.md sets nmf's 20-trial table beside it.",
+        "Each trial: the object at a random place and yaw; the grasp from the learned cost (cross-entropy search over SE(3)) or the best reachable ground-truth grasp; pose-reaching MPC from home through a pre-grasp until the hand settles there (within the tolerance and no longer closing in over {} s); then physics (rapier3d) replays that reach with the object resting on the table — a finger or the arm that meets the object pushes it —, the fingers close with at most {} N each, the hand lifts {} m and holds {} s. Held: the object rose with the hand and moved less than {} m and {}° in it; knocked: moved beyond that before the fingers closed; the same again at {} perturbations of the reached pose (±{} m, ±{}°). Moving: the object rides a conveyor belt at {}–{} m/s; the learned cost drives the arm itself (no search, no pre-grasp), the oracle reaches its grasp as it moves, and the fingers close once the cost (V̂, or the oracle's distance to its grasp) is at most {} m, the hand moves less than {} m/s relative to the object and the cost has fallen less than {} m over the last {} s; the hand then moves with the belt while it closes and lifts. The paper's Table I (Isaac Gym, 10 trials an object) has the oracle at 40 % (bowl), 100 % (box A), 40 %, 30 %, 50 % (boxes B–D) and its learned cost at 30 %, 80 %, 40 %, 40 %, 30 %, failing mostly where the fingertips hit the object; BENCHMARKS.md sets nmf's 20-trial table beside it.",
+        config.trial.close_window,
         config.physics.grip_force,
         config.physics.lift,
         config.physics.hold_seconds,
@@ -500,7 +501,9 @@ fn report_blocks(dir: &Path, config: &Config, args: &DemoRequest) -> Result<Vec<
         config.reach.speed[0],
         config.reach.speed[1],
         config.trial.close_cost,
-        config.trial.close_speed
+        config.trial.close_speed,
+        config.trial.close_fall,
+        config.trial.close_window
     )));
 
     b.push(Block::Heading("Cost map".into()));

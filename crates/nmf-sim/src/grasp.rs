@@ -70,6 +70,16 @@ pub struct GraspTrialConfig {
     pub close_cost: f64,
     /// ... and the TCP moves at most this fast (m/s) relative to the object.
     pub close_speed: f64,
+    /// In both kinds of trial the fingers close only once the hand has stopped closing
+    /// in: its cost (moving: the close rule's; at rest: the keypoint distance to the
+    /// grasp, m) fell less than `close_fall` (m) over the last this many seconds (0: no
+    /// wait). A hand still descending the field closes at the floor of its basin, not
+    /// where it first crosses `close_cost`, and a reach closes where the arm settles, not
+    /// where it first comes within the settle tolerance; a hand that lags a moving grasp
+    /// by a steady margin closes once it stops gaining.
+    pub close_window: f64,
+    /// ... (see `close_window`).
+    pub close_fall: f64,
 }
 
 impl Default for GraspTrialConfig {
@@ -92,6 +102,8 @@ impl Default for GraspTrialConfig {
             moving_seconds: 20.0,
             close_cost: 0.005,
             close_speed: 0.01,
+            close_window: 0.5,
+            close_fall: 0.0005,
         }
     }
 }
@@ -122,9 +134,19 @@ impl GraspTrialConfig {
         tcp * Pose::from_parts(Translation3::from(*translation), turn) * tcp.inverse()
     }
 
-    /// The close rule of a moving-object trial (see [`GraspTrialConfig::close_cost`]).
+    /// The close rule's thresholds in a moving-object trial (see
+    /// [`GraspTrialConfig::close_cost`]); its wait is [`GraspTrialConfig::settling`]'s.
     fn closes(&self, cost: f64, relative_speed: f64) -> bool {
         cost <= self.close_cost && relative_speed <= self.close_speed
+    }
+
+    /// The wait of [`GraspTrialConfig::close_window`] for a reach of control period `dt`.
+    fn settling(&self, dt: f64) -> Settling {
+        Settling {
+            window: (self.close_window / dt).round() as usize,
+            fall: self.close_fall,
+            costs: std::collections::VecDeque::new(),
+        }
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -159,6 +181,8 @@ impl GraspTrialConfig {
             ("moving_seconds", self.moving_seconds, 600.0),
             ("close_cost", self.close_cost, 1.0),
             ("close_speed", self.close_speed, 1.0),
+            ("close_window", self.close_window, 60.0),
+            ("close_fall", self.close_fall, 1.0),
         ] {
             if !(v.is_finite() && v >= 0.0 && v <= hi) {
                 return bad(format!("trial.{name} = {v} must be in [0, {hi}]"));
@@ -176,6 +200,13 @@ impl GraspTrialConfig {
                 self.refine_steps
             ));
         }
+        if self.close_window > 0.0 && self.close_fall == 0.0 {
+            return bad(format!(
+                "trial.close_fall must be positive with trial.close_window = {} s (a cost \
+                 that fell less than 0 over it is one that rose)",
+                self.close_window
+            ));
+        }
         if self.perturbations > 100 {
             return bad(format!(
                 "trial.perturbations = {} is out of 0 ..= 100",
@@ -189,6 +220,25 @@ impl GraspTrialConfig {
             );
         }
         Ok(())
+    }
+}
+
+/// Whether a reach has stopped closing in: the costs of its last `window` control steps.
+struct Settling {
+    window: usize,
+    fall: f64,
+    costs: std::collections::VecDeque<f64>,
+}
+
+impl Settling {
+    /// Records this control step's cost; whether it fell less than `fall` over the last
+    /// `window` steps (always, for a window of 0).
+    fn stopped(&mut self, cost: f64) -> bool {
+        self.costs.push_back(cost);
+        if self.costs.len() > self.window + 1 {
+            self.costs.pop_front();
+        }
+        self.window == 0 || (self.costs.len() > self.window && self.costs[0] - cost < self.fall)
     }
 }
 
@@ -528,6 +578,17 @@ impl Bench {
         self.reachable_skipping(gripper, object_pose, self.gripper_link)
     }
 
+    /// Whether the arm can settle at the grasp `gripper` (turned to the twin the hand at
+    /// home turns least to, as a trial aims at it) and, the hand's spheres counting
+    /// against the object, at its pre-grasp `pregrasp` back along the approach: a grasp
+    /// a trial's reach can come in to.
+    fn approachable(&self, gripper: &Pose, object_pose: &Pose, pregrasp: f64) -> bool {
+        let g = toward(gripper, &self.home_gripper());
+        let pre = g * Translation3::new(0.0, 0.0, -pregrasp);
+        self.reachable(&g, object_pose)
+            && (pregrasp == 0.0 || self.reachable_skipping(&pre, object_pose, None))
+    }
+
     /// [`Bench::reachable`], with the spheres of `skip_link` left out of the object
     /// check (none: the hand's count too, as on the way to a pre-grasp).
     fn reachable_skipping(
@@ -554,8 +615,9 @@ impl Bench {
     }
 
     /// The learned grasp pose: cross-entropy search on C = V̂ + w_c·[p̂ ≥ τ] (poses
-    /// whose hand reaches into the table excluded); the best pose seen, and its cost;
-    /// none when no sampled pose of finite cost was within the arm's reach.
+    /// whose hand reaches into the table excluded) among the poses the arm can come in to
+    /// through their pre-grasps ([`Bench::approachable`]); the best pose seen, and its
+    /// cost; none when no sampled pose of finite cost was within the arm's reach.
     fn search_grasp(
         &self,
         field: &Embedded,
@@ -571,6 +633,7 @@ impl Bench {
             ..self.grasp_cost(field, *object_pose, Vector3::zeros(), mpc.costs())
         };
         let checker = &self.checker;
+        let approachable = |g: &Pose| self.approachable(g, object_pose, config.pregrasp);
         let centre = object_pose.translation.vector;
         let normal = |rng: &mut ChaCha8Rng| {
             // Box–Muller: one standard normal.
@@ -625,7 +688,7 @@ impl Bench {
                 .iter()
                 .take(4 * config.elites)
                 .copied()
-                .filter(|&i| costs[i].is_finite() && self.reachable(&grippers[i], object_pose))
+                .filter(|&i| costs[i].is_finite() && approachable(&grippers[i]))
                 .take(config.elites)
                 .collect();
             if let Some(&i) = chosen.first()
@@ -677,7 +740,7 @@ impl Bench {
                 if c[0].is_finite()
                     && !checker.hits_table_fast(&mean)
                     && c[0] <= best.1 + 0.005
-                    && self.reachable(&mean, object_pose)
+                    && approachable(&mean)
                 {
                     (mean, c[0])
                 } else {
@@ -695,7 +758,7 @@ impl Bench {
             &|g| !checker.hits_table_fast(g),
             config,
         );
-        if cost < start.1 && self.reachable(&refined, object_pose) {
+        if cost < start.1 && approachable(&refined) {
             Some((refined, cost))
         } else {
             Some(start)
@@ -729,10 +792,8 @@ impl Bench {
             if best.as_ref().is_some_and(|b| turn >= b.2) {
                 continue;
             }
-            let pre = g * Translation3::new(0.0, 0.0, -pregrasp);
             // Physics last: it costs a hundred IK solves.
-            if self.reachable(&g, object_pose)
-                && self.reachable_skipping(&pre, object_pose, None)
+            if self.approachable(&g, object_pose, pregrasp)
                 && self.holds(i, pregrasp, physics_object, physics)
             {
                 best = Some((g, score, turn));
@@ -814,6 +875,7 @@ impl Bench {
                 }
         };
         let mut before = gripper(&state.q);
+        let mut settling = config.settling(dt);
         for step in 0..steps {
             let t = step as f64 * dt;
             let task = PoseReaching {
@@ -867,12 +929,14 @@ impl Bench {
                     }
                 }
                 Some(_) => {
-                    let done = if motion.moving {
-                        config.closes(nmf_core::step_length(&now, &goal), speed)
+                    let cost = nmf_core::step_length(&now, &goal);
+                    let stopped = settling.stopped(cost);
+                    let there = if motion.moving {
+                        config.closes(cost, speed)
                     } else {
                         e <= config.settle_translation && r <= config.settle_rotation_deg
                     };
-                    if done {
+                    if there && stopped {
                         return Reach {
                             path,
                             dt,
@@ -917,6 +981,7 @@ impl Bench {
         let mut before = gripper(&state.q);
         let mut cost = [f64::INFINITY];
         let mut settled = false;
+        let mut settling = config.settling(dt);
         for step in 0..steps {
             let t = step as f64 * dt;
             // The robot loop's step: the hand's closeness to the object is the grasp
@@ -959,7 +1024,8 @@ impl Bench {
                     axis.as_slice()
                 );
             }
-            if config.closes(cost[0], speed) {
+            let stopped = settling.stopped(cost[0]);
+            if config.closes(cost[0], speed) && stopped {
                 settled = true;
                 break;
             }
@@ -1327,6 +1393,46 @@ mod tests {
     }
 
     #[test]
+    fn the_close_rule_waits_for_the_cost_to_stop_falling() {
+        let config = GraspTrialConfig::default();
+        assert!(!config.closes(0.006, 0.0), "above close_cost");
+        assert!(!config.closes(0.004, 0.02), "too fast");
+        assert!(config.closes(0.004, 0.0));
+        let mut at_once = GraspTrialConfig {
+            close_window: 0.0,
+            ..config.clone()
+        }
+        .settling(0.02);
+        assert!(at_once.stopped(0.004) && at_once.stopped(0.001));
+
+        let waits = GraspTrialConfig {
+            close_window: 0.1,
+            close_fall: 0.0005,
+            ..config
+        };
+        let mut settling = waits.settling(0.02);
+        // Falling 0.2 mm a step (1 mm over the window of 5 steps) from 5 mm: not yet, ...
+        let falling: Vec<bool> = (0..15)
+            .map(|k| settling.stopped(0.005 - 0.0002 * k as f64))
+            .collect();
+        assert!(falling.iter().all(|c| !c), "{falling:?}");
+        // ... and once it has fallen less than 0.5 mm over the last 5 steps.
+        let floor: Vec<bool> = (0..6).map(|_| settling.stopped(0.002)).collect();
+        assert_eq!(floor, [false, false, false, true, true, true]);
+        // A cost that has not been watched for a whole window has not stopped.
+        let mut fresh = waits.settling(0.02);
+        assert!((0..5).all(|_| !fresh.stopped(0.001)) && fresh.stopped(0.001));
+        assert!(
+            GraspTrialConfig {
+                close_window: f64::NAN,
+                ..waits
+            }
+            .validate()
+            .is_err()
+        );
+    }
+
+    #[test]
     fn the_hand_comes_in_along_its_approach_axis() {
         let bench = Bench::panda(nmf_core::Object::builtin("box_a").unwrap()).unwrap();
         let mut mpc = mppi(&bench);
@@ -1339,11 +1445,7 @@ mod tests {
         let target = order
             .iter()
             .map(|&i| toward(&(object_pose * bench.grasps[i]), &home))
-            .find(|g| {
-                let pre = g * Translation3::new(0.0, 0.0, -config.pregrasp);
-                bench.reachable(g, &object_pose)
-                    && bench.reachable_skipping(&pre, &object_pose, None)
-            })
+            .find(|g| bench.approachable(g, &object_pose, config.pregrasp))
             .unwrap();
         let speed = 0.05;
         let reach = bench.reach_grasp(

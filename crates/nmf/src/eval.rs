@@ -82,7 +82,8 @@ pub struct GraspArgs {
     /// Static: the object at rest, a grasp searched on the learned cost, reached through
     /// a pre-grasp. Dynamic: the object on a conveyor belt (reach.speed), the arm driven
     /// by MPPI on the learned cost itself (the oracle: reaching its grasp as it moves),
-    /// the fingers closing by the close rule (trial.close_cost, trial.close_speed).
+    /// the fingers closing by the close rule (trial.close_cost, trial.close_speed, and
+    /// trial.close_window: once the cost has stopped falling).
     #[arg(long, value_enum, default_value = "static")]
     mode: ModeArg,
 }
