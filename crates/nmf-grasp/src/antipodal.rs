@@ -168,14 +168,10 @@ pub fn sample_grasps(
                 out.too_wide = 1;
                 return out;
             }
-            // Outward normal at the exit point points along the ray.
-            let n2 = if n2.dot(&axis) < 0.0 { -n2 } else { n2 };
-            let (a1, a2) = (axis.angle(&-n1), axis.angle(&n2));
-            if a1 > cone || a2 > cone {
+            let Some(score) = cone_score(&axis, &n1, &n2, cone) else {
                 out.outside_friction_cone = 1;
                 return out;
-            }
-            let score = 1.0 - a1.max(a2) / cone;
+            };
             let center = Point3::from((p1.coords + p2.coords) / 2.0);
             // The gripper's x (closing) axis runs from the second contact to the first,
             // so the +x finger touches p1.
@@ -193,12 +189,11 @@ pub fn sample_grasps(
                     let tcp = center + z * depth;
                     let pose = Isometry3::from_parts(Translation3::from(tcp.coords), rot)
                         * Gripper::tcp().inverse();
-                    if checker.collides(object, &grid, &pose) {
-                        out.object_collisions += 1;
-                        continue;
-                    }
-                    if checker.hits_table_exact(&(rest * pose)) {
-                        out.table_collisions += 1;
+                    if let Some(c) = clash(object, &grid, &checker, rest, &pose) {
+                        match c {
+                            Clash::Object => out.object_collisions += 1,
+                            Clash::Table => out.table_collisions += 1,
+                        }
                         continue;
                     }
                     out.grasps.push(Grasp {
@@ -239,6 +234,124 @@ pub fn sample_grasps(
         )));
     }
     Ok(set)
+}
+
+impl GraspConfig {
+    /// The grasp at `pose` itself, if it is one (`pose`: gripper frame in the object frame,
+    /// the object resting as `rest`): the fingers close along the gripper's x axis, on a
+    /// line through the pads at any of the sampler's depths (its range, every millimetre),
+    /// each until it meets the surface, and the gripper is centred between the two
+    /// contacts. A grasp passes [`sample_grasps`]'s tests — both contacts inside the
+    /// friction cone, their distance within the opening and `min_width`, the open gripper
+    /// clear of the object and the table; of the depths that pass, the one that moves the
+    /// gripper least is returned, `None` if none does. The sampler steps the approach
+    /// about each grasp axis and the depth in a few discrete values; this is the grasp of
+    /// the continuous family between them that shares `pose`'s orientation, so the
+    /// distance from `pose` to it is how far `pose` is from being a grasp.
+    pub fn grasp_through(
+        &self,
+        object: &Object,
+        grid: &SdfGrid,
+        checker: &CollisionChecker,
+        rest: &Pose,
+        pose: &Pose,
+    ) -> Option<Grasp> {
+        let reach = checker.gripper().opening().min(MAX_OPENING);
+        let tcp = pose * Gripper::tcp();
+        let (x, z) = (tcp.rotation * Vector3::x(), tcp.rotation * Vector3::z());
+        // The contacts of the fingers closing along x on the line `depth` back from the
+        // TCP (the sampler's `tcp = centre + z · depth`): the finger at +x moves along -x
+        // and touches p1, the other touches p2; and the shift along x that centres them.
+        let contacts = |origin: Point3<f64>, depth: f64| {
+            let centre = origin - z * depth;
+            let (t1, n1) = object.cast_ray(&(centre + x * (reach / 2.0)), &-x, reach)?;
+            let (t2, n2) = object.cast_ray(&(centre - x * (reach / 2.0)), &x, reach)?;
+            let p1 = centre + x * (reach / 2.0 - t1);
+            let p2 = centre - x * (reach / 2.0 - t2);
+            let shift = ((p1.coords + p2.coords) / 2.0 - centre.coords).dot(&x);
+            Some((p1, n1, p2, n2, shift))
+        };
+        let (lo, hi) = self
+            .depths
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), d| {
+                (l.min(*d), h.max(*d))
+            });
+        let steps = ((hi - lo) / 0.001).round() as usize;
+        let depths = (0..=steps).map(|i| {
+            if steps == 0 {
+                lo
+            } else {
+                lo + (hi - lo) * i as f64 / steps as f64
+            }
+        });
+        let cone = self.friction.atan();
+        let origin = Point3::from(tcp.translation.vector);
+        depths
+            .filter_map(|depth| {
+                let (.., shift) = contacts(origin, depth)?;
+                let grasp = Translation3::from(x * shift) * pose;
+                // From the centred gripper the fingers must meet the same two contacts (a
+                // surface between a finger's old and new start would be met first).
+                let (p1, n1, p2, n2, off) = contacts(origin + x * shift, depth)?;
+                let width = (p1 - p2).dot(&x);
+                if off.abs() > 1e-6 || width > reach || width < self.min_width {
+                    return None;
+                }
+                // The outward normal at p1 faces the finger coming from +x.
+                let n1 = if n1.dot(&x) < 0.0 { -n1 } else { n1 };
+                let score = cone_score(&-x, &n1, &n2, cone)?;
+                if clash(object, grid, checker, rest, &grasp).is_some() {
+                    return None;
+                }
+                Some(Grasp {
+                    pose: grasp,
+                    width,
+                    score,
+                    contacts: [p1.coords.into(), p2.coords.into()],
+                    depth,
+                    physics: None,
+                })
+            })
+            .min_by(|a, b| {
+                let moved =
+                    |g: &Grasp| (g.pose.translation.vector - pose.translation.vector).norm();
+                moved(a).total_cmp(&moved(b))
+            })
+    }
+}
+
+/// The antipodal score of contacts with outward normals `n1` (where the closing
+/// direction `axis` enters) and `n2` (where it leaves): 1 − the larger angle to the
+/// closing line over the cone's half angle; `None` outside the cone.
+fn cone_score(axis: &Vector3<f64>, n1: &Vector3<f64>, n2: &Vector3<f64>, cone: f64) -> Option<f64> {
+    // The exit normal is outward when it points along the closing direction.
+    let n2 = if n2.dot(axis) < 0.0 { -n2 } else { *n2 };
+    let (a1, a2) = (axis.angle(&-n1), axis.angle(&n2));
+    (a1 <= cone && a2 <= cone).then(|| 1.0 - a1.max(a2) / cone)
+}
+
+enum Clash {
+    Object,
+    Table,
+}
+
+/// What the open gripper at `pose` (object frame) hits: the object (exact check past
+/// the grid) or the table under the object resting as `rest`.
+fn clash(
+    object: &Object,
+    grid: &SdfGrid,
+    checker: &CollisionChecker,
+    rest: &Pose,
+    pose: &Pose,
+) -> Option<Clash> {
+    if checker.collides(object, grid, pose) {
+        Some(Clash::Object)
+    } else if checker.hits_table_exact(&(rest * pose)) {
+        Some(Clash::Table)
+    } else {
+        None
+    }
 }
 
 /// `v` turned by `angle` towards a direction at `azimuth` about it.

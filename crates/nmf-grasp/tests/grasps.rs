@@ -321,3 +321,42 @@ fn the_sampler_validates_its_configuration() {
         );
     }
 }
+
+#[test]
+fn a_pose_is_a_grasp_along_its_own_closing_line() {
+    use nalgebra::{Translation3, UnitQuaternion};
+    let (object, rest, checker, set) = grasps_on("box_a");
+    let config = small_config();
+    let grid = nmf_core::SdfGrid::with_spec(&object, &config.sdf).unwrap();
+    let through =
+        |pose: &nmf_core::Pose| config.grasp_through(&object, &grid, &checker, &rest, pose);
+    let tcp = |pose: &nmf_core::Pose| (pose * Gripper::tcp()).translation.vector;
+    assert!(set.grasps.len() >= 100, "{}", set.grasps.len());
+    for g in &set.grasps {
+        // A sampled grasp, at whatever depth, is its own grasp.
+        let same = through(&g.pose).expect("a sampled grasp passes");
+        assert!((tcp(&same.pose) - tcp(&g.pose)).norm() < 1e-6);
+        for c in &same.contacts {
+            assert!(object.signed_distance(&Point3::from(*c)).abs() < 1e-6);
+        }
+        // Off centre along the closing line: the fingers centre it again, moving it along
+        // that line only, to a grasp that is its own.
+        let x = g.pose.rotation * Vector3::x();
+        let off = Translation3::from(x * 0.004) * g.pose;
+        let back = through(&off).expect("an off-centre grasp is centred");
+        let moved = tcp(&back.pose) - tcp(&off);
+        assert!((moved - x * moved.dot(&x)).norm() < 1e-9);
+        assert!(back.pose.rotation.angle_to(&off.rotation) < 1e-12);
+        let again = through(&back.pose).expect("a centred grasp passes");
+        assert!((tcp(&again.pose) - tcp(&back.pose)).norm() < 1e-6);
+        // Backed off 10 cm along the approach, the fingers close on air.
+        let z = g.pose.rotation * Vector3::z();
+        assert!(through(&(Translation3::from(-z * 0.1) * g.pose)).is_none());
+        // Turned 50 degrees about the approach, the closing line leaves the friction
+        // cone (half angle atan 0.5 = 26.6 degrees; the sampler tilts it up to half that).
+        let turned =
+            g.pose * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 50f64.to_radians());
+        let turned = Translation3::from(tcp(&g.pose) - tcp(&turned)) * turned;
+        assert!(through(&turned).is_none());
+    }
+}

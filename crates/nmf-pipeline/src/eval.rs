@@ -116,13 +116,18 @@ impl GraspTable {
             ));
         }
         t.push_str(
-            "\n| object | source | held | knocked | missed | dropped | slipped | no grasp | held after a knock | robust | perturbations held |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+            "\n| object | source | held | knocked | missed | dropped | slipped | no grasp | held after a knock | robust | perturbations held | chosen pose to a true grasp (median) | chosen poses that are grasps |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         );
+        let errors =
+            |s: &GraspSummary| match (s.target_translation_median, s.target_rotation_median_deg) {
+                (Some(t), Some(r)) => format!("{:.1} mm, {r:.1}°", 1000.0 * t),
+                _ => "—".to_string(),
+            };
         for r in &self.table {
             for (src, s) in [("oracle", &r.oracle), ("learned", &r.learned)] {
                 let Some(s) = s else { continue };
                 t.push_str(&format!(
-                    "| {} | {src} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} |\n",
+                    "| {} | {src} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {}/{} |\n",
                     r.object,
                     s.held,
                     s.knocked,
@@ -133,7 +138,10 @@ impl GraspTable {
                     s.held_after_knock,
                     s.robust,
                     s.perturbations_held,
-                    s.perturbations
+                    s.perturbations,
+                    errors(s),
+                    s.target_grasps,
+                    s.trials - s.no_grasp
                 ));
             }
         }

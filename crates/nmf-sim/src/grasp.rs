@@ -8,6 +8,7 @@ use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 use nmf_core::se3::{random_rotation, rotation_angle};
 use nmf_core::{Gripper, Pose};
 use nmf_model::Embedded;
+use nmf_model::metrics::quantile;
 use nmf_mpc::{GraspCost, Mppi, PoseReaching, State, TaskCost, World};
 use nmf_robot::WorldSpheres;
 use rand::{RngExt, SeedableRng};
@@ -289,9 +290,15 @@ pub struct GraspAttempt {
     pub target_cost: f64,
     /// The chosen pose's errors to the closest ground-truth grasp (TCP distance, m;
     /// rotation, degrees): how good the learned optimum is. In a moving-object trial the
-    /// chosen pose is where the hand closes (learned) or the oracle's grasp then.
+    /// chosen pose is where the hand closes (learned) or the oracle's grasp then. The
+    /// ground truth is the sampled draw and, beside it, the grasp along the chosen pose's
+    /// own closing line when that passes the sampler's tests (the draw steps the approach
+    /// about each grasp axis 45° apart; the family between its steps is as true).
     pub target_translation_error: f64,
     pub target_rotation_error_deg: f64,
+    /// Whether the chosen pose, centred between the contacts along its closing line,
+    /// passes the sampler's tests ([`nmf_grasp::GraspConfig::grasp_through`]).
+    pub target_is_grasp: bool,
     /// Reaching: simulated seconds used, when the arm turned from the pre-grasp to the
     /// grasp, whether the settle thresholds (moving object: the close rule) were met, the
     /// pose reached (gripper frame, world) and its errors to the target.
@@ -1205,10 +1212,21 @@ impl Bench {
         // ground-truth grasp to it (either twin).
         let object_then = closes_at * object_pose;
         let target_then = target.map_or(reached, |t| closes_at * t);
+        let through = self
+            .grasp_config
+            .grasp_through(
+                &self.object,
+                &self.grid,
+                &self.checker,
+                &self.rest,
+                &(object_then.inverse() * target_then),
+            )
+            .map(|g| object_then * g.pose);
         let truth = self
             .grasps
             .iter()
             .map(|g| toward(&(object_then * g), &target_then))
+            .chain(through)
             .min_by(|a, b| {
                 nmf_core::step_length(&target_then, a)
                     .total_cmp(&nmf_core::step_length(&target_then, b))
@@ -1248,6 +1266,7 @@ impl Bench {
                 target_cost,
                 target_translation_error: tt,
                 target_rotation_error_deg: tr,
+                target_is_grasp: through.is_some(),
                 reach_seconds: reach.seconds(),
                 pregrasp_seconds: reach.pregrasp_seconds,
                 settled: reach.settled,
@@ -1341,6 +1360,15 @@ pub struct GraspSummary {
     /// intersects the object as placed.
     pub settled: usize,
     pub grasp_collisions: usize,
+    /// Median errors of the chosen poses to the closest ground-truth grasp (m, degrees;
+    /// see [`GraspAttempt::target_translation_error`]), `None` without an attempt; and
+    /// the chosen poses that are grasps themselves ([`GraspAttempt::target_is_grasp`]).
+    #[serde(default)]
+    pub target_translation_median: Option<f64>,
+    #[serde(default)]
+    pub target_rotation_median_deg: Option<f64>,
+    #[serde(default)]
+    pub target_grasps: usize,
 }
 
 pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
@@ -1348,6 +1376,10 @@ pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
     let count = |f: &dyn Fn(&GraspAttempt) -> bool| attempts.iter().filter(|t| f(t)).count();
     let outcome = |o: Outcome| count(&|t| t.physics.outcome == o);
     let successes = count(&|t| t.physics.success);
+    let median = |f: &dyn Fn(&GraspAttempt) -> f64| {
+        let mut v: Vec<f64> = attempts.iter().map(|t| f(t)).collect();
+        (!v.is_empty()).then(|| quantile(&mut v, 0.5))
+    };
     GraspSummary {
         trials: trials.len(),
         successes,
@@ -1365,6 +1397,9 @@ pub fn summarise_grasps(trials: &[GraspTrial]) -> GraspSummary {
         perturbations: attempts.iter().map(|t| t.perturbations.len()).sum(),
         settled: count(&|t| t.settled),
         grasp_collisions: count(&|t| t.physics.grasp_collision),
+        target_translation_median: median(&|t| t.target_translation_error),
+        target_rotation_median_deg: median(&|t| t.target_rotation_error_deg),
+        target_grasps: count(&|t| t.target_is_grasp),
     }
 }
 

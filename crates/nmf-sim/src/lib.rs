@@ -125,6 +125,7 @@ impl Bench {
             rest,
             grasps: set.grasps.iter().map(|g| g.pose).collect(),
             grasp_scores: set.grasps.iter().map(|g| g.score).collect(),
+            grasp_config: grasps.clone(),
             gripper_link,
             ik,
             holds: Default::default(),

@@ -157,6 +157,9 @@ pub struct Bench {
     /// scores.
     pub grasps: Vec<Pose>,
     pub grasp_scores: Vec<f64>,
+    /// The sampler the grasps were drawn with; its tests say whether another pose is a
+    /// grasp ([`nmf_grasp::GraspConfig::grasp_through`]).
+    pub grasp_config: nmf_grasp::GraspConfig,
     /// The link carrying the gripper's spheres.
     pub gripper_link: Option<usize>,
     pub ik: IkOptions,
