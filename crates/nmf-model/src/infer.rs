@@ -13,6 +13,7 @@ use rayon::prelude::*;
 
 use crate::checkpoint::{self, Description};
 use crate::config::ModelConfig;
+use crate::kernel::{Epilogue, Packed};
 use crate::net::Fields;
 use crate::weights::{FIELDS, Weights};
 use crate::{Error, Result};
@@ -57,6 +58,29 @@ struct Dense {
     b: Vec<f32>,
     fan_in: usize,
     fan_out: usize,
+    /// The weights packed for [`kernel`]: `w` with the bias, and `wᵀ` for the backward
+    /// pass.
+    forward: Packed,
+    backward: Packed,
+}
+
+impl Dense {
+    fn new(w: Vec<f32>, b: Vec<f32>, fan_out: usize, fan_in: usize) -> Dense {
+        let mut t = vec![0.0f32; w.len()];
+        for o in 0..fan_out {
+            for i in 0..fan_in {
+                t[i * fan_out + o] = w[o * fan_in + i];
+            }
+        }
+        Dense {
+            forward: Packed::new(&w, Some(&b), fan_out, fan_in),
+            backward: Packed::new(&t, None, fan_in, fan_out),
+            w,
+            b,
+            fan_in,
+            fan_out,
+        }
+    }
 }
 
 /// A head with its cloud feature and the input normalisation folded into layer 0.
@@ -194,12 +218,7 @@ impl ValueField {
             let b = &self.weights[&format!("{field}.head.{l}.bias")].data;
             let (fan_out, fan_in) = (w.shape[0], w.shape[1]);
             if l > 0 {
-                layers.push(Dense {
-                    w: w.data.clone(),
-                    b: b.clone(),
-                    fan_in,
-                    fan_out,
-                });
+                layers.push(Dense::new(w.data.clone(), b.clone(), fan_out, fan_in));
                 continue;
             }
             // W·[f ‖ (p − μ)/σ] + b = W_p'·p + (b + W_f·f − W_p'·μ), W_p' = W_p / σ.
@@ -224,12 +243,7 @@ impl ValueField {
                 }
                 bias[o] += acc as f32;
             }
-            layers.push(Dense {
-                w: wp,
-                b: bias,
-                fan_in: 9,
-                fan_out,
-            });
+            layers.push(Dense::new(wp, bias, fan_out, 9));
         }
         FoldedHead { layers }
     }
@@ -280,13 +294,16 @@ fn sigmoid(z: f32) -> f32 {
     1.0 / (1.0 + (-z).exp())
 }
 
-/// `out[rows × n] = x[rows × k] · wᵀ + b` with `w` `[n, k]` row-major.
-fn dense_forward(d: &Dense, rows: usize, x: &[f32], out: &mut [f32]) {
+/// `out[r · ldo + o] = b[o] + Σ x[r · ldx + j] · w[o, j]` through `gemm`, where the
+/// packed kernel does not run.
+fn dense_forward(d: &Dense, rows: usize, x: &[f32], ldx: usize, out: &mut [f32], ldo: usize) {
     let (k, n) = (d.fan_in, d.fan_out);
-    for r in out.chunks_exact_mut(n) {
-        r.copy_from_slice(&d.b);
+    for r in out.chunks_exact_mut(ldo).take(rows) {
+        r[..n].copy_from_slice(&d.b);
     }
-    // SAFETY: the slices hold rows×k, n×k and rows×n values, matching the strides.
+    assert!(rows == 0 || (x.len() >= (rows - 1) * ldx + k && out.len() >= (rows - 1) * ldo + n));
+    // SAFETY: the assert bounds rows of x (stride ldx, k used) and of out (stride ldo, n
+    // used); w holds n×k.
     unsafe {
         gemm::gemm(
             rows,
@@ -294,11 +311,11 @@ fn dense_forward(d: &Dense, rows: usize, x: &[f32], out: &mut [f32]) {
             k,
             out.as_mut_ptr(),
             1,
-            n as isize,
+            ldo as isize,
             true,
             x.as_ptr(),
             1,
-            k as isize,
+            ldx as isize,
             d.w.as_ptr(),
             k as isize,
             1,
@@ -312,9 +329,10 @@ fn dense_forward(d: &Dense, rows: usize, x: &[f32], out: &mut [f32]) {
     }
 }
 
-/// `gin[rows × k] = g[rows × n] · w` with `w` `[n, k]` row-major.
-fn dense_backward(d: &Dense, rows: usize, g: &[f32], gin: &mut [f32]) {
+/// `gin[r · ldi + j] = Σ g[r · ldg + o] · w[o, j]` through `gemm`.
+fn dense_backward(d: &Dense, rows: usize, g: &[f32], ldg: usize, gin: &mut [f32], ldi: usize) {
     let (k, n) = (d.fan_in, d.fan_out);
+    assert!(rows == 0 || (g.len() >= (rows - 1) * ldg + n && gin.len() >= (rows - 1) * ldi + k));
     // SAFETY: as in `dense_forward`.
     unsafe {
         gemm::gemm(
@@ -323,11 +341,11 @@ fn dense_backward(d: &Dense, rows: usize, g: &[f32], gin: &mut [f32]) {
             n,
             gin.as_mut_ptr(),
             1,
-            k as isize,
+            ldi as isize,
             false,
             g.as_ptr(),
             1,
-            n as isize,
+            ldg as isize,
             d.w.as_ptr(),
             1,
             k as isize,
@@ -343,21 +361,32 @@ fn dense_backward(d: &Dense, rows: usize, g: &[f32], gin: &mut [f32]) {
 
 impl FoldedHead {
     /// Raw outputs for one chunk; with `keep`, the post-ReLU activations of every hidden
-    /// layer are kept for the backward pass. The caller flushes subnormals on the thread.
+    /// layer (rows padded as the packed layer's outputs) are kept for the backward pass.
+    /// The caller flushes subnormals on the thread.
     fn forward_chunk(&self, poses: &[[f32; 9]], keep: Option<&mut Vec<Vec<f32>>>) -> Vec<f32> {
         let rows = poses.len();
         let mut x: Vec<f32> = poses.iter().flatten().copied().collect();
+        let mut ldx = 9;
         let mut kept = Vec::new();
         let last = self.layers.len() - 1;
         for (l, d) in self.layers.iter().enumerate() {
-            let mut y = vec![0.0f32; rows * d.fan_out];
-            dense_forward(d, rows, &x, &mut y);
-            if l < last {
-                for v in &mut y {
-                    *v = v.max(0.0);
+            let ldo = d.forward.stride();
+            let mut y = vec![0.0f32; rows * ldo];
+            let epilogue = if l < last {
+                Epilogue::Relu
+            } else {
+                Epilogue::None
+            };
+            if d.forward.forward(rows, &x, ldx, &mut y, epilogue).is_none() {
+                dense_forward(d, rows, &x, ldx, &mut y, ldo);
+                if l < last {
+                    for v in &mut y {
+                        *v = v.max(0.0);
+                    }
                 }
             }
             let prev = std::mem::replace(&mut x, y);
+            ldx = ldo;
             if keep.is_some() && l > 0 {
                 kept.push(prev);
             }
@@ -365,7 +394,7 @@ impl FoldedHead {
         if let Some(k) = keep {
             *k = kept;
         }
-        x
+        x.chunks_exact(ldx).map(|r| r[0]).collect()
     }
 
     /// Outputs for all poses.
@@ -394,23 +423,35 @@ impl FoldedHead {
                 let mut acts = Vec::new();
                 let z = self.forward_chunk(c, Some(&mut acts));
                 let mut g: Vec<f32> = z.iter().map(|&z| dz(z)).collect();
+                let mut ldg = 1;
                 for l in (0..self.layers.len()).rev() {
                     let d = &self.layers[l];
-                    let mut gin = vec![0.0f32; rows * d.fan_in];
-                    dense_backward(d, rows, &g, &mut gin);
-                    if l > 0 {
-                        // ReLU′ of the layer below, from its kept output.
-                        for (gi, a) in gin.iter_mut().zip(&acts[l - 1]) {
-                            if *a <= 0.0 {
-                                *gi = 0.0;
+                    let ldi = d.backward.stride();
+                    let mut gin = vec![0.0f32; rows * ldi];
+                    // ReLU′ of the layer below, from its kept output.
+                    let epilogue = match l {
+                        0 => Epilogue::None,
+                        _ => Epilogue::Mask(&acts[l - 1], ldi),
+                    };
+                    if d.backward
+                        .forward(rows, &g, ldg, &mut gin, epilogue)
+                        .is_none()
+                    {
+                        dense_backward(d, rows, &g, ldg, &mut gin, ldi);
+                        if l > 0 {
+                            for (gi, a) in gin.iter_mut().zip(&acts[l - 1]) {
+                                if *a <= 0.0 {
+                                    *gi = 0.0;
+                                }
                             }
                         }
                     }
                     g = gin;
+                    ldg = ldi;
                 }
                 z.into_iter()
                     .enumerate()
-                    .map(|(r, z)| (z, std::array::from_fn(|j| g[r * 9 + j])))
+                    .map(|(r, z)| (z, std::array::from_fn(|j| g[r * ldg + j])))
                     .collect::<Vec<_>>()
             })
             .collect()
@@ -454,6 +495,16 @@ pub fn answer(
 }
 
 impl Embedded {
+    /// Floating-point operations of one pose through both heads (a multiply and an add
+    /// per weight): the work [`Embedded::query`] does per pose.
+    pub fn flops_per_pose(&self) -> f64 {
+        [&self.path_length, &self.collision]
+            .iter()
+            .flat_map(|h| &h.layers)
+            .map(|d| 2.0 * (d.fan_in * d.fan_out) as f64)
+            .sum()
+    }
+
     /// Both predictions for every pose (9 numbers each, object frame).
     pub fn query(&self, poses: &[[f32; 9]]) -> Vec<Prediction> {
         let (v, c) = rayon::join(
@@ -540,15 +591,65 @@ mod tests {
     use crate::flush::tiny_product;
 
     #[test]
+    fn the_packed_kernel_agrees_with_gemm() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut random =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        // Shapes off the panel and block sizes: 37 outputs, 23 inputs, 13 rows.
+        let (n, k, rows) = (37, 23, 13);
+        let d = Dense::new(random(n * k), random(n), n, k);
+        let (ldx, ldo) = (k + 2, d.forward.stride());
+        let x = random(rows * ldx);
+        let mut want = vec![0.0; rows * ldo];
+        dense_forward(&d, rows, &x, ldx, &mut want, ldo);
+        let mut got = vec![0.0; rows * ldo];
+        let close = |a: &[f32], b: &[f32], cols: usize, ld: usize| {
+            for r in 0..rows {
+                for c in 0..cols {
+                    let (a, b) = (a[r * ld + c], b[r * ld + c]);
+                    assert!(
+                        (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                        "{r},{c}: {a} vs {b}"
+                    );
+                }
+            }
+        };
+        if d.forward
+            .forward(rows, &x, ldx, &mut got, Epilogue::None)
+            .is_none()
+        {
+            return; // neither AVX-512 nor AVX2 with FMA: only the gemm path runs here
+        }
+        close(&got, &want, n, ldo);
+        d.forward
+            .forward(rows, &x, ldx, &mut got, Epilogue::Relu)
+            .unwrap();
+        let relu: Vec<f32> = want.iter().map(|v| v.max(0.0)).collect();
+        close(&got, &relu, n, ldo);
+        // Backward: gin = g·w, masked where the activation below is not positive.
+        let ldi = d.backward.stride();
+        let g = random(rows * ldo);
+        let acts = random(rows * ldi);
+        let mut want = vec![0.0; rows * ldi];
+        dense_backward(&d, rows, &g, ldo, &mut want, ldi);
+        for (w, a) in want.iter_mut().zip(&acts) {
+            if *a <= 0.0 {
+                *w = 0.0;
+            }
+        }
+        let mut got = vec![0.0; rows * ldi];
+        d.backward
+            .forward(rows, &g, ldo, &mut got, Epilogue::Mask(&acts, ldi))
+            .unwrap();
+        close(&got, &want, k, ldi);
+    }
+
+    #[test]
     fn the_kernel_computes_subnormal_products_as_zeros_and_leaves_the_caller_as_it_was() {
         // Every product is 1e-40, below f32's normal range: flushed, the output is the bias.
         let head = FoldedHead {
-            layers: vec![Dense {
-                w: vec![1e-20; 9],
-                b: vec![0.0],
-                fan_in: 9,
-                fan_out: 1,
-            }],
+            layers: vec![Dense::new(vec![1e-20; 9], vec![0.0], 1, 9)],
         };
         let out = head.forward(&[[1e-20f32; 9]; 4]);
         if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {

@@ -14,6 +14,7 @@ pub mod data;
 pub mod device;
 mod flush;
 pub mod infer;
+mod kernel;
 pub mod metrics;
 pub mod net;
 pub mod train;

@@ -4,8 +4,10 @@
 //! 300 steps of one episode for an untrained field (with and without the descent guide,
 //! `[cost] guide_speed`), for the same field with one head weight in 30 made subnormal
 //! (as long training leaves them: the latency depends on the weights only through such
-//! values), and for a trained model when `NMF_BENCH_MODEL` names its directory; then
-//! criterion's estimate of one step from a fixed state.
+//! values), and for a trained model when `NMF_BENCH_MODEL` names its directory; the same
+//! at STORM's 500 particles; the fields' rate on one step's poses beside the machine's
+//! GEMM rate measured in the same run; then criterion's estimate of one step from a fixed
+//! state.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nmf_core::Object;
@@ -57,6 +59,67 @@ fn with_subnormal_head_weights(field: &ValueField) -> ValueField {
     ValueField::new(field.description.clone(), weights)
 }
 
+/// The fastest of `runs` calls of `f` (seconds) after one warm-up: a rate's best
+/// estimate on a machine whose neighbours slow it from time to time.
+fn fastest_seconds(runs: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    (0..runs)
+        .map(|_| {
+            let start = std::time::Instant::now();
+            f();
+            start.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The machine's single-precision GEMM rate (GFLOP/s): a 1,536³ product by the `gemm`
+/// crate on all threads, the ceiling the fields' small layers are held against.
+fn gemm_rate() -> f64 {
+    let n = 1536;
+    let a = vec![1.0f32; n * n];
+    let b = vec![0.5f32; n * n];
+    let mut c = vec![0.0f32; n * n];
+    let threads = rayon::current_num_threads();
+    let seconds = fastest_seconds(3, || {
+        // SAFETY: three n × n row-major matrices.
+        unsafe {
+            gemm::gemm(
+                n,
+                n,
+                n,
+                c.as_mut_ptr(),
+                1,
+                n as isize,
+                false,
+                a.as_ptr(),
+                1,
+                n as isize,
+                b.as_ptr(),
+                1,
+                n as isize,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::Rayon(threads),
+            )
+        }
+    });
+    2.0 * (n * n * n) as f64 / seconds / 1e9
+}
+
+/// One control step's poses for the fields: `particles` × the task steps of the
+/// horizon.
+fn step_poses(mpc: &Mppi) -> Vec<[f32; 9]> {
+    let steps = (0..mpc.config().horizon)
+        .filter(|t| (t + 1) % mpc.costs().task_every == 0 || *t == mpc.config().horizon - 1)
+        .count();
+    (0..mpc.config().particles * steps)
+        .map(|i| std::array::from_fn(|j| ((i * 9 + j) as f32 * 0.618).fract() - 0.5))
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     let bench = Bench::panda(Object::builtin("box_a").unwrap()).unwrap();
     let field = ValueField::untrained(&ModelConfig::default(), 0);
@@ -95,13 +158,63 @@ fn bench(c: &mut Criterion) {
         .unwrap();
     let name = "untrained, 1 head weight in 30 subnormal";
     episode(name, &bench, &mut mpc, &subnormal, &config, &spec);
-    if let Some(dir) = std::env::var_os("NMF_BENCH_MODEL") {
-        let trained = ValueField::load(std::path::Path::new(&dir))
-            .unwrap()
-            .embed_object(&bench.object, 0)
-            .unwrap();
+    let trained = std::env::var_os("NMF_BENCH_MODEL").map(|dir| {
+        let field = ValueField::load(std::path::Path::new(&dir)).unwrap();
         let name = format!("trained model {}", dir.to_string_lossy());
-        episode(&name, &bench, &mut mpc, &trained, &config, &spec);
+        (name, field.embed_object(&bench.object, 0).unwrap())
+    });
+    if let Some((name, trained)) = &trained {
+        episode(name, &bench, &mut mpc, trained, &config, &spec);
+    }
+
+    // STORM's 500 particles (the issue's target: 20 ms a step), and the fields' rate
+    // on a step's poses against the machine's GEMM rate, measured here, in this run.
+    let storm = MppiConfig {
+        particles: 500,
+        ..MppiConfig::default()
+    };
+    let mut mpc500 = Mppi::new(
+        &bench.robot,
+        &bench.acceleration_limits,
+        storm,
+        costs.clone(),
+    )
+    .unwrap();
+    episode(
+        "untrained, 500 particles",
+        &bench,
+        &mut mpc500,
+        &embedded,
+        &config,
+        &spec,
+    );
+    if let Some((name, trained)) = &trained {
+        let name = format!("{name}, 500 particles");
+        episode(&name, &bench, &mut mpc500, trained, &config, &spec);
+    }
+    // The fields' rate on those poses (both heads) against the GEMM rate: the fastest
+    // of five interleaved rounds of each, so a slow spell of the machine hits both.
+    let poses = [step_poses(&mpc), step_poses(&mpc500)];
+    let (mut peak, mut fields) = (0.0f64, [f64::INFINITY; 2]);
+    for _ in 0..5 {
+        peak = peak.max(gemm_rate());
+        for (best, poses) in fields.iter_mut().zip(&poses) {
+            *best = best.min(fastest_seconds(20, || {
+                std::hint::black_box(embedded.query(poses));
+            }));
+        }
+    }
+    for ((m, poses), seconds) in [&mpc, &mpc500].iter().zip(&poses).zip(fields) {
+        let rate = embedded.flops_per_pose() * poses.len() as f64 / seconds / 1e9;
+        eprintln!(
+            "fields, {} poses ({} particles), both heads: {:.2} ms, {rate:.1} GFLOP/s = \
+             {:.0} % of this machine's GEMM rate ({peak:.1} GFLOP/s, 1,536³ by gemm on {} threads)",
+            poses.len(),
+            m.config().particles,
+            1e3 * seconds,
+            100.0 * rate / peak,
+            rayon::current_num_threads()
+        );
     }
 
     let world = World {
