@@ -8,10 +8,13 @@
 //! large share of the work (`cargo bench -p nmf-model --bench fields`). Other CPUs keep
 //! the `gemm` path in `infer.rs`.
 
-/// Outputs per panel, and rows per register block.
+/// Outputs per panel.
 pub(crate) const NR: usize = 16;
+/// Rows per register block: AVX2, 6 rows × 1 panel in 12 of 16 registers; AVX-512, 12
+/// rows × 2 panels in 24 of 32.
+#[cfg(target_arch = "x86_64")]
 const MR: usize = 6;
-/// Rows per register block with AVX-512: 12 rows × 2 panels fill 24 of 32 registers.
+#[cfg(target_arch = "x86_64")]
 const MR512: usize = 12;
 
 /// A dense layer's weights `[n, k]` as panels of [`NR`] outputs, each `k × NR` values
@@ -29,6 +32,23 @@ pub(crate) enum Epilogue<'a> {
     Relu,
     /// Zero where the forward activation (`[rows × stride]`) is not positive: ReLU′.
     Mask(&'a [f32], usize),
+}
+
+/// One register block's operands: `m` rows × `width` panels, the slices starting at
+/// its first row and panel.
+#[cfg(target_arch = "x86_64")]
+struct Tile<'a> {
+    m: usize,
+    width: usize,
+    k: usize,
+    x: &'a [f32],
+    ldx: usize,
+    panels: &'a [f32],
+    bias: &'a [f32],
+    out: &'a mut [f32],
+    ldo: usize,
+    relu: bool,
+    mask: Option<(&'a [f32], usize)>,
 }
 
 impl Packed {
@@ -72,111 +92,87 @@ impl Packed {
         }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the feature is present; the asserts above bound every access.
-            unsafe { self.forward_avx512(rows, x, ldx, out, epilogue) };
+            self.tiles(rows, x, ldx, out, epilogue, MR512, 2, |t| {
+                macro_rules! blocks {
+                    ($($m:literal)*) => {
+                        match (t.m, t.width) {
+                            $(($m, 2) => block512::<$m, 2>(t),)*
+                            $(($m, _) => block512::<$m, 1>(t),)*
+                            _ => unreachable!(),
+                        }
+                    };
+                }
+                // SAFETY: the feature is present; `tiles` hands each block slices that
+                // hold it.
+                unsafe { blocks!(1 2 3 4 5 6 7 8 9 10 11 12) }
+            });
             return Some(());
         }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
-            // SAFETY: the features are present; the asserts above bound every access.
-            unsafe { self.forward_avx2(rows, x, ldx, out, epilogue) };
+            self.tiles(rows, x, ldx, out, epilogue, MR, 1, |t| {
+                // SAFETY: as above.
+                unsafe {
+                    match t.m {
+                        6 => block::<6>(t),
+                        5 => block::<5>(t),
+                        4 => block::<4>(t),
+                        3 => block::<3>(t),
+                        2 => block::<2>(t),
+                        _ => block::<1>(t),
+                    }
+                }
+            });
             return Some(());
         }
         let _ = (rows, x, ldx, out, epilogue);
         None
     }
 
+    /// Walks the output in register blocks of up to `mr` rows × `max_width` panels and
+    /// hands each to `f` with its operands. The asserts of [`Packed::forward`] make every
+    /// block's slices hold its rows.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn forward_avx512(
+    #[allow(clippy::too_many_arguments)]
+    fn tiles(
         &self,
         rows: usize,
         x: &[f32],
         ldx: usize,
         out: &mut [f32],
         epilogue: Epilogue,
+        mr: usize,
+        max_width: usize,
+        mut f: impl FnMut(Tile),
     ) {
-        let ldo = self.stride();
+        let (ldo, k) = (self.stride(), self.k);
         let panels = ldo / NR;
         let mut p = 0;
         while p < panels {
-            // Two panels side by side where there are two: 12 rows × 32 outputs in 24
-            // of the 32 registers.
-            let two = panels - p >= 2;
-            let width = if two { 2 } else { 1 };
-            let panel = &self.panels[p * self.k * NR..(p + width) * self.k * NR];
-            let bias = &self.bias[p * NR..(p + width) * NR];
+            let width = (panels - p).min(max_width);
             let mut r = 0;
             while r < rows {
-                let m = (rows - r).min(MR512);
-                let xs = &x[r * ldx..];
-                let os = &mut out[r * ldo + p * NR..];
-                let mask = match epilogue {
-                    Epilogue::Mask(a, ld) => Some((&a[r * ld + p * NR..], ld)),
-                    _ => None,
-                };
-                let relu = matches!(epilogue, Epilogue::Relu);
-                let k = self.k;
-                // SAFETY: m rows of x (stride ldx, k used), of out and of the mask
-                // (stride ldo / ld, width · NR used from the panel's column) lie in the
-                // slices.
-                unsafe {
-                    macro_rules! rows {
-                        ($($m:literal)*) => {
-                            match (m, two) {
-                                $(($m, true) => block512::<$m, 2>(k, xs, ldx, panel, bias, os, ldo, relu, mask),)*
-                                $(($m, false) => block512::<$m, 1>(k, xs, ldx, panel, bias, os, ldo, relu, mask),)*
-                                _ => unreachable!(),
-                            }
-                        };
-                    }
-                    rows!(1 2 3 4 5 6 7 8 9 10 11 12)
-                }
+                let m = (rows - r).min(mr);
+                f(Tile {
+                    m,
+                    width,
+                    k,
+                    x: &x[r * ldx..],
+                    ldx,
+                    panels: &self.panels[p * k * NR..(p + width) * k * NR],
+                    bias: &self.bias[p * NR..(p + width) * NR],
+                    out: &mut out[r * ldo + p * NR..],
+                    ldo,
+                    relu: matches!(epilogue, Epilogue::Relu),
+                    mask: match epilogue {
+                        Epilogue::Mask(a, ld) => Some((&a[r * ld + p * NR..], ld)),
+                        _ => None,
+                    },
+                });
                 r += m;
             }
             p += width;
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn forward_avx2(
-        &self,
-        rows: usize,
-        x: &[f32],
-        ldx: usize,
-        out: &mut [f32],
-        epilogue: Epilogue,
-    ) {
-        let ldo = self.stride();
-        for p in 0..ldo / NR {
-            let panel = &self.panels[p * self.k * NR..(p + 1) * self.k * NR];
-            let bias = &self.bias[p * NR..(p + 1) * NR];
-            let mut r = 0;
-            while r < rows {
-                let m = (rows - r).min(MR);
-                let xs = &x[r * ldx..];
-                let os = &mut out[r * ldo + p * NR..];
-                let mask = match epilogue {
-                    Epilogue::Mask(a, ld) => Some((&a[r * ld + p * NR..], ld)),
-                    _ => None,
-                };
-                let relu = matches!(epilogue, Epilogue::Relu);
-                // SAFETY: m rows of x (stride ldx, k used), of out and of the mask
-                // (stride ldo / ld, NR used from the panel's column) lie in the slices.
-                unsafe {
-                    match m {
-                        6 => block::<6>(self.k, xs, ldx, panel, bias, os, ldo, relu, mask),
-                        5 => block::<5>(self.k, xs, ldx, panel, bias, os, ldo, relu, mask),
-                        4 => block::<4>(self.k, xs, ldx, panel, bias, os, ldo, relu, mask),
-                        3 => block::<3>(self.k, xs, ldx, panel, bias, os, ldo, relu, mask),
-                        2 => block::<2>(self.k, xs, ldx, panel, bias, os, ldo, relu, mask),
-                        _ => block::<1>(self.k, xs, ldx, panel, bias, os, ldo, relu, mask),
-                    }
-                }
-                r += m;
-            }
         }
     }
 }
@@ -184,18 +180,19 @@ impl Packed {
 /// One block of `M` rows × [`NR`] outputs.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn block<const M: usize>(
-    k: usize,
-    x: &[f32],
-    ldx: usize,
-    panel: &[f32],
-    bias: &[f32],
-    out: &mut [f32],
-    ldo: usize,
-    relu: bool,
-    mask: Option<(&[f32], usize)>,
-) {
+unsafe fn block<const M: usize>(t: Tile) {
+    let Tile {
+        k,
+        x,
+        ldx,
+        panels: panel,
+        bias,
+        out,
+        ldo,
+        relu,
+        mask,
+        ..
+    } = t;
     use std::arch::x86_64::*;
     debug_assert!(panel.len() >= k * NR && bias.len() >= NR);
     debug_assert!(x.len() >= (M - 1) * ldx + k && out.len() >= (M - 1) * ldo + NR);
@@ -236,18 +233,19 @@ unsafe fn block<const M: usize>(
 /// panel and row.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn block512<const M: usize, const P: usize>(
-    k: usize,
-    x: &[f32],
-    ldx: usize,
-    panels: &[f32],
-    bias: &[f32],
-    out: &mut [f32],
-    ldo: usize,
-    relu: bool,
-    mask: Option<(&[f32], usize)>,
-) {
+unsafe fn block512<const M: usize, const P: usize>(t: Tile) {
+    let Tile {
+        k,
+        x,
+        ldx,
+        panels,
+        bias,
+        out,
+        ldo,
+        relu,
+        mask,
+        ..
+    } = t;
     use std::arch::x86_64::*;
     debug_assert!(panels.len() >= P * k * NR && bias.len() >= P * NR);
     debug_assert!(x.len() >= (M - 1) * ldx + k && out.len() >= (M - 1) * ldo + P * NR);
