@@ -278,13 +278,7 @@ impl GraspConfig {
                 (l.min(*d), h.max(*d))
             });
         let steps = ((hi - lo) / 0.001).round() as usize;
-        let depths = (0..=steps).map(|i| {
-            if steps == 0 {
-                lo
-            } else {
-                lo + (hi - lo) * i as f64 / steps as f64
-            }
-        });
+        let depths = (0..=steps).map(|i| lo + (hi - lo) * i as f64 / steps.max(1) as f64);
         let cone = self.friction.atan();
         let origin = Point3::from(tcp.translation.vector);
         depths

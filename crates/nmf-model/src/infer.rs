@@ -379,11 +379,7 @@ impl FoldedHead {
             };
             if d.forward.forward(rows, &x, ldx, &mut y, epilogue).is_none() {
                 dense_forward(d, rows, &x, ldx, &mut y, ldo);
-                if l < last {
-                    for v in &mut y {
-                        *v = v.max(0.0);
-                    }
-                }
+                epilogue.apply(&mut y);
             }
             let prev = std::mem::replace(&mut x, y);
             ldx = ldo;
@@ -431,20 +427,14 @@ impl FoldedHead {
                     // ReLU′ of the layer below, from its kept output.
                     let epilogue = match l {
                         0 => Epilogue::None,
-                        _ => Epilogue::Mask(&acts[l - 1], ldi),
+                        _ => Epilogue::Mask(&acts[l - 1]),
                     };
                     if d.backward
                         .forward(rows, &g, ldg, &mut gin, epilogue)
                         .is_none()
                     {
                         dense_backward(d, rows, &g, ldg, &mut gin, ldi);
-                        if l > 0 {
-                            for (gi, a) in gin.iter_mut().zip(&acts[l - 1]) {
-                                if *a <= 0.0 {
-                                    *gi = 0.0;
-                                }
-                            }
-                        }
+                        epilogue.apply(&mut gin);
                     }
                     g = gin;
                     ldg = ldi;
@@ -640,7 +630,7 @@ mod tests {
         }
         let mut got = vec![0.0; rows * ldi];
         d.backward
-            .forward(rows, &g, ldo, &mut got, Epilogue::Mask(&acts, ldi))
+            .forward(rows, &g, ldo, &mut got, Epilogue::Mask(&acts))
             .unwrap();
         close(&got, &want, k, ldi);
     }

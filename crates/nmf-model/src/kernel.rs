@@ -30,8 +30,26 @@ pub(crate) struct Packed {
 pub(crate) enum Epilogue<'a> {
     None,
     Relu,
-    /// Zero where the forward activation (`[rows × stride]`) is not positive: ReLU′.
-    Mask(&'a [f32], usize),
+    /// Zero where the forward activation, laid out as the output, is not positive:
+    /// ReLU′.
+    Mask(&'a [f32]),
+}
+
+impl Epilogue<'_> {
+    /// The epilogue as a pass of its own over `out`, for the `gemm` path.
+    pub fn apply(self, out: &mut [f32]) {
+        match self {
+            Epilogue::None => {}
+            Epilogue::Relu => out.iter_mut().for_each(|v| *v = v.max(0.0)),
+            Epilogue::Mask(a) => {
+                for (v, a) in out.iter_mut().zip(a) {
+                    if *a <= 0.0 {
+                        *v = 0.0;
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// One register block's operands: `m` rows × `width` panels, the slices starting at
@@ -48,7 +66,7 @@ struct Tile<'a> {
     out: &'a mut [f32],
     ldo: usize,
     relu: bool,
-    mask: Option<(&'a [f32], usize)>,
+    mask: Option<&'a [f32]>,
 }
 
 impl Packed {
@@ -87,8 +105,8 @@ impl Packed {
     ) -> Option<()> {
         assert!(ldx >= self.k && (rows == 0 || x.len() >= (rows - 1) * ldx + self.k));
         assert!(out.len() >= rows * self.stride());
-        if let Epilogue::Mask(m, ld) = epilogue {
-            assert!(ld == self.stride() && m.len() >= rows * ld);
+        if let Epilogue::Mask(m) = epilogue {
+            assert!(m.len() >= rows * self.stride());
         }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") {
@@ -166,7 +184,7 @@ impl Packed {
                     ldo,
                     relu: matches!(epilogue, Epilogue::Relu),
                     mask: match epilogue {
-                        Epilogue::Mask(a, ld) => Some((&a[r * ld + p * NR..], ld)),
+                        Epilogue::Mask(a) => Some(&a[r * ldo + p * NR..]),
                         _ => None,
                     },
                 });
@@ -181,27 +199,16 @@ impl Packed {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn block<const M: usize>(t: Tile) {
-    let Tile {
-        k,
-        x,
-        ldx,
-        panels: panel,
-        bias,
-        out,
-        ldo,
-        relu,
-        mask,
-        ..
-    } = t;
+    let (k, ldx, ldo, panel, bias, out) = (t.k, t.ldx, t.ldo, t.panels, t.bias, t.out);
     use std::arch::x86_64::*;
     debug_assert!(panel.len() >= k * NR && bias.len() >= NR);
-    debug_assert!(x.len() >= (M - 1) * ldx + k && out.len() >= (M - 1) * ldo + NR);
+    debug_assert!(t.x.len() >= (M - 1) * ldx + k && out.len() >= (M - 1) * ldo + NR);
     // SAFETY (whole body): the caller guarantees the lengths checked above.
     unsafe {
         let b0 = _mm256_loadu_ps(bias.as_ptr());
         let b1 = _mm256_loadu_ps(bias.as_ptr().add(8));
         let mut acc = [[b0, b1]; M];
-        let (xp, wp) = (x.as_ptr(), panel.as_ptr());
+        let (xp, wp) = (t.x.as_ptr(), panel.as_ptr());
         for j in 0..k {
             let w0 = _mm256_loadu_ps(wp.add(j * NR));
             let w1 = _mm256_loadu_ps(wp.add(j * NR + 8));
@@ -213,13 +220,13 @@ unsafe fn block<const M: usize>(t: Tile) {
         }
         let zero = _mm256_setzero_ps();
         for (r, a) in acc.iter_mut().enumerate() {
-            if relu {
+            if t.relu {
                 a[0] = _mm256_max_ps(a[0], zero);
                 a[1] = _mm256_max_ps(a[1], zero);
             }
-            if let Some((m, ld)) = mask {
-                let m0 = _mm256_loadu_ps(m.as_ptr().add(r * ld));
-                let m1 = _mm256_loadu_ps(m.as_ptr().add(r * ld + 8));
+            if let Some(m) = t.mask {
+                let m0 = _mm256_loadu_ps(m.as_ptr().add(r * ldo));
+                let m1 = _mm256_loadu_ps(m.as_ptr().add(r * ldo + 8));
                 a[0] = _mm256_and_ps(a[0], _mm256_cmp_ps::<_CMP_GT_OQ>(m0, zero));
                 a[1] = _mm256_and_ps(a[1], _mm256_cmp_ps::<_CMP_GT_OQ>(m1, zero));
             }
@@ -234,21 +241,10 @@ unsafe fn block<const M: usize>(t: Tile) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn block512<const M: usize, const P: usize>(t: Tile) {
-    let Tile {
-        k,
-        x,
-        ldx,
-        panels,
-        bias,
-        out,
-        ldo,
-        relu,
-        mask,
-        ..
-    } = t;
+    let (k, ldx, ldo, panels, bias, out) = (t.k, t.ldx, t.ldo, t.panels, t.bias, t.out);
     use std::arch::x86_64::*;
     debug_assert!(panels.len() >= P * k * NR && bias.len() >= P * NR);
-    debug_assert!(x.len() >= (M - 1) * ldx + k && out.len() >= (M - 1) * ldo + P * NR);
+    debug_assert!(t.x.len() >= (M - 1) * ldx + k && out.len() >= (M - 1) * ldo + P * NR);
     // SAFETY (whole body): the caller guarantees the lengths checked above.
     unsafe {
         let zero = _mm512_setzero_ps();
@@ -257,7 +253,7 @@ unsafe fn block512<const M: usize, const P: usize>(t: Tile) {
             *b = _mm512_loadu_ps(bias.as_ptr().add(q * NR));
         }
         let mut acc = [b; M];
-        let (xp, wp) = (x.as_ptr(), panels.as_ptr());
+        let (xp, wp) = (t.x.as_ptr(), panels.as_ptr());
         let mut w = [zero; P];
         for j in 0..k {
             for (q, w) in w.iter_mut().enumerate() {
@@ -272,11 +268,11 @@ unsafe fn block512<const M: usize, const P: usize>(t: Tile) {
         }
         for (r, a) in acc.iter_mut().enumerate() {
             for (q, a) in a.iter_mut().enumerate() {
-                if relu {
+                if t.relu {
                     *a = _mm512_max_ps(*a, zero);
                 }
-                if let Some((m, ld)) = mask {
-                    let mv = _mm512_loadu_ps(m.as_ptr().add(r * ld + q * NR));
+                if let Some(m) = t.mask {
+                    let mv = _mm512_loadu_ps(m.as_ptr().add(r * ldo + q * NR));
                     *a = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(mv, zero), *a);
                 }
                 _mm512_storeu_ps(out.as_mut_ptr().add(r * ldo + q * NR), *a);

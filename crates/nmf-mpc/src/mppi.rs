@@ -178,8 +178,9 @@ impl Mppi {
         }
     }
 
-    /// Task-cost poses per rollout.
-    fn task_count(&self) -> usize {
+    /// Task-cost poses per rollout: the horizon steps where `[cost] task_every` puts the
+    /// task cost, and the last.
+    pub fn task_count(&self) -> usize {
         self.task_steps.iter().filter(|&&b| b).count()
     }
 

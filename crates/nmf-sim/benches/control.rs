@@ -112,10 +112,7 @@ fn gemm_rate() -> f64 {
 /// One control step's poses for the fields: `particles` × the task steps of the
 /// horizon.
 fn step_poses(mpc: &Mppi) -> Vec<[f32; 9]> {
-    let steps = (0..mpc.config().horizon)
-        .filter(|t| (t + 1) % mpc.costs().task_every == 0 || *t == mpc.config().horizon - 1)
-        .count();
-    (0..mpc.config().particles * steps)
+    (0..mpc.config().particles * mpc.task_count())
         .map(|i| std::array::from_fn(|j| ((i * 9 + j) as f32 * 0.618).fract() - 0.5))
         .collect()
 }
