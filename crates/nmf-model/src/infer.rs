@@ -5,6 +5,7 @@
 //! also back-propagates to the pose for the gradient of the grasp cost. Subnormal numbers
 //! compute as zeros there (flush-to-zero and denormals-are-zero, set per chunk).
 
+use std::cell::RefCell;
 use std::path::Path;
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
@@ -100,7 +101,39 @@ pub struct Embedded {
 /// batches, at most 512 rows (measured for 15,000 poses on 2 cores: 64 rows 932 ms,
 /// 128 875 ms, 512 830 ms, 2,048 825 ms).
 fn chunk_rows(n: usize) -> usize {
-    n.div_ceil(2 * rayon::current_num_threads()).clamp(32, 512)
+    n.div_ceil(2 * rayon::current_num_threads())
+        .clamp(INLINE_POSES, 512)
+}
+
+/// Batches of at most this many poses (one chunk) run on the caller's thread: for the
+/// descent guide's one pose a call, a trip to the thread pool costs more than the work.
+const INLINE_POSES: usize = 32;
+
+/// `f` on each chunk of `poses`, in parallel unless there is only one.
+fn by_chunks<T: Send>(
+    poses: &[[f32; 9]],
+    f: impl Fn(&[[f32; 9]]) -> Vec<T> + Sync + Send,
+) -> Vec<T> {
+    if poses.len() <= INLINE_POSES {
+        return f(poses);
+    }
+    poses
+        .par_chunks(chunk_rows(poses.len()))
+        .flat_map_iter(f)
+        .collect()
+}
+
+/// `a` and `b` (the two heads on `n` poses), in parallel unless `n` is one chunk.
+fn both<A: Send, B: Send>(
+    n: usize,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if n <= INLINE_POSES {
+        (a(), b())
+    } else {
+        rayon::join(a, b)
+    }
 }
 
 impl ValueField {
@@ -359,49 +392,56 @@ fn dense_backward(d: &Dense, rows: usize, g: &[f32], ldg: usize, gin: &mut [f32]
     }
 }
 
+thread_local! {
+    /// Each thread's layer outputs for [`FoldedHead::forward_chunk`], kept from chunk to
+    /// chunk: every call overwrites them, so they are not allocated and zero-filled anew.
+    static ACTIVATIONS: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+}
+
 impl FoldedHead {
-    /// Raw outputs for one chunk; with `keep`, the post-ReLU activations of every hidden
-    /// layer (rows padded as the packed layer's outputs) are kept for the backward pass.
-    /// The caller flushes subnormals on the thread.
-    fn forward_chunk(&self, poses: &[[f32; 9]], keep: Option<&mut Vec<Vec<f32>>>) -> Vec<f32> {
+    /// Raw outputs for one chunk; layer `l`'s output (post-ReLU for hidden layers, rows
+    /// padded as the packed layer's outputs) is left in `acts[l]`, which may be longer
+    /// (an earlier, larger chunk's) and is only ever overwritten. The caller flushes
+    /// subnormals on the thread.
+    fn forward_chunk(&self, poses: &[[f32; 9]], acts: &mut Vec<Vec<f32>>) -> Vec<f32> {
         let rows = poses.len();
-        let mut x: Vec<f32> = poses.iter().flatten().copied().collect();
-        let mut ldx = 9;
-        let mut kept = Vec::new();
+        if acts.len() < self.layers.len() {
+            acts.resize_with(self.layers.len(), Vec::new);
+        }
         let last = self.layers.len() - 1;
+        let mut ldx = 9;
         for (l, d) in self.layers.iter().enumerate() {
+            let (below, rest) = acts.split_at_mut(l);
+            let x = below.last().map_or(poses.as_flattened(), |a| &a[..]);
             let ldo = d.forward.stride();
-            let mut y = vec![0.0f32; rows * ldo];
+            if rest[0].len() < rows * ldo {
+                rest[0].resize(rows * ldo, 0.0);
+            }
+            let y = &mut rest[0][..rows * ldo];
             let epilogue = if l < last {
                 Epilogue::Relu
             } else {
                 Epilogue::None
             };
-            if d.forward.forward(rows, &x, ldx, &mut y, epilogue).is_none() {
-                dense_forward(d, rows, &x, ldx, &mut y, ldo);
-                epilogue.apply(&mut y);
+            if d.forward.forward(rows, x, ldx, y, epilogue).is_none() {
+                dense_forward(d, rows, x, ldx, y, ldo);
+                epilogue.apply(y);
             }
-            let prev = std::mem::replace(&mut x, y);
             ldx = ldo;
-            if keep.is_some() && l > 0 {
-                kept.push(prev);
-            }
         }
-        if let Some(k) = keep {
-            *k = kept;
-        }
-        x.chunks_exact(ldx).map(|r| r[0]).collect()
+        acts[last]
+            .chunks_exact(ldx)
+            .take(rows)
+            .map(|r| r[0])
+            .collect()
     }
 
     /// Outputs for all poses.
     fn forward(&self, poses: &[[f32; 9]]) -> Vec<f32> {
-        poses
-            .par_chunks(chunk_rows(poses.len()))
-            .flat_map_iter(|c| {
-                let _flush = crate::flush::Flushing::new();
-                self.forward_chunk(c, None)
-            })
-            .collect()
+        by_chunks(poses, |c| {
+            let _flush = crate::flush::Flushing::new();
+            ACTIVATIONS.with_borrow_mut(|acts| self.forward_chunk(c, acts))
+        })
     }
 
     /// Outputs and the gradient of `weight(z)·z`-shaped costs: `dz` maps each raw output
@@ -409,22 +449,20 @@ impl FoldedHead {
     fn forward_backward(
         &self,
         poses: &[[f32; 9]],
-        dz: impl Fn(f32) -> f32 + Sync,
+        dz: impl Fn(f32) -> f32 + Sync + Send,
     ) -> Vec<(f32, [f32; 9])> {
-        poses
-            .par_chunks(chunk_rows(poses.len()))
-            .flat_map_iter(|c| {
-                let _flush = crate::flush::Flushing::new();
-                let rows = c.len();
-                let mut acts = Vec::new();
-                let z = self.forward_chunk(c, Some(&mut acts));
+        by_chunks(poses, |c| {
+            let _flush = crate::flush::Flushing::new();
+            let rows = c.len();
+            ACTIVATIONS.with_borrow_mut(|acts| {
+                let z = self.forward_chunk(c, acts);
                 let mut g: Vec<f32> = z.iter().map(|&z| dz(z)).collect();
                 let mut ldg = 1;
                 for l in (0..self.layers.len()).rev() {
                     let d = &self.layers[l];
                     let ldi = d.backward.stride();
                     let mut gin = vec![0.0f32; rows * ldi];
-                    // ReLU′ of the layer below, from its kept output.
+                    // ReLU′ of the layer below, from its output.
                     let epilogue = match l {
                         0 => Epilogue::None,
                         _ => Epilogue::Mask(&acts[l - 1]),
@@ -444,7 +482,7 @@ impl FoldedHead {
                     .map(|(r, z)| (z, std::array::from_fn(|j| g[r * ldg + j])))
                     .collect::<Vec<_>>()
             })
-            .collect()
+        })
     }
 }
 
@@ -497,7 +535,8 @@ impl Embedded {
 
     /// Both predictions for every pose (9 numbers each, object frame).
     pub fn query(&self, poses: &[[f32; 9]]) -> Vec<Prediction> {
-        let (v, c) = rayon::join(
+        let (v, c) = both(
+            poses.len(),
             || self.path_length.forward(poses),
             || self.collision.forward(poses),
         );
@@ -518,7 +557,8 @@ impl Embedded {
         threshold: f32,
     ) -> Vec<GraspCost> {
         let (scale, output) = (self.scale, self.output);
-        let (v, c) = rayon::join(
+        let (v, c) = both(
+            poses.len(),
             || {
                 self.path_length
                     .forward_backward(poses, |z| output.derivative(z) * scale)

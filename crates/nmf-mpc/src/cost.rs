@@ -61,23 +61,23 @@ impl GraspCost<'_> {
 
 impl TaskCost for GraspCost<'_> {
     fn evaluate(&self, gripper_poses: &[Pose], times: &[f64], out: &mut [f64]) {
-        let local: Vec<Pose> = gripper_poses
-            .iter()
+        let (local, poses): (Vec<Pose>, Vec<[f32; 9]>) = gripper_poses
+            .par_iter()
             .zip(times)
-            .map(|(g, &t)| moved(&self.object_pose, &self.velocity, t).inverse() * g)
+            .map(|(g, &t)| {
+                let local = moved(&self.object_pose, &self.velocity, t).inverse() * g;
+                (local, pose9(&local))
+            })
+            .unzip();
+        let predictions = self.field.query(&poses);
+        // The exact check only where the field does not already say collision.
+        let hits: Vec<bool> = local
+            .par_iter()
+            .zip(&predictions)
+            .map(|(pose, p)| f64::from(p.collision) >= self.threshold || self.touches(pose))
             .collect();
-        let poses: Vec<[f32; 9]> = local.iter().map(pose9).collect();
-        let touches: Vec<bool> = if self.geometry.is_some() {
-            local.par_iter().map(|p| self.touches(p)).collect()
-        } else {
-            vec![false; local.len()]
-        };
-        for ((o, p), touch) in out.iter_mut().zip(self.field.query(&poses)).zip(touches) {
-            let hit = if touch || f64::from(p.collision) >= self.threshold {
-                self.collision_weight
-            } else {
-                0.0
-            };
+        for ((o, p), hit) in out.iter_mut().zip(&predictions).zip(hits) {
+            let hit = if hit { self.collision_weight } else { 0.0 };
             *o = f64::from(p.path_length) + hit;
         }
     }
@@ -157,35 +157,39 @@ pub(crate) fn configuration_cost(
     q: &[f64],
     spheres: &mut WorldSpheres,
 ) -> (f64, Pose) {
-    // The Jacobian (for manipulability) comes with the TCP from one FK pass; skip it when
-    // the term is off.
-    let (tcp, jac) = if config.manipulability > 0.0 {
-        let (t, j) = world.robot.tcp_and_jacobian(q);
-        (t, Some(j))
-    } else {
-        (world.robot.tcp(q), None)
-    };
-    let gripper = tcp * Gripper::tcp().inverse();
+    // One pass of forward kinematics gives the spheres, the TCP and the Jacobian (for
+    // manipulability, skipped when the term is off).
+    let spheres_needed = config.self_collision > 0.0 || config.world_collision > 0.0;
+    let robot = world.robot;
     let mut cost = 0.0;
-    if config.self_collision > 0.0 || config.world_collision > 0.0 {
-        world.robot.world_spheres(q, spheres);
-        if config.self_collision > 0.0 && world.robot.self_collides(spheres) {
+    if spheres_needed {
+        robot.world_spheres(q, spheres);
+        if config.self_collision > 0.0 && robot.self_collides(spheres) {
             cost += config.self_collision;
         }
         if config.world_collision > 0.0 {
-            let table = world
-                .robot
-                .hits_table(spheres, nmf_core::TABLE_HEIGHT, None);
+            let table = robot.hits_table(spheres, nmf_core::TABLE_HEIGHT, None);
             let object = world.object.as_ref().is_some_and(|(grid, pose)| {
-                world
-                    .robot
-                    .hits_object(spheres, pose, grid, world.gripper_link)
+                robot.hits_object(spheres, pose, grid, world.gripper_link)
             });
             if table || object {
                 cost += config.world_collision;
             }
         }
     }
+    let (tcp, jac) = match (spheres_needed, config.manipulability > 0.0) {
+        (true, true) => {
+            let (t, j) = robot.tcp_and_jacobian_of(spheres);
+            (t, Some(j))
+        }
+        (true, false) => (robot.tcp_of(spheres), None),
+        (false, true) => {
+            let (t, j) = robot.tcp_and_jacobian(q);
+            (t, Some(j))
+        }
+        (false, false) => (robot.tcp(q), None),
+    };
+    let gripper = tcp * Gripper::tcp().inverse();
     if let Some(jac) = jac {
         let jjt: Matrix6<f64> = &jac * jac.transpose();
         let m = jjt.determinant().max(0.0).sqrt();

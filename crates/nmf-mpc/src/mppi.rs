@@ -8,7 +8,7 @@ use nmf_robot::{Robot, WorldSpheres};
 use rayon::prelude::*;
 
 use crate::cost::{World, configuration_cost, state_cost};
-use crate::noise::halton_knot_noise;
+use crate::noise::HaltonKnots;
 use crate::{CostConfig, Error, MppiConfig, Result, TaskCost};
 
 /// Joint positions and velocities.
@@ -41,7 +41,9 @@ pub struct Mppi {
     dts: Vec<f64>,
     /// Time left in the horizon after each step.
     remaining: Vec<f64>,
-    /// `particles × horizon × dof`, unit variance; redrawn every update.
+    /// The noise's Halton points and spline basis, and its last draw (`particles ×
+    /// horizon × dof`, unit variance), redrawn every update.
+    sampler: HaltonKnots,
     noise: Vec<f64>,
     /// Updates since the last reset (seeds the noise).
     updates: u64,
@@ -96,6 +98,7 @@ impl Mppi {
             dof,
             dts,
             remaining,
+            sampler: HaltonKnots::new(config.particles, h, dof, config.knots),
             noise,
             updates: 0,
             sigma,
@@ -276,13 +279,8 @@ impl Mppi {
         for _ in 0..self.config.iterations {
             // A fresh scramble of the Halton sequence each update: a fixed sample set
             // (STORM's default) can hold no sequence that brakes a drifting arm.
-            self.noise = halton_knot_noise(
-                n,
-                h,
-                dof,
-                self.config.knots,
-                nmf_core::seed::mix(self.config.seed ^ nmf_core::seed::mix(self.updates)),
-            );
+            let seed = nmf_core::seed::mix(self.config.seed ^ nmf_core::seed::mix(self.updates));
+            self.sampler.draw(seed, &mut self.noise);
             self.updates += 1;
             let this = &*self;
             let samples: Vec<(Vec<f64>, Rollout)> = (0..n)

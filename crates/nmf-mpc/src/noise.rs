@@ -1,10 +1,12 @@
 //! The exploration noise of MPPI (STORM's "halton-knot" samples): a scrambled Halton
 //! sequence over (joint, knot) made Gaussian, each joint's knots smoothed into a cubic
-//! B-spline over the horizon. Drawn once, as STORM does with fixed samples, so a control
-//! step costs no sampling.
+//! B-spline over the horizon. STORM keeps one fixed sample set; here every update
+//! scrambles the sequence afresh, so the points and the basis are computed once and a draw
+//! only shifts, transforms and blends them.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 /// The first `n` primes (Halton bases).
 fn primes(n: usize) -> Vec<u64> {
@@ -30,11 +32,11 @@ fn radical_inverse(mut i: u64, base: u64) -> f64 {
     r
 }
 
-/// A cubic uniform B-spline with control points `knots` (end points repeated so the
-/// curve starts and ends near them), sampled at `n` evenly spaced parameters.
-fn bspline(knots: &[f64], n: usize) -> Vec<f64> {
-    let m = knots.len();
-    let c = |i: isize| knots[i.clamp(0, m as isize - 1) as usize];
+/// The cubic uniform B-spline over `m` control points (end points repeated so the curve
+/// starts and ends near them) at `n` evenly spaced parameters: per parameter, the four
+/// control points it blends and their weights.
+fn bspline_basis(m: usize, n: usize) -> Vec<([usize; 4], [f64; 4])> {
+    let c = |i: isize| i.clamp(0, m as isize - 1) as usize;
     (0..n)
         .map(|s| {
             // Segments between control points -1 ..= m: parameter u in [0, m - 1].
@@ -46,74 +48,123 @@ fn bspline(knots: &[f64], n: usize) -> Vec<f64> {
             let seg = (u.floor() as isize).min(m as isize - 2).max(0);
             let t = u - seg as f64;
             let (t2, t3) = (t * t, t * t * t);
-            let b0 = (1.0 - t).powi(3) / 6.0;
-            let b1 = (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0;
-            let b2 = (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0;
-            let b3 = t3 / 6.0;
-            b0 * c(seg - 1) + b1 * c(seg) + b2 * c(seg + 1) + b3 * c(seg + 2)
+            let weights = [
+                (1.0 - t).powi(3) / 6.0,
+                (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+                (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
+                t3 / 6.0,
+            ];
+            ([c(seg - 1), c(seg), c(seg + 1), c(seg + 2)], weights)
         })
         .collect()
 }
 
-/// `samples × horizon × dof` unit-variance noise (per joint over all samples and steps),
-/// sample-major then step then joint.
-pub(crate) fn halton_knot_noise(
+/// The curve of [`bspline_basis`] through `knots` at one parameter.
+fn blend(knots: &[f64], (index, weight): &([usize; 4], [f64; 4])) -> f64 {
+    weight[0] * knots[index[0]]
+        + weight[1] * knots[index[1]]
+        + weight[2] * knots[index[2]]
+        + weight[3] * knots[index[3]]
+}
+
+/// The noise for one shape: `samples × horizon × dof`, `knots` per joint.
+pub(crate) struct HaltonKnots {
     samples: usize,
     horizon: usize,
     dof: usize,
     knots: usize,
-    seed: u64,
-) -> Vec<f64> {
-    let dims = dof * knots;
-    let bases = primes(dims + dims % 2);
-    // Cranley–Patterson rotation: a seeded shift of every dimension, modulo 1.
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let shift: Vec<f64> = bases.iter().map(|_| rng.random_range(0.0..1.0)).collect();
-    let mut out = vec![0.0; samples * horizon * dof];
-    for s in 0..samples {
+    dims: usize,
+    /// `samples × dims` radical inverses (`dims` = joints × knots, rounded up to even
+    /// for Box–Muller's pairs).
+    points: Vec<f64>,
+    basis: Vec<([usize; 4], [f64; 4])>,
+}
+
+impl HaltonKnots {
+    pub(crate) fn new(samples: usize, horizon: usize, dof: usize, knots: usize) -> HaltonKnots {
+        let dims = dof * knots;
+        let bases = primes(dims + dims % 2);
         // Skip the sequence's first points (all near 0 in every base).
-        let index = s as u64 + 20;
-        let u: Vec<f64> = bases
-            .iter()
-            .zip(&shift)
-            .map(|(&b, &d)| {
-                let v = (radical_inverse(index, b) + d).fract();
-                v.clamp(1e-12, 1.0 - 1e-12)
-            })
+        let points = (0..samples as u64)
+            .flat_map(|s| bases.iter().map(move |&b| radical_inverse(s + 20, b)))
             .collect();
-        // Box–Muller on pairs of dimensions: uniform → standard normal.
-        let mut z = Vec::with_capacity(u.len());
-        for pair in u.chunks(2) {
-            let r = (-2.0 * pair[0].ln()).sqrt();
-            let a = std::f64::consts::TAU * pair[1];
-            z.push(r * a.cos());
-            z.push(r * a.sin());
+        HaltonKnots {
+            samples,
+            horizon,
+            dof,
+            knots,
+            dims: bases.len(),
+            points,
+            basis: bspline_basis(knots, horizon),
         }
-        for j in 0..dof {
-            let curve = bspline(&z[j * knots..(j + 1) * knots], horizon);
-            for (t, v) in curve.into_iter().enumerate() {
-                out[(s * horizon + t) * dof + j] = v;
+    }
+
+    /// `samples × horizon × dof` unit-variance noise (per joint over all samples and
+    /// steps), sample-major then step then joint, into `out`; `seed` picks the scramble.
+    pub(crate) fn draw(&self, seed: u64, out: &mut Vec<f64>) {
+        let (horizon, dof, knots, dims) = (self.horizon, self.dof, self.knots, self.dims);
+        // Cranley–Patterson rotation: a seeded shift of every dimension, modulo 1.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let shift: Vec<f64> = (0..dims).map(|_| rng.random_range(0.0..1.0)).collect();
+        out.resize(self.samples * horizon * dof, 0.0);
+        out.par_chunks_mut(horizon * dof)
+            .zip(self.points.par_chunks(dims))
+            .for_each_init(
+                || Vec::with_capacity(dims),
+                |z, (sample, points)| {
+                    // Box–Muller on pairs of dimensions: uniform → standard normal.
+                    z.clear();
+                    let uniform =
+                        |k: usize| (points[k] + shift[k]).fract().clamp(1e-12, 1.0 - 1e-12);
+                    for k in (0..dims).step_by(2) {
+                        let r = (-2.0 * uniform(k).ln()).sqrt();
+                        let a = std::f64::consts::TAU * uniform(k + 1);
+                        z.push(r * a.cos());
+                        z.push(r * a.sin());
+                    }
+                    for j in 0..dof {
+                        let curve = &z[j * knots..(j + 1) * knots];
+                        for (t, b) in self.basis.iter().enumerate() {
+                            sample[t * dof + j] = blend(curve, b);
+                        }
+                    }
+                },
+            );
+        // Smoothing shrinks the variance; give each joint unit variance again.
+        let (mut sum, mut sq) = (vec![0.0; dof], vec![0.0; dof]);
+        for row in out.chunks_exact(dof) {
+            for (j, &v) in row.iter().enumerate() {
+                sum[j] += v;
+                sq[j] += v * v;
             }
         }
+        let count = (self.samples * horizon) as f64;
+        let (mean, scale): (Vec<f64>, Vec<f64>) = sum
+            .iter()
+            .zip(&sq)
+            .map(|(&sum, &sq)| {
+                let var = sq / count - (sum / count).powi(2);
+                let scale = if var > 1e-12 { 1.0 / var.sqrt() } else { 1.0 };
+                (sum / count, scale)
+            })
+            .unzip();
+        out.par_chunks_mut(dof).for_each(|row| {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = (*v - mean[j]) * scale[j];
+            }
+        });
     }
-    // Smoothing shrinks the variance; give each joint unit variance again.
-    for j in 0..dof {
-        let values = (0..samples * horizon).map(|k| out[k * dof + j]);
-        let (sum, sq) = values.fold((0.0, 0.0), |(a, b), v| (a + v, b + v * v));
-        let count = (samples * horizon) as f64;
-        let var = sq / count - (sum / count).powi(2);
-        let scale = if var > 1e-12 { 1.0 / var.sqrt() } else { 1.0 };
-        let mean = sum / count;
-        for k in 0..samples * horizon {
-            out[k * dof + j] = (out[k * dof + j] - mean) * scale;
-        }
-    }
-    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn noise(samples: usize, horizon: usize, dof: usize, knots: usize, seed: u64) -> Vec<f64> {
+        let mut out = Vec::new();
+        HaltonKnots::new(samples, horizon, dof, knots).draw(seed, &mut out);
+        out
+    }
 
     #[test]
     fn halton_points_fill_the_unit_interval_evenly() {
@@ -128,9 +179,13 @@ mod tests {
 
     #[test]
     fn noise_is_smooth_unit_variance_and_deterministic() {
-        let a = halton_knot_noise(64, 30, 7, 5, 3);
-        assert_eq!(a, halton_knot_noise(64, 30, 7, 5, 3));
-        assert_ne!(a, halton_knot_noise(64, 30, 7, 5, 4));
+        let a = noise(64, 30, 7, 5, 3);
+        assert_eq!(a, noise(64, 30, 7, 5, 3));
+        let mut reused = noise(64, 30, 7, 5, 4);
+        assert_ne!(a, reused);
+        // A draw into the last one's buffer (as the controller does) equals a fresh one.
+        HaltonKnots::new(64, 30, 7, 5).draw(3, &mut reused);
+        assert_eq!(a, reused);
         let var: f64 = (0..64 * 30).map(|k| a[k * 7].powi(2)).sum::<f64>() / (64.0 * 30.0);
         assert!((var - 1.0).abs() < 1e-9, "{var}");
         // Steps of a B-spline curve are small against its spread.
@@ -146,8 +201,8 @@ mod tests {
 
     #[test]
     fn bspline_of_constant_knots_is_constant() {
-        for v in bspline(&[2.0; 5], 30) {
-            assert!((v - 2.0).abs() < 1e-12);
+        for b in bspline_basis(5, 30) {
+            assert!((blend(&[2.0; 5], &b) - 2.0).abs() < 1e-12);
         }
     }
 }

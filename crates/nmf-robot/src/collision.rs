@@ -2,7 +2,7 @@
 //! attached ones such as the gripper's), the self-collision pairs, and checks against
 //! itself, the table plane and an object's signed-distance grid.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Matrix6xX, Point3, Vector3};
 use nmf_core::spheres::Sphere;
 use nmf_core::{Pose, SdfGrid};
 
@@ -159,6 +159,19 @@ impl Robot {
             out.bounds.push(frame(&l.joint) * Point3::from(*c));
         }
         out.frames = frames;
+    }
+
+    /// The TCP pose at the configuration of `world` (the last [`Robot::world_spheres`]),
+    /// from the joint frames kept there: no second pass of forward kinematics.
+    pub fn tcp_of(&self, world: &WorldSpheres) -> Pose {
+        self.tcp_at(&world.frames)
+    }
+
+    /// The TCP pose and the Jacobian ([`Robot::tcp_and_jacobian`]) at the configuration
+    /// of `world`, from its joint frames.
+    pub fn tcp_and_jacobian_of(&self, world: &WorldSpheres) -> (Pose, Matrix6xX<f64>) {
+        let tcp = self.tcp_of(world);
+        (tcp, self.jacobian_at(&world.frames, &tcp))
     }
 
     /// Whether any self-collision pair of links has overlapping spheres at `q`.

@@ -107,10 +107,20 @@ impl Robot {
     pub fn tcp_and_jacobian(&self, q: &[f64]) -> (Pose, Matrix6xX<f64>) {
         let mut frames = Vec::with_capacity(self.dof());
         self.joint_frames_into(q, &mut frames);
-        let tcp = frames[frames.len() - 1] * self.tip_offset();
+        let tcp = self.tcp_at(&frames);
+        (tcp, self.jacobian_at(&frames, &tcp))
+    }
+
+    /// The TCP pose from the joint frames of [`Robot::joint_frames_into`].
+    pub(crate) fn tcp_at(&self, frames: &[Pose]) -> Pose {
+        frames.last().unwrap_or(&self.base) * self.tip_offset()
+    }
+
+    /// The Jacobian at `tcp` from the joint frames of [`Robot::joint_frames_into`].
+    pub(crate) fn jacobian_at(&self, frames: &[Pose], tcp: &Pose) -> Matrix6xX<f64> {
         let p = tcp.translation.vector;
         let mut jac = Matrix6xX::zeros(self.dof());
-        for (k, (j, f)) in self.joints.iter().zip(&frames).enumerate() {
+        for (k, (j, f)) in self.joints.iter().zip(frames).enumerate() {
             let z = f.rotation * Vector3::z();
             let (lin, ang) = match j.kind {
                 JointKind::Revolute => (z.cross(&(p - f.translation.vector)), z),
@@ -119,7 +129,7 @@ impl Robot {
             jac.fixed_view_mut::<3, 1>(0, k).copy_from(&lin);
             jac.fixed_view_mut::<3, 1>(3, k).copy_from(&ang);
         }
-        (tcp, jac)
+        jac
     }
 
     /// TCP poses of `n` configurations given joint-major (`q[j * n + i]` is joint `j` of

@@ -119,6 +119,23 @@ fn jacobian_matches_finite_differences() {
     }
 }
 
+#[test]
+fn the_tcp_and_jacobian_from_the_sphere_pass_equal_their_own_fk() {
+    let robot = Robot::panda();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut world = WorldSpheres::default();
+    for _ in 0..50 {
+        let q = robot.random_configuration(&mut rng);
+        robot.world_spheres(&q, &mut world);
+        // Bit for bit: the controller takes either and must not depend on which.
+        assert_eq!(robot.tcp_of(&world), robot.tcp(&q));
+        assert_eq!(
+            robot.tcp_and_jacobian_of(&world),
+            robot.tcp_and_jacobian(&q)
+        );
+    }
+}
+
 /// A planar arm: three links of 0.3, 0.2 and 0.1 m along x, turning about z — written
 /// with unusual axes (−z, 2z) and a fixed tool joint to exercise the general loader.
 const PLANAR: &str = r#"<robot name="planar">
