@@ -655,19 +655,15 @@ mod tests {
         d.forward
             .forward(rows, &x, ldx, &mut got, Epilogue::Relu)
             .unwrap();
-        let relu: Vec<f32> = want.iter().map(|v| v.max(0.0)).collect();
-        close(&got, &relu, n, ldo);
+        Epilogue::Relu.apply(&mut want);
+        close(&got, &want, n, ldo);
         // Backward: gin = g·w, masked where the activation below is not positive.
         let ldi = d.backward.stride();
         let g = random(rows * ldo);
         let acts = random(rows * ldi);
         let mut want = vec![0.0; rows * ldi];
         dense_backward(&d, rows, &g, ldo, &mut want, ldi);
-        for (w, a) in want.iter_mut().zip(&acts) {
-            if *a <= 0.0 {
-                *w = 0.0;
-            }
-        }
+        Epilogue::Mask(&acts).apply(&mut want);
         let mut got = vec![0.0; rows * ldi];
         d.backward
             .forward(rows, &g, ldo, &mut got, Epilogue::Mask(&acts))

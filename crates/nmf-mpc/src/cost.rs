@@ -70,16 +70,14 @@ impl TaskCost for GraspCost<'_> {
             })
             .unzip();
         let predictions = self.field.query(&poses);
-        // The exact check only where the field does not already say collision.
-        let hits: Vec<bool> = local
-            .par_iter()
+        out.par_iter_mut()
+            .zip(&local)
             .zip(&predictions)
-            .map(|(pose, p)| f64::from(p.collision) >= self.threshold || self.touches(pose))
-            .collect();
-        for ((o, p), hit) in out.iter_mut().zip(&predictions).zip(hits) {
-            let hit = if hit { self.collision_weight } else { 0.0 };
-            *o = f64::from(p.path_length) + hit;
-        }
+            .for_each(|((o, pose), p)| {
+                // The exact check only where the field does not already say collision.
+                let hit = f64::from(p.collision) >= self.threshold || self.touches(pose);
+                *o = f64::from(p.path_length) + if hit { self.collision_weight } else { 0.0 };
+            });
     }
 }
 
