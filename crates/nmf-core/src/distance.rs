@@ -175,13 +175,17 @@ impl SdfGrid {
     /// grid access, no square root), which settles most far-away queries.
     #[inline]
     pub fn is_clear(&self, p: &Point3<f64>, radius: f64) -> bool {
+        self.box_clear(p, radius) || self.lower_bound(p) > radius
+    }
+
+    /// Whether a ball of `radius` about `p` (object frame) stays outside the object's
+    /// bounding box: the first, cheap half of [`SdfGrid::is_clear`].
+    #[inline]
+    pub fn box_clear(&self, p: &Point3<f64>, radius: f64) -> bool {
         let d = (self.object_lo - p)
             .sup(&(p - self.object_hi))
             .sup(&Vector3::zeros());
-        if d.norm_squared() > radius * radius {
-            return true;
-        }
-        self.lower_bound(p) > radius
+        d.norm_squared() > radius * radius
     }
 
     #[inline]

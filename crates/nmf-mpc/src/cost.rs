@@ -161,7 +161,7 @@ pub(crate) fn configuration_cost(
     let robot = world.robot;
     let mut cost = 0.0;
     if spheres_needed {
-        robot.world_spheres(q, spheres);
+        robot.world_frames(q, spheres);
         if config.self_collision > 0.0 && robot.self_collides(spheres) {
             cost += config.self_collision;
         }

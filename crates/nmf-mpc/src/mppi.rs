@@ -31,6 +31,8 @@ pub struct StepReport {
     /// Wall time of the step and the part spent in the task cost (the model), seconds.
     pub seconds: f64,
     pub task_seconds: f64,
+    /// Whether particle 1 rolled out a guide ([`Mppi::set_guide`], [`Mppi::step_guided`]).
+    pub guided: bool,
 }
 
 /// The controller: its configuration, fixed noise, and the warm-started mean.
@@ -261,6 +263,32 @@ impl Mppi {
     /// One control step from `state`: `iterations` updates of the mean, then the first
     /// acceleration, and the mean shifted by one step for the next call.
     pub fn step(&mut self, world: &World, task: &dyn TaskCost, state: &State) -> StepReport {
+        self.step_planned(world, task, state, None::<fn(&Mppi) -> Vec<f64>>)
+    }
+
+    /// [`Mppi::step`] with this step's guide ([`Mppi::set_guide`]) made by `plan`, which
+    /// runs beside the rollouts of the other particles of the first update: a guide is one
+    /// sequential pass, so made before the step it would leave all but one core idle. The
+    /// guide's own rollout follows theirs; the answer is that of `set_guide(plan(self))`
+    /// and then `step`. A plan that is not a valid guide is left out
+    /// ([`StepReport::guided`] false) and particle 1 samples the noise.
+    pub fn step_guided(
+        &mut self,
+        world: &World,
+        task: &dyn TaskCost,
+        state: &State,
+        plan: impl FnOnce(&Mppi) -> Vec<f64> + Send,
+    ) -> StepReport {
+        self.step_planned(world, task, state, Some(plan))
+    }
+
+    fn step_planned(
+        &mut self,
+        world: &World,
+        task: &dyn TaskCost,
+        state: &State,
+        mut plan: Option<impl FnOnce(&Mppi) -> Vec<f64> + Send>,
+    ) -> StepReport {
         let started = Instant::now();
         let (n, h, dof) = (self.config.particles, self.config.horizon, self.dof);
         let task_discounts: Vec<f64> = (0..h)
@@ -275,6 +303,7 @@ impl Mppi {
             .repeat(n);
         let mut discarded = 0;
         let mut task_seconds = 0.0;
+        let mut guided = self.guide.is_some();
         let (mut best_cost, mut mean_cost) = (f64::NAN, f64::NAN);
         for _ in 0..self.config.iterations {
             // A fresh scramble of the Halton sequence each update: a fixed sample set
@@ -283,15 +312,35 @@ impl Mppi {
             self.sampler.draw(seed, &mut self.noise);
             self.updates += 1;
             let this = &*self;
-            let samples: Vec<(Vec<f64>, Rollout)> = (0..n)
-                .into_par_iter()
-                .map_init(WorldSpheres::default, |spheres, i| {
-                    let mut u = vec![0.0; h * dof];
-                    this.particle(i, &mut u);
-                    let r = this.rollout(world, state, &u, spheres);
-                    (u, r)
-                })
-                .collect();
+            let sample = |this: &Mppi, spheres: &mut WorldSpheres, i: usize| {
+                let mut u = vec![0.0; h * dof];
+                this.particle(i, &mut u);
+                let r = this.rollout(world, state, &u, spheres);
+                (u, r)
+            };
+            let samples: Vec<(Vec<f64>, Rollout)> = match plan.take() {
+                Some(plan) => {
+                    // Particle 1 (the guide's) waits for the plan; the rest run beside it.
+                    let (guide, mut samples) = rayon::join(
+                        || plan(this),
+                        || {
+                            (0..n)
+                                .into_par_iter()
+                                .map_init(WorldSpheres::default, |spheres, i| {
+                                    (i != 1).then(|| sample(this, spheres, i))
+                                })
+                                .collect::<Vec<_>>()
+                        },
+                    );
+                    guided = self.set_guide(guide).is_ok();
+                    samples[1] = Some(sample(self, &mut WorldSpheres::default(), 1));
+                    samples.into_iter().flatten().collect()
+                }
+                _ => (0..n)
+                    .into_par_iter()
+                    .map_init(WorldSpheres::default, |spheres, i| sample(this, spheres, i))
+                    .collect(),
+            };
             let poses: Vec<Pose> = samples
                 .iter()
                 .flat_map(|(_, r)| r.poses.iter().copied())
@@ -366,6 +415,7 @@ impl Mppi {
             mean_cost,
             seconds: started.elapsed().as_secs_f64(),
             task_seconds,
+            guided,
         }
     }
 }

@@ -213,8 +213,8 @@ pub fn densify(
             return Err(DensifyFailure::Collision(i));
         }
         if let Some(last) = &last_gripper {
-            let moved =
-                sweep(last, &gripper, reach).max(largest_move(&last_world.centers, &world.centers));
+            let moved = sweep(last, &gripper, reach)
+                .max(largest_move(last_world.centers(), world.centers()));
             let steps = (moved / config.motion_resolution).ceil() as usize;
             for s in 1..steps {
                 let t = s as f64 / steps as f64;

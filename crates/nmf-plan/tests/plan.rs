@@ -230,7 +230,7 @@ fn a_goal_whose_arm_meets_the_table_has_no_configuration() {
     let mut world = nmf_robot::WorldSpheres::default();
     robot.world_spheres(&solved.q, &mut world);
     let gripper_link = robot.link_index("nmf_gripper");
-    assert!(robot.hits_table(&world, nmf_core::TABLE_HEIGHT, gripper_link));
+    assert!(robot.hits_table(&mut world, nmf_core::TABLE_HEIGHT, gripper_link));
     assert_eq!(goal_configuration(&up, &scene, &robot, &ik), None);
     // The same hand pointing down over the box's side is a goal.
     let down = Isometry3::from_parts(

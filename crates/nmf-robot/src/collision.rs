@@ -28,14 +28,36 @@ pub struct SphereModel {
     pairs: Vec<(usize, usize)>,
 }
 
-/// World positions of all spheres for one configuration; reuse it to avoid allocation.
+/// The spheres of one configuration in the world: the joint frames and the links'
+/// bounding spheres ([`Robot::world_frames`]), and each link's spheres once placed there
+/// ([`Robot::world_spheres`] places them all; the checks place only those of links
+/// whose bounding sphere comes close enough to matter). Reuse it to avoid allocation.
 #[derive(Clone, Debug, Default)]
 pub struct WorldSpheres {
-    pub centers: Vec<Point3<f64>>,
+    centers: Vec<Point3<f64>>,
+    /// Per link, whether its spheres' entries in `centers` belong to these frames.
+    placed: Vec<bool>,
     /// World centres of the links' bounding spheres.
     bounds: Vec<Point3<f64>>,
     frames: Vec<Pose>,
 }
+
+impl WorldSpheres {
+    /// World centres of every sphere, in the order of the [`SphereModel`], after
+    /// [`Robot::world_spheres`].
+    pub fn centers(&self) -> &[Point3<f64>] {
+        assert!(
+            self.placed.iter().all(|&p| p),
+            "WorldSpheres::centers after world_frames: call Robot::world_spheres"
+        );
+        &self.centers
+    }
+}
+
+/// How much closer than its bounding sphere says a link must come to a surface before
+/// its own spheres are placed and tested (m): far above the rounding of the transforms,
+/// so a link skipped is one whose every sphere the test would find clear.
+const BOUND_MARGIN: f64 = 1e-9;
 
 impl SphereModel {
     pub(crate) fn new(links: &[Link], local: Vec<Vec<Sphere>>) -> SphereModel {
@@ -115,12 +137,19 @@ impl SphereModel {
         self.radius[i]
     }
 
-    /// Whether a sphere of link `a` overlaps a sphere of link `b`.
-    pub(crate) fn overlap(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
+    /// Whether the bounding spheres of links `a` and `b` are apart, so none of their
+    /// spheres can overlap.
+    fn apart(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
         let reach = self.bound_radius[a] + self.bound_radius[b];
-        if (world.bounds[a] - world.bounds[b]).norm_squared() >= reach * reach {
+        (world.bounds[a] - world.bounds[b]).norm_squared() >= reach * reach
+    }
+
+    /// Whether a sphere of link `a` overlaps a sphere of link `b` (both placed).
+    pub(crate) fn overlap(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
+        if self.apart(world, a, b) {
             return false;
         }
+        debug_assert!(world.placed[a] && world.placed[b]);
         self.range(a).any(|i| {
             self.range(b).any(|k| {
                 let r = self.radius[i] + self.radius[k];
@@ -141,24 +170,40 @@ impl Robot {
         &self.spheres
     }
 
-    /// World positions of every sphere at `q`.
-    pub fn world_spheres(&self, q: &[f64], out: &mut WorldSpheres) {
-        let mut frames = std::mem::take(&mut out.frames);
-        self.joint_frames_into(q, &mut frames);
-        out.centers.clear();
-        out.bounds.clear();
+    /// The joint frames and the links' bounding spheres at `q`, each link's own spheres
+    /// left to be placed by the checks that need them.
+    pub fn world_frames(&self, q: &[f64], out: &mut WorldSpheres) {
+        self.joint_frames_into(q, &mut out.frames);
         let m = &self.spheres;
-        let frame = |j: &Option<usize>| match j {
-            Some(k) => &frames[*k],
-            None => &self.base,
-        };
-        for (j, c) in m.joint.iter().zip(&m.center) {
-            out.centers.push(frame(j) * Point3::from(*c));
-        }
+        out.centers.resize(m.len(), Point3::origin());
+        out.placed.clear();
+        out.placed.resize(self.links.len(), false);
+        out.bounds.clear();
         for (l, c) in self.links.iter().zip(&m.bound_center) {
-            out.bounds.push(frame(&l.joint) * Point3::from(*c));
+            let frame = l.joint.map_or(&self.base, |k| &out.frames[k]);
+            out.bounds.push(frame * Point3::from(*c));
         }
-        out.frames = frames;
+    }
+
+    /// World positions of every sphere at `q` ([`WorldSpheres::centers`]).
+    pub fn world_spheres(&self, q: &[f64], out: &mut WorldSpheres) {
+        self.world_frames(q, out);
+        for l in 0..self.links.len() {
+            self.place(out, l);
+        }
+    }
+
+    /// Places link `l`'s spheres in the world, if not yet done for these frames.
+    fn place(&self, world: &mut WorldSpheres, l: usize) {
+        if world.placed[l] {
+            return;
+        }
+        let m = &self.spheres;
+        let frame = self.links[l].joint.map_or(&self.base, |k| &world.frames[k]);
+        for i in m.range(l) {
+            world.centers[i] = frame * Point3::from(m.center[i]);
+        }
+        world.placed[l] = true;
     }
 
     /// The TCP pose at the configuration of `world` (the last [`Robot::world_spheres`]),
@@ -174,12 +219,17 @@ impl Robot {
         (tcp, self.jacobian_at(&world.frames, &tcp))
     }
 
-    /// Whether any self-collision pair of links has overlapping spheres at `q`.
-    pub fn self_collides(&self, world: &WorldSpheres) -> bool {
-        self.spheres
-            .pairs
-            .iter()
-            .any(|&(a, b)| self.spheres.overlap(world, a, b))
+    /// Whether any self-collision pair of links has overlapping spheres.
+    pub fn self_collides(&self, world: &mut WorldSpheres) -> bool {
+        let m = &self.spheres;
+        m.pairs.iter().any(|&(a, b)| {
+            if m.apart(world, a, b) {
+                return false;
+            }
+            self.place(world, a);
+            self.place(world, b);
+            m.overlap(world, a, b)
+        })
     }
 
     /// Whether a moving link's sphere reaches down to the table top (z ≤ `table_height`
@@ -187,13 +237,22 @@ impl Robot {
     /// and so is `skip_link` (e.g. the gripper, when an exact check covers it).
     pub fn hits_table(
         &self,
-        world: &WorldSpheres,
+        world: &mut WorldSpheres,
         table_height: f64,
         skip_link: Option<usize>,
     ) -> bool {
         let m = &self.spheres;
-        self.checked(skip_link)
-            .any(|i| m.joint[i].is_some() && world.centers[i].z - m.radius[i] <= table_height)
+        self.checked(skip_link).any(|l| {
+            // A link clear of the table by its bounding sphere is clear by its spheres.
+            if self.links[l].joint.is_none()
+                || world.bounds[l].z - m.bound_radius[l] > table_height + BOUND_MARGIN
+            {
+                return false;
+            }
+            self.place(world, l);
+            m.range(l)
+                .any(|i| world.centers[i].z - m.radius[i] <= table_height)
+        })
     }
 
     /// Whether any sphere (but those of `skip_link`) may touch the object whose grid is
@@ -201,21 +260,28 @@ impl Robot {
     /// [`SdfGrid::is_clear`]).
     pub fn hits_object(
         &self,
-        world: &WorldSpheres,
+        world: &mut WorldSpheres,
         object_pose: &Pose,
         grid: &SdfGrid,
         skip_link: Option<usize>,
     ) -> bool {
         let to_object = object_pose.inverse();
         let m = &self.spheres;
-        self.checked(skip_link)
-            .any(|i| !grid.is_clear(&(to_object * world.centers[i]), m.radius[i]))
+        self.checked(skip_link).any(|l| {
+            // Clear of the object's box by its bounding sphere: each sphere is too.
+            let bound = to_object * world.bounds[l];
+            if grid.box_clear(&bound, m.bound_radius[l] + BOUND_MARGIN) {
+                return false;
+            }
+            self.place(world, l);
+            m.range(l)
+                .any(|i| !grid.is_clear(&(to_object * world.centers[i]), m.radius[i]))
+        })
     }
 
-    /// Indices of all spheres but those of `skip_link`.
-    fn checked(&self, skip_link: Option<usize>) -> impl Iterator<Item = usize> + '_ {
-        let skip = skip_link.map_or(0..0, |l| self.spheres.range(l));
-        (0..self.spheres.len()).filter(move |i| !skip.contains(i))
+    /// Indices of all links but `skip_link`.
+    fn checked(&self, skip_link: Option<usize>) -> impl Iterator<Item = usize> + use<> {
+        (0..self.links.len()).filter(move |&l| Some(l) != skip_link)
     }
 
     /// Names of the link pairs in self-collision at `q` (for diagnostics).

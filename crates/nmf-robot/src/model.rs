@@ -64,6 +64,13 @@ pub struct Link {
     pub(crate) offset: Pose,
 }
 
+impl Link {
+    /// Index of the movable joint that moves this link; `None` for links fixed to the base.
+    pub fn joint(&self) -> Option<usize> {
+        self.joint
+    }
+}
+
 /// A serial-chain robot.
 #[derive(Clone, Debug)]
 pub struct Robot {

@@ -22,8 +22,8 @@ proptest! {
                 prop_assert!(robot.reach().is_finite() || unbounded);
                 let mut spheres = WorldSpheres::default();
                 robot.world_spheres(&home, &mut spheres);
-                prop_assert!(spheres.centers.iter().all(|c| c.coords.iter().all(|v| v.is_finite())));
-                let _ = robot.self_collides(&spheres);
+                prop_assert!(spheres.centers().iter().all(|c| c.coords.iter().all(|v| v.is_finite())));
+                let _ = robot.self_collides(&mut spheres);
             }
             Err(e) => prop_assert!(e.to_string().starts_with("arm.urdf"), "{e}"),
         }

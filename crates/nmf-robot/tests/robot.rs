@@ -136,6 +136,68 @@ fn the_tcp_and_jacobian_from_the_sphere_pass_equal_their_own_fk() {
     }
 }
 
+#[test]
+fn the_checks_on_the_spheres_they_place_answer_as_on_every_sphere() {
+    // The checks place a link's spheres only where its bounding sphere comes close; the
+    // answer must be that of testing every sphere, at every configuration.
+    use rand::RngExt;
+    let robot = Robot::panda();
+    let object = nmf_core::Object::builtin("box_a").unwrap();
+    let grid = nmf_core::SdfGrid::build(&object, 0.004, 0.05).unwrap();
+    let m = robot.spheres();
+    let links = robot.links().len();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (mut all, mut lazy) = (WorldSpheres::default(), WorldSpheres::default());
+    let mut seen = [[0usize; 2]; 3];
+    for n in 0..2000 {
+        let q = robot.random_configuration(&mut rng);
+        robot.world_spheres(&q, &mut all);
+        let c = all.centers();
+        // The table anywhere from below the base to above the elbow; the object near a
+        // random sphere, so that both answers of every check come up often.
+        let table = rng.random_range(-0.2..0.8);
+        let near = c[rng.random_range(0..c.len())].coords;
+        let offset = Vector3::new(
+            rng.random_range(-0.15..0.15),
+            rng.random_range(-0.15..0.15),
+            rng.random_range(-0.15..0.15),
+        );
+        let pose = nalgebra::Isometry3::from_parts(
+            (near + offset).into(),
+            UnitQuaternion::from_euler_angles(rng.random(), rng.random(), rng.random()),
+        );
+        let skip = (n % 2 == 0).then_some(links - 1);
+        let spheres = |l: usize| (Some(l) != skip).then(|| m.range(l)).into_iter().flatten();
+        let itself = m.self_collision_pairs().iter().any(|&(a, b)| {
+            m.range(a).any(|i| {
+                m.range(b).any(|k| {
+                    let r = m.radius(i) + m.radius(k);
+                    (c[i] - c[k]).norm_squared() < r * r
+                })
+            })
+        });
+        let on_table = (0..links)
+            .filter(|&l| robot.links()[l].joint().is_some())
+            .flat_map(spheres)
+            .any(|i| c[i].z - m.radius(i) <= table);
+        let in_object = (0..links)
+            .flat_map(spheres)
+            .any(|i| !grid.is_clear(&(pose.inverse() * c[i]), m.radius(i)));
+        robot.world_frames(&q, &mut lazy);
+        assert_eq!(robot.self_collides(&mut lazy), itself, "{q:?}");
+        assert_eq!(robot.hits_table(&mut lazy, table, skip), on_table, "{q:?}");
+        assert_eq!(
+            robot.hits_object(&mut lazy, &pose, &grid, skip),
+            in_object,
+            "{q:?}"
+        );
+        for (s, hit) in seen.iter_mut().zip([itself, on_table, in_object]) {
+            s[usize::from(hit)] += 1;
+        }
+    }
+    assert!(seen.iter().flatten().all(|&k| k > 100), "{seen:?}");
+}
+
 /// A planar arm: three links of 0.3, 0.2 and 0.1 m along x, turning about z — written
 /// with unusual axes (−z, 2z) and a fixed tool joint to exercise the general loader.
 const PLANAR: &str = r#"<robot name="planar">
@@ -176,8 +238,8 @@ fn a_planar_arm_loads_and_moves_as_computed_by_hand() {
     // The tool sphere follows the tip.
     let mut world = WorldSpheres::default();
     robot.world_spheres(&q, &mut world);
-    assert_eq!(world.centers.len(), 1);
-    close(world.centers[0].coords, want, 1e-12);
+    assert_eq!(world.centers().len(), 1);
+    close(world.centers()[0].coords, want, 1e-12);
     // IK on a non-Panda chain: position and orientation of a reachable planar pose.
     let target = robot.tcp(&[1.0, -0.5, 0.7]);
     let r = robot.ik(&target, &[0.0; 3], &IkOptions::default());
@@ -399,23 +461,23 @@ fn panda_collision_model() {
     // Home: free of itself and of the table.
     robot.world_spheres(&PANDA_HOME, &mut world);
     assert!(
-        !robot.self_collides(&world),
+        !robot.self_collides(&mut world),
         "{:?}",
         robot.colliding_pairs(&PANDA_HOME)
     );
-    assert!(!robot.hits_table(&world, 0.0, None));
+    assert!(!robot.hits_table(&mut world, 0.0, None));
     // Folded into itself: the elbow fully bent brings the hand back onto the upper arm.
     let folded = [0.0, 0.3, 0.0, -3.0, 0.0, 0.5, 0.0];
     robot.world_spheres(&folded, &mut world);
     assert!(
-        robot.self_collides(&world),
+        robot.self_collides(&mut world),
         "folded config does not collide"
     );
     // Reaching forward and down through the table top.
     let through = [0.0, 1.7, 0.0, -0.1, 0.0, 1.5, 0.0];
     assert!(robot.tcp(&through).translation.z < 0.0);
     robot.world_spheres(&through, &mut world);
-    assert!(robot.hits_table(&world, 0.0, None));
+    assert!(robot.hits_table(&mut world, 0.0, None));
     // The hand carries nmf-core's gripper spheres.
     let hand = robot.link_index("nmf_gripper").unwrap();
     assert_eq!(
@@ -430,11 +492,11 @@ fn panda_collision_model() {
     robot.world_spheres(&PANDA_HOME, &mut world);
     let tcp = robot.tcp(&PANDA_HOME).translation.vector;
     let grasp = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z - 0.045);
-    assert!(!robot.hits_object(&world, &grasp, &grid, None));
+    assert!(!robot.hits_object(&mut world, &grasp, &grid, None));
     let palm = nalgebra::Isometry3::translation(tcp.x, tcp.y, tcp.z + 0.01);
-    assert!(robot.hits_object(&world, &palm, &grid, None));
+    assert!(robot.hits_object(&mut world, &palm, &grid, None));
     let far = nalgebra::Isometry3::translation(-0.6, 0.6, 0.06);
-    assert!(!robot.hits_object(&world, &far, &grid, None));
+    assert!(!robot.hits_object(&mut world, &far, &grid, None));
 }
 
 /// A unit cube as OBJ text.

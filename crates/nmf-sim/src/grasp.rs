@@ -611,14 +611,14 @@ impl Bench {
             return false;
         }
         let mut spheres = nmf_robot::WorldSpheres::default();
-        self.robot.world_spheres(&r.q, &mut spheres);
-        !(self.robot.self_collides(&spheres)
+        self.robot.world_frames(&r.q, &mut spheres);
+        !(self.robot.self_collides(&mut spheres)
             || self
                 .robot
-                .hits_table(&spheres, nmf_core::TABLE_HEIGHT, None)
+                .hits_table(&mut spheres, nmf_core::TABLE_HEIGHT, None)
             || self
                 .robot
-                .hits_object(&spheres, object_pose, &self.grid, skip_link))
+                .hits_object(&mut spheres, object_pose, &self.grid, skip_link))
     }
 
     /// The learned grasp pose: cross-entropy search on C = V̂ + w_c·[p̂ ≥ τ] (poses
@@ -1058,7 +1058,7 @@ impl Bench {
             .iter()
             .map(|q| {
                 self.robot.world_spheres(q, &mut spheres);
-                spheres.centers.clone()
+                spheres.centers().to_vec()
             })
             .collect();
         let model = self.robot.spheres();

@@ -254,8 +254,9 @@ pub struct Command {
     pub predicted: Option<nmf_model::Prediction>,
     /// MPPI samples discarded for a NaN or infinite cost.
     pub discarded: usize,
-    /// Wall time of the step (the descent guide's included) and its task-cost (model)
-    /// part, the guide's descent of the field counted in it, seconds.
+    /// Wall time of the step (the descent guide's included) and the time spent in the
+    /// task cost (the model), the guide's descent of the field counted in it though it
+    /// runs beside the rollouts, seconds.
     pub seconds: f64,
     pub task_seconds: f64,
 }
@@ -394,7 +395,7 @@ impl Bench {
                 continue;
             }
             let (gripper, arm) = self.collisions(&r.q, &spec.object_pose, &mut spheres);
-            if !gripper && !arm && !self.robot.self_collides(&spheres) {
+            if !gripper && !arm && !self.robot.self_collides(&mut spheres) {
                 return Some(r.q);
             }
         }
@@ -402,7 +403,7 @@ impl Bench {
     }
 
     /// (gripper collides with object or table, arm collides with table or object) at `q`;
-    /// leaves the world spheres of `q` in `spheres`.
+    /// leaves the world frames of `q` in `spheres` ([`nmf_robot::Robot::world_frames`]).
     fn collisions(
         &self,
         q: &[f64],
@@ -413,7 +414,7 @@ impl Bench {
         let in_object = object_pose.inverse() * gripper;
         let g = self.checker.collides_exact(&self.object, &in_object)
             || self.checker.hits_table_exact(&gripper);
-        self.robot.world_spheres(q, spheres);
+        self.robot.world_frames(q, spheres);
         let arm = self
             .robot
             .hits_table(spheres, TABLE_HEIGHT, self.gripper_link)
@@ -537,22 +538,29 @@ impl Bench {
         let mut guide_seconds = 0.0;
         let (report, predicted) = match controller {
             Controller::Learned(field) => {
-                if mpc.costs().guide_speed > 0.0 {
-                    let started = std::time::Instant::now();
-                    let guide = self.descent_guide(field, mpc, state, object_pose, velocity);
-                    guide_seconds = started.elapsed().as_secs_f64();
-                    // Finite and of the horizon's length by construction; were it not,
-                    // the step samples the noise alone.
-                    if let Err(e) = mpc.set_guide(guide) {
-                        log::warn!("{e}");
-                    }
-                }
                 let task = self.grasp_cost(field, *object_pose, *velocity, mpc.costs());
                 let predicted = field
                     .query(&[nmf_model::infer::pose9(&(object_pose.inverse() * gripper))])
                     .first()
                     .copied();
-                (mpc.step(&world, &task as &dyn TaskCost, state), predicted)
+                let report = if mpc.costs().guide_speed > 0.0 {
+                    let plan = |mpc: &Mppi| {
+                        let started = std::time::Instant::now();
+                        let guide = self.descent_guide(field, mpc, state, object_pose, velocity);
+                        guide_seconds = started.elapsed().as_secs_f64();
+                        guide
+                    };
+                    let report = mpc.step_guided(&world, &task as &dyn TaskCost, state, plan);
+                    // Finite and of the horizon's length by construction; were it not,
+                    // the step sampled the noise alone.
+                    if !report.guided {
+                        log::warn!("the descent guide was not a valid acceleration sequence");
+                    }
+                    report
+                } else {
+                    mpc.step(&world, &task as &dyn TaskCost, state)
+                };
+                (report, predicted)
             }
             Controller::Oracle => {
                 let (_, goal) = self.closest_grasp(&gripper, object_pose);
@@ -576,7 +584,7 @@ impl Bench {
             mean_cost: report.mean_cost,
             predicted,
             discarded: report.discarded,
-            seconds: report.seconds + guide_seconds,
+            seconds: report.seconds,
             task_seconds: report.task_seconds + guide_seconds,
         }
     }

@@ -117,7 +117,7 @@ pub fn record_episode(
                 "world/arm",
                 &rerun::Points3D::new(
                     spheres
-                        .centers
+                        .centers()
                         .iter()
                         .map(|c| [c.x as f32, c.y as f32, c.z as f32]),
                 )
