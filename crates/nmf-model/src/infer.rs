@@ -3,7 +3,9 @@
 //! takes the 9 pose numbers alone. Poses are evaluated by a fused f32 kernel — GEMM with
 //! the bias preloaded, then ReLU, layer after layer, on chunks of poses in parallel — that
 //! also back-propagates to the pose for the gradient of the grasp cost. Subnormal numbers
-//! compute as zeros there (flush-to-zero and denormals-are-zero, set per chunk).
+//! compute as zeros there (flush-to-zero and denormals-are-zero, set per chunk). On CPUs
+//! with AVX-512 BF16, [`Precision::Bf16`] runs the hidden layers of [`Embedded::query`] in
+//! bfloat16 (see [`crate::kernel`]); the gradients stay in float32.
 
 use std::cell::RefCell;
 use std::path::Path;
@@ -14,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::checkpoint::{self, Description};
 use crate::config::ModelConfig;
-use crate::kernel::{Epilogue, Packed};
+use crate::kernel::{Epilogue, Out, Packed, PackedBf16};
 use crate::net::Fields;
 use crate::weights::{FIELDS, Weights};
 use crate::{Error, Result};
@@ -45,6 +47,38 @@ pub struct GraspCost {
     pub gradient: [f32; 9],
 }
 
+/// The arithmetic of the heads' hidden layers in [`Embedded::query`]: float32, or
+/// bfloat16 weights and inputs with float32 sums (twice the multiply-adds an instruction
+/// on CPUs with AVX-512 BF16; elsewhere it computes as float32). The first layer (the
+/// pose's 9 numbers) and the output layer stay float32, and so do the gradients.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    F32,
+    Bf16,
+}
+
+impl Precision {
+    /// The arithmetic that runs on this CPU when this one is asked for.
+    pub fn on_this_cpu(self) -> Precision {
+        match self {
+            Precision::Bf16 if crate::kernel::has_bf16() => Precision::Bf16,
+            _ => Precision::F32,
+        }
+    }
+}
+
 /// A trained model ready to embed clouds.
 pub struct ValueField {
     pub description: Description,
@@ -60,9 +94,10 @@ struct Dense {
     fan_in: usize,
     fan_out: usize,
     /// The weights packed for [`kernel`]: `w` with the bias, and `wᵀ` for the backward
-    /// pass.
+    /// pass; `w` in bfloat16 where the CPU computes with it.
     forward: Packed,
     backward: Packed,
+    bf16: Option<PackedBf16>,
 }
 
 impl Dense {
@@ -76,6 +111,7 @@ impl Dense {
         Dense {
             forward: Packed::new(&w, Some(&b), fan_out, fan_in),
             backward: Packed::new(&t, None, fan_in, fan_out),
+            bf16: crate::kernel::has_bf16().then(|| PackedBf16::new(&w, &b, fan_out, fan_in)),
             w,
             b,
             fan_in,
@@ -396,34 +432,80 @@ thread_local! {
     /// Each thread's layer outputs for [`FoldedHead::forward_chunk`], kept from chunk to
     /// chunk: every call overwrites them, so they are not allocated and zero-filled anew.
     static ACTIVATIONS: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+    /// The same for layer outputs kept as bfloat16 pairs ([`Precision::Bf16`]).
+    static PAIRS: RefCell<Vec<Vec<u32>>> = const { RefCell::new(Vec::new()) };
 }
 
 impl FoldedHead {
     /// Raw outputs for one chunk; layer `l`'s output (post-ReLU for hidden layers, rows
     /// padded as the packed layer's outputs) is left in `acts[l]`, which may be longer
-    /// (an earlier, larger chunk's) and is only ever overwritten. The caller flushes
-    /// subnormals on the thread.
-    fn forward_chunk(&self, poses: &[[f32; 9]], acts: &mut Vec<Vec<f32>>) -> Vec<f32> {
+    /// (an earlier, larger chunk's) and is only ever overwritten — but for the layers
+    /// whose outputs the next layer reads as bfloat16 (`pairs`, given where the CPU has
+    /// it: all but the last two layers), which leave theirs in `pairs[l]`. The caller
+    /// flushes subnormals on the thread.
+    fn forward_chunk(
+        &self,
+        poses: &[[f32; 9]],
+        acts: &mut Vec<Vec<f32>>,
+        mut pairs: Option<&mut Vec<Vec<u32>>>,
+    ) -> Vec<f32> {
         let rows = poses.len();
-        if acts.len() < self.layers.len() {
-            acts.resize_with(self.layers.len(), Vec::new);
+        let count = self.layers.len();
+        if acts.len() < count {
+            acts.resize_with(count, Vec::new);
         }
-        let last = self.layers.len() - 1;
+        if let Some(p) = pairs.as_deref_mut().filter(|p| p.len() < count) {
+            p.resize_with(count, Vec::new);
+        }
+        let last = count - 1;
         let mut ldx = 9;
         for (l, d) in self.layers.iter().enumerate() {
-            let (below, rest) = acts.split_at_mut(l);
-            let x = below.last().map_or(poses.as_flattened(), |a| &a[..]);
             let ldo = d.forward.stride();
-            if rest[0].len() < rows * ldo {
-                rest[0].resize(rows * ldo, 0.0);
-            }
-            let y = &mut rest[0][..rows * ldo];
             let epilogue = if l < last {
                 Epilogue::Relu
             } else {
                 Epilogue::None
             };
-            if d.forward.forward(rows, x, ldx, y, epilogue).is_none() {
+            let (below, rest) = acts.split_at_mut(l);
+            let reads_pairs = pairs.is_some() && (1..last).contains(&l);
+            let writes_pairs = pairs.is_some() && l + 2 <= last;
+            let y = &mut rest[0];
+            if let Some(p) = pairs.as_deref_mut().filter(|_| reads_pairs || writes_pairs) {
+                let (p_below, p_rest) = p.split_at_mut(l);
+                if p_rest[0].len() < rows * ldo / 2 {
+                    p_rest[0].resize(rows * ldo / 2, 0);
+                }
+                if y.len() < rows * ldo && !writes_pairs {
+                    y.resize(rows * ldo, 0.0);
+                }
+                let out = if writes_pairs {
+                    Out::Bf16(&mut p_rest[0][..rows * ldo / 2])
+                } else {
+                    Out::F32(&mut y[..rows * ldo])
+                };
+                let done = if reads_pairs {
+                    let packed = d
+                        .bf16
+                        .as_ref()
+                        .expect("bfloat16 weights where the CPU has it");
+                    packed.forward(rows, &p_below[l - 1], ldx / 2, out, epilogue)
+                } else {
+                    let x = below.last().map_or(poses.as_flattened(), |a| &a[..]);
+                    d.forward.forward(rows, x, ldx, out, epilogue)
+                };
+                done.expect("AVX-512 BF16 where pairs are given");
+                ldx = ldo;
+                continue;
+            }
+            if y.len() < rows * ldo {
+                y.resize(rows * ldo, 0.0);
+            }
+            let x = below.last().map_or(poses.as_flattened(), |a| &a[..]);
+            let y = &mut y[..rows * ldo];
+            if d.forward
+                .forward(rows, x, ldx, Out::F32(y), epilogue)
+                .is_none()
+            {
                 dense_forward(d, rows, x, ldx, y, ldo);
                 epilogue.apply(y);
             }
@@ -436,11 +518,18 @@ impl FoldedHead {
             .collect()
     }
 
-    /// Outputs for all poses.
-    fn forward(&self, poses: &[[f32; 9]]) -> Vec<f32> {
+    /// Outputs for all poses, the hidden layers in `precision`.
+    fn forward(&self, poses: &[[f32; 9]], precision: Precision) -> Vec<f32> {
+        let bf16 = precision.on_this_cpu() == Precision::Bf16 && self.layers.len() > 2;
         by_chunks(poses, |c| {
             let _flush = crate::flush::Flushing::new();
-            ACTIVATIONS.with_borrow_mut(|acts| self.forward_chunk(c, acts))
+            ACTIVATIONS.with_borrow_mut(|acts| {
+                if bf16 {
+                    PAIRS.with_borrow_mut(|pairs| self.forward_chunk(c, acts, Some(pairs)))
+                } else {
+                    self.forward_chunk(c, acts, None)
+                }
+            })
         })
     }
 
@@ -455,7 +544,7 @@ impl FoldedHead {
             let _flush = crate::flush::Flushing::new();
             let rows = c.len();
             ACTIVATIONS.with_borrow_mut(|acts| {
-                let z = self.forward_chunk(c, acts);
+                let z = self.forward_chunk(c, acts, None);
                 let mut g: Vec<f32> = z.iter().map(|&z| dz(z)).collect();
                 let mut ldg = 1;
                 for l in (0..self.layers.len()).rev() {
@@ -468,7 +557,7 @@ impl FoldedHead {
                         _ => Epilogue::Mask(&acts[l - 1]),
                     };
                     if d.backward
-                        .forward(rows, &g, ldg, &mut gin, epilogue)
+                        .forward(rows, &g, ldg, Out::F32(&mut gin), epilogue)
                         .is_none()
                     {
                         dense_backward(d, rows, &g, ldg, &mut gin, ldi);
@@ -533,12 +622,18 @@ impl Embedded {
             .sum()
     }
 
-    /// Both predictions for every pose (9 numbers each, object frame).
+    /// Both predictions for every pose (9 numbers each, object frame), in float32.
     pub fn query(&self, poses: &[[f32; 9]]) -> Vec<Prediction> {
+        self.query_in(poses, Precision::F32)
+    }
+
+    /// [`Embedded::query`] with the hidden layers in `precision` (as
+    /// [`Precision::on_this_cpu`] makes it).
+    pub fn query_in(&self, poses: &[[f32; 9]], precision: Precision) -> Vec<Prediction> {
         let (v, c) = both(
             poses.len(),
-            || self.path_length.forward(poses),
-            || self.collision.forward(poses),
+            || self.path_length.forward(poses, precision),
+            || self.collision.forward(poses, precision),
         );
         v.iter()
             .zip(&c)
@@ -563,7 +658,7 @@ impl Embedded {
                 self.path_length
                     .forward_backward(poses, |z| output.derivative(z) * scale)
             },
-            || self.collision.forward(poses),
+            || self.collision.forward(poses, Precision::F32),
         );
         v.into_iter()
             .zip(c)
@@ -646,14 +741,14 @@ mod tests {
             }
         };
         if d.forward
-            .forward(rows, &x, ldx, &mut got, Epilogue::None)
+            .forward(rows, &x, ldx, Out::F32(&mut got), Epilogue::None)
             .is_none()
         {
             return; // neither AVX-512 nor AVX2 with FMA: only the gemm path runs here
         }
         close(&got, &want, n, ldo);
         d.forward
-            .forward(rows, &x, ldx, &mut got, Epilogue::Relu)
+            .forward(rows, &x, ldx, Out::F32(&mut got), Epilogue::Relu)
             .unwrap();
         Epilogue::Relu.apply(&mut want);
         close(&got, &want, n, ldo);
@@ -666,9 +761,71 @@ mod tests {
         Epilogue::Mask(&acts).apply(&mut want);
         let mut got = vec![0.0; rows * ldi];
         d.backward
-            .forward(rows, &g, ldo, &mut got, Epilogue::Mask(&acts))
+            .forward(rows, &g, ldo, Out::F32(&mut got), Epilogue::Mask(&acts))
             .unwrap();
         close(&got, &want, k, ldi);
+    }
+
+    #[test]
+    fn the_bfloat16_kernel_sums_the_rounded_products() {
+        use crate::kernel::{has_bf16, to_bf16_pairs};
+        use rand::{RngExt, SeedableRng};
+        if !has_bf16() {
+            return; // no AVX-512 BF16: Precision::Bf16 computes as f32 here
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut random =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        // An odd number of inputs (a half-empty last pair), outputs and rows off the
+        // panel and block sizes.
+        let (n, k, rows) = (37, 23, 13);
+        let d = Dense::new(random(n * k), random(n), n, k);
+        let packed = d.bf16.as_ref().unwrap();
+        let (ldx, ldo) = (k + 3, d.forward.stride());
+        let pairs = ldx.div_ceil(2);
+        let x = random(rows * ldx);
+        let round = |v: f32| half::bf16::from_f32(v).to_f32();
+        for relu in [false, true] {
+            let epilogue = if relu { Epilogue::Relu } else { Epilogue::None };
+            let mut got = vec![0.0; rows * ldo];
+            packed
+                .forward(
+                    rows,
+                    &to_bf16_pairs(&x, rows, ldx, k, pairs),
+                    pairs,
+                    Out::F32(&mut got),
+                    epilogue,
+                )
+                .unwrap();
+            for r in 0..rows {
+                for o in 0..ldo {
+                    // The products of the rounded numbers are exact in f32; only the
+                    // order of the sums differs.
+                    let mut want = if o < n { d.b[o] as f64 } else { 0.0 };
+                    for i in (0..k).filter(|_| o < n) {
+                        want += (round(x[r * ldx + i]) * round(d.w[o * k + i])) as f64;
+                    }
+                    if relu {
+                        want = want.max(0.0);
+                    }
+                    let g = got[r * ldo + o] as f64;
+                    assert!(
+                        (g - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                        "{r},{o}: {g} vs {want}"
+                    );
+                }
+            }
+        }
+        // A float32 layer storing bfloat16 pairs stores its own outputs, rounded.
+        let mut f32_out = vec![0.0; rows * ldo];
+        d.forward
+            .forward(rows, &x, ldx, Out::F32(&mut f32_out), Epilogue::Relu)
+            .unwrap();
+        let mut stored = vec![0u32; rows * ldo / 2];
+        d.forward
+            .forward(rows, &x, ldx, Out::Bf16(&mut stored), Epilogue::Relu)
+            .unwrap();
+        assert_eq!(stored, to_bf16_pairs(&f32_out, rows, ldo, ldo, ldo / 2));
     }
 
     #[test]
@@ -677,7 +834,7 @@ mod tests {
         let head = FoldedHead {
             layers: vec![Dense::new(vec![1e-20; 9], vec![0.0], 1, 9)],
         };
-        let out = head.forward(&[[1e-20f32; 9]; 4]);
+        let out = head.forward(&[[1e-20f32; 9]; 4], Precision::F32);
         if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
             assert_eq!(out, vec![0.0; 4]);
         }

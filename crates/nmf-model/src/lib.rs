@@ -23,7 +23,7 @@ pub mod weights;
 pub use checkpoint::Description;
 pub use config::{LrSchedule, ModelConfig, PathOutput, TrainConfig};
 pub use device::DeviceKind;
-pub use infer::{Answer, Embedded, Prediction, ValueField, answer};
+pub use infer::{Answer, Embedded, Precision, Prediction, ValueField, answer};
 pub use train::{EpochMetrics, TrainOptions, train};
 
 #[derive(Debug, thiserror::Error)]

@@ -73,6 +73,12 @@ pub struct CostConfig {
     pub grasp_collision: f64,
     /// Threshold tau on the predicted collision probability.
     pub grasp_threshold: f64,
+    /// Arithmetic of the fields' hidden layers in the rollouts' grasp cost: "f32", or
+    /// "bf16" (bfloat16 weights and inputs, float32 sums: the fields in about half the
+    /// time on CPUs with AVX-512 BF16, float32 elsewhere; V-hat within 0.2 mm of float32
+    /// for 99 % of poses near a grasp, BENCHMARKS.md). The grasp search and the descent
+    /// guide's gradient stay float32.
+    pub precision: nmf_model::Precision,
     /// In the controller, the hand also counts as in collision where the exact
     /// gripper-object check on the object's mesh says so (the evaluations know the mesh;
     /// the static trials' grasp search does not use it); false: the learned collision
@@ -128,6 +134,7 @@ impl Default for CostConfig {
             task_every: 3,
             grasp_collision: 1.0,
             grasp_threshold: 0.25,
+            precision: nmf_model::Precision::F32,
             grasp_geometry: true,
             stop: 1.0,
             stop_deceleration: 0.5,

@@ -48,6 +48,8 @@ pub struct GraspCost<'a> {
     pub collision_weight: f64,
     pub threshold: f64,
     pub geometry: Option<ObjectGeometry<'a>>,
+    /// The fields' arithmetic ([`nmf_model::Embedded::query_in`]).
+    pub precision: nmf_model::Precision,
 }
 
 impl GraspCost<'_> {
@@ -69,7 +71,7 @@ impl TaskCost for GraspCost<'_> {
                 (local, pose9(&local))
             })
             .unzip();
-        let predictions = self.field.query(&poses);
+        let predictions = self.field.query_in(&poses, self.precision);
         out.par_iter_mut()
             .zip(&local)
             .zip(&predictions)

@@ -5,13 +5,14 @@
 //! `[cost] guide_speed`), for the same field with one head weight in 30 made subnormal
 //! (as long training leaves them: the latency depends on the weights only through such
 //! values), and for a trained model when `NMF_BENCH_MODEL` names its directory; the same
-//! at STORM's 500 particles; the fields' rate on one step's poses beside the machine's
+//! at STORM's 500 particles, in float32 and (on CPUs with AVX-512 BF16) with the fields'
+//! hidden layers in bfloat16; the fields' rate on one step's poses beside the machine's
 //! GEMM rate measured in the same run; then criterion's estimate of one step from a fixed
 //! state.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nmf_core::Object;
-use nmf_model::{Embedded, ModelConfig, ValueField};
+use nmf_model::{Embedded, ModelConfig, Precision, ValueField};
 use nmf_mpc::{CostConfig, Mppi, MppiConfig, State, World};
 use nmf_sim::{Bench, Controller, EpisodeSpec, Mode, ReachConfig};
 
@@ -173,7 +174,7 @@ fn bench(c: &mut Criterion) {
     let mut mpc500 = Mppi::new(
         &bench.robot,
         &bench.acceleration_limits,
-        storm,
+        storm.clone(),
         costs.clone(),
     )
     .unwrap();
@@ -189,22 +190,50 @@ fn bench(c: &mut Criterion) {
         let name = format!("{name}, 500 particles");
         episode(&name, &bench, &mut mpc500, trained, &config, &spec);
     }
-    // The fields' rate on those poses (both heads) against the GEMM rate: the fastest
-    // of five interleaved rounds of each, so a slow spell of the machine hits both.
-    let poses = [step_poses(&mpc), step_poses(&mpc500)];
-    let (mut peak, mut fields) = (0.0f64, [f64::INFINITY; 2]);
+    // The same with the fields' hidden layers in bfloat16 (`[cost] precision`), where
+    // this CPU has AVX-512 BF16.
+    let bf16 = Precision::Bf16.on_this_cpu() == Precision::Bf16;
+    if bf16 {
+        let mut mpc500 = Mppi::new(
+            &bench.robot,
+            &bench.acceleration_limits,
+            storm,
+            CostConfig {
+                precision: Precision::Bf16,
+                ..costs.clone()
+            },
+        )
+        .unwrap();
+        let name = "untrained, 500 particles, bf16";
+        episode(name, &bench, &mut mpc500, &embedded, &config, &spec);
+        if let Some((name, trained)) = &trained {
+            let name = format!("{name}, 500 particles, bf16");
+            episode(&name, &bench, &mut mpc500, trained, &config, &spec);
+        }
+    }
+    // The fields' rate on those poses (both heads; float32 multiply-adds, whatever the
+    // arithmetic) against the GEMM rate: the fastest of five interleaved rounds of each,
+    // so a slow spell of the machine hits both.
+    let mut cases = vec![
+        (&mpc, step_poses(&mpc), Precision::F32),
+        (&mpc500, step_poses(&mpc500), Precision::F32),
+    ];
+    if bf16 {
+        cases.push((&mpc500, step_poses(&mpc500), Precision::Bf16));
+    }
+    let (mut peak, mut fields) = (0.0f64, vec![f64::INFINITY; cases.len()]);
     for _ in 0..5 {
         peak = peak.max(gemm_rate());
-        for (best, poses) in fields.iter_mut().zip(&poses) {
+        for (best, (_, poses, precision)) in fields.iter_mut().zip(&cases) {
             *best = best.min(fastest_seconds(20, || {
-                std::hint::black_box(embedded.query(poses));
+                std::hint::black_box(embedded.query_in(poses, *precision));
             }));
         }
     }
-    for ((m, poses), seconds) in [&mpc, &mpc500].iter().zip(&poses).zip(fields) {
+    for ((m, poses, precision), seconds) in cases.iter().zip(fields) {
         let rate = embedded.flops_per_pose() * poses.len() as f64 / seconds / 1e9;
         eprintln!(
-            "fields, {} poses ({} particles), both heads: {:.2} ms, {rate:.1} GFLOP/s = \
+            "fields, {} poses ({} particles), both heads, {precision:?}: {:.2} ms, {rate:.1} GFLOP/s = \
              {:.0} % of this machine's GEMM rate ({peak:.1} GFLOP/s, 1,536³ by gemm on {} threads)",
             poses.len(),
             m.config().particles,

@@ -633,10 +633,12 @@ impl Bench {
         config: &GraspTrialConfig,
         rng: &mut ChaCha8Rng,
     ) -> Option<(Pose, f64)> {
-        // The learned optimum is the learned fields' alone: the check on the object's mesh
-        // is the controller's (`cost.grasp_geometry`).
+        // The learned optimum is the learned fields' alone, in float32: the check on the
+        // object's mesh and the fields' precision are the controller's
+        // (`cost.grasp_geometry`, `cost.precision`).
         let task = GraspCost {
             geometry: None,
+            precision: nmf_model::Precision::F32,
             ..self.grasp_cost(field, *object_pose, Vector3::zeros(), mpc.costs())
         };
         let checker = &self.checker;

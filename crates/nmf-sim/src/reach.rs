@@ -278,6 +278,7 @@ impl Bench {
             velocity,
             collision_weight: costs.grasp_collision,
             threshold: costs.grasp_threshold,
+            precision: costs.precision,
             geometry: costs.grasp_geometry.then_some(nmf_mpc::ObjectGeometry {
                 object: &self.object,
                 grid: &self.grid,
