@@ -188,10 +188,29 @@ impl Query<'_> {
     }
 
     /// Whether the edge a → b is clear at the motion-check resolution (b itself
-    /// included, a assumed valid).
+    /// included, a assumed valid). The far end is checked first, then the midpoints of
+    /// ever finer halves (OMPL's order): a blocked edge is mostly found in a few checks,
+    /// where a walk from `a` meets the obstacle only when it gets there. The points, and
+    /// so the answer, are those of the walk.
     fn edge(&mut self, a: &Pose, b: &Pose) -> bool {
         let steps = (step_length(a, b) / self.resolution).ceil().max(1.0) as usize;
-        (1..=steps).all(|i| self.valid(&interpolate(a, b, i as f64 / steps as f64)))
+        let at = |i: usize| interpolate(a, b, i as f64 / steps as f64);
+        if !self.valid(&at(steps)) {
+            return false;
+        }
+        let mut spans = std::collections::VecDeque::from([(0, steps)]);
+        while let Some((lo, hi)) = spans.pop_front() {
+            if hi - lo < 2 {
+                continue;
+            }
+            let mid = (lo + hi) / 2;
+            if !self.valid(&at(mid)) {
+                return false;
+            }
+            spans.push_back((lo, mid));
+            spans.push_back((mid, hi));
+        }
+        true
     }
 
     /// The pose at most `range` from `from` towards `to`.
@@ -318,17 +337,69 @@ pub fn plan<R: Rng + ?Sized>(
     })
 }
 
-/// Random shortcutting: join two random waypoints directly when the edge is clear.
+/// Random shortcutting: join two random waypoints directly when the edge is clear. A
+/// pair found blocked stays blocked (the waypoints a shortcut keeps are unchanged), so
+/// it is not checked again when drawn again.
 fn shortcut<R: Rng + ?Sized>(poses: &mut Vec<Pose>, q: &mut Query, attempts: usize, rng: &mut R) {
+    let mut blocked: Vec<(Pose, Pose)> = Vec::new();
     for _ in 0..attempts {
         if poses.len() < 3 {
             return;
         }
         let i = rng.random_range(0..poses.len() - 2);
         let j = rng.random_range(i + 2..poses.len());
-        let (a, b) = (poses[i], poses[j]);
-        if q.edge(&a, &b) {
-            poses.drain(i + 1..j);
+        let pair = (poses[i], poses[j]);
+        if blocked.contains(&pair) {
+            continue;
         }
+        if q.edge(&pair.0, &pair.1) {
+            poses.drain(i + 1..j);
+        } else {
+            blocked.push(pair);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Isometry3;
+    use rand::SeedableRng;
+
+    #[test]
+    fn the_bisected_edge_answers_as_the_walk_with_no_more_checks() {
+        let object = nmf_core::Object::builtin("box_a").unwrap();
+        let scene = Scene::new(
+            object,
+            Isometry3::translation(0.5, 0.0, 0.06),
+            nmf_core::Gripper::default(),
+            &Default::default(),
+            [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]],
+        )
+        .unwrap();
+        let mut q = Query {
+            scene: &scene,
+            range: 0.2,
+            resolution: 0.01,
+            checks: 0,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut answers = [0usize; 2];
+        for _ in 0..5_000 {
+            let a = scene.random_pose(&mut rng);
+            if !scene.is_valid(&a) {
+                continue;
+            }
+            let b = interpolate(&a, &scene.random_pose(&mut rng), 0.5);
+            let steps = (step_length(&a, &b) / q.resolution).ceil().max(1.0) as usize;
+            let walk =
+                (1..=steps).all(|i| scene.is_valid(&interpolate(&a, &b, i as f64 / steps as f64)));
+            q.checks = 0;
+            assert_eq!(q.edge(&a, &b), walk);
+            assert!(q.checks <= steps);
+            answers[usize::from(walk)] += 1;
+        }
+        // Both answers, often.
+        assert!(answers.iter().all(|&n| n > 200), "{answers:?}");
     }
 }
