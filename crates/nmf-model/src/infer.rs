@@ -428,6 +428,13 @@ fn dense_backward(d: &Dense, rows: usize, g: &[f32], ldg: usize, gin: &mut [f32]
     }
 }
 
+/// `v` at least `n` long (a buffer only ever overwritten: what it held stays).
+fn grow<T: Clone + Default>(v: &mut Vec<T>, n: usize) {
+    if v.len() < n {
+        v.resize(n, T::default());
+    }
+}
+
 thread_local! {
     /// Each thread's layer outputs for [`FoldedHead::forward_chunk`], kept from chunk to
     /// chunk: every call overwrites them, so they are not allocated and zero-filled anew.
@@ -466,46 +473,44 @@ impl FoldedHead {
             } else {
                 Epilogue::None
             };
-            let (below, rest) = acts.split_at_mut(l);
             let reads_pairs = pairs.is_some() && (1..last).contains(&l);
             let writes_pairs = pairs.is_some() && l + 2 <= last;
+            let (below, rest) = acts.split_at_mut(l);
+            let (pairs_below, pairs_out) = match pairs.as_deref_mut() {
+                Some(p) => {
+                    let (below, rest) = p.split_at_mut(l);
+                    (&*below, rest.first_mut())
+                }
+                None => (&[][..], None),
+            };
             let y = &mut rest[0];
-            if let Some(p) = pairs.as_deref_mut().filter(|_| reads_pairs || writes_pairs) {
-                let (p_below, p_rest) = p.split_at_mut(l);
-                if p_rest[0].len() < rows * ldo / 2 {
-                    p_rest[0].resize(rows * ldo / 2, 0);
+            let out = match pairs_out.filter(|_| writes_pairs) {
+                Some(p) => {
+                    grow(p, rows * ldo / 2);
+                    Out::Bf16(&mut p[..rows * ldo / 2])
                 }
-                if y.len() < rows * ldo && !writes_pairs {
-                    y.resize(rows * ldo, 0.0);
-                }
-                let out = if writes_pairs {
-                    Out::Bf16(&mut p_rest[0][..rows * ldo / 2])
-                } else {
+                None => {
+                    grow(y, rows * ldo);
                     Out::F32(&mut y[..rows * ldo])
-                };
-                let done = if reads_pairs {
-                    let packed = d
-                        .bf16
-                        .as_ref()
-                        .expect("bfloat16 weights where the CPU has it");
-                    packed.forward(rows, &p_below[l - 1], ldx / 2, out, epilogue)
-                } else {
-                    let x = below.last().map_or(poses.as_flattened(), |a| &a[..]);
-                    d.forward.forward(rows, x, ldx, out, epilogue)
-                };
-                done.expect("AVX-512 BF16 where pairs are given");
-                ldx = ldo;
-                continue;
-            }
-            if y.len() < rows * ldo {
-                y.resize(rows * ldo, 0.0);
-            }
+                }
+            };
             let x = below.last().map_or(poses.as_flattened(), |a| &a[..]);
-            let y = &mut y[..rows * ldo];
-            if d.forward
-                .forward(rows, x, ldx, Out::F32(y), epilogue)
-                .is_none()
-            {
+            let done = if reads_pairs {
+                let packed = d
+                    .bf16
+                    .as_ref()
+                    .expect("bfloat16 weights where the CPU has it");
+                packed.forward(rows, &pairs_below[l - 1], ldx / 2, out, epilogue)
+            } else {
+                d.forward.forward(rows, x, ldx, out, epilogue)
+            };
+            if done.is_none() {
+                // Neither kernel runs on this CPU, so neither does bfloat16.
+                assert!(
+                    !reads_pairs && !writes_pairs,
+                    "AVX-512 BF16 where pairs are given"
+                );
+                let y = &mut y[..rows * ldo];
                 dense_forward(d, rows, x, ldx, y, ldo);
                 epilogue.apply(y);
             }

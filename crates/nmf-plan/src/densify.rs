@@ -128,8 +128,8 @@ fn is_clear(
     gripper_link: Option<usize>,
     world: &mut WorldSpheres,
 ) -> (Pose, bool) {
-    let gripper = robot.tcp(q) * Gripper::tcp().inverse();
     robot.world_spheres(q, world);
+    let gripper = robot.tcp_of(world) * Gripper::tcp().inverse();
     let clear = scene.is_clear(&gripper)
         && !robot.self_collides(world)
         && !robot.hits_table(world, nmf_core::TABLE_HEIGHT, gripper_link)

@@ -146,9 +146,11 @@ impl SphereModel {
 
     /// Whether a sphere of link `a` overlaps a sphere of link `b` (both placed).
     pub(crate) fn overlap(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
-        if self.apart(world, a, b) {
-            return false;
-        }
+        !self.apart(world, a, b) && self.spheres_overlap(world, a, b)
+    }
+
+    /// [`SphereModel::overlap`] past the bounding spheres: a sphere against a sphere.
+    fn spheres_overlap(&self, world: &WorldSpheres, a: usize, b: usize) -> bool {
         debug_assert!(world.placed[a] && world.placed[b]);
         self.range(a).any(|i| {
             self.range(b).any(|k| {
@@ -206,7 +208,7 @@ impl Robot {
         world.placed[l] = true;
     }
 
-    /// The TCP pose at the configuration of `world` (the last [`Robot::world_spheres`]),
+    /// The TCP pose at the configuration of `world` (the last [`Robot::world_frames`]),
     /// from the joint frames kept there: no second pass of forward kinematics.
     pub fn tcp_of(&self, world: &WorldSpheres) -> Pose {
         self.tcp_at(&world.frames)
@@ -228,7 +230,7 @@ impl Robot {
             }
             self.place(world, a);
             self.place(world, b);
-            m.overlap(world, a, b)
+            m.spheres_overlap(world, a, b)
         })
     }
 

@@ -411,11 +411,11 @@ impl Bench {
         object_pose: &Pose,
         spheres: &mut WorldSpheres,
     ) -> (bool, bool) {
-        let gripper = self.robot.tcp(q) * Gripper::tcp().inverse();
+        self.robot.world_frames(q, spheres);
+        let gripper = self.robot.tcp_of(spheres) * Gripper::tcp().inverse();
         let in_object = object_pose.inverse() * gripper;
         let g = self.checker.collides_exact(&self.object, &in_object)
             || self.checker.hits_table_exact(&gripper);
-        self.robot.world_frames(q, spheres);
         let arm = self
             .robot
             .hits_table(spheres, TABLE_HEIGHT, self.gripper_link)
