@@ -14,7 +14,8 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use criterion::{Criterion, criterion_group, criterion_main};
-use nmf_model::net::Fields;
+use nmf_model::backprop::HeadPass;
+use nmf_model::net::{Fields, Head};
 use nmf_model::{ModelConfig, ValueField, weights};
 use rand::{RngExt, SeedableRng};
 
@@ -64,6 +65,42 @@ fn bench(c: &mut Criterion) {
             let pred = relu(z.clone()) + z.abs().neg().exp().log1p();
             let loss = (pred - target.clone()).abs().mean();
             let grads = GradientsParams::from_grads(loss.backward(), &h);
+            head = Some(optim.step(2e-3, h, grads));
+        })
+    });
+
+    // The same step with the heads' own backward pass (`nmf_model::backprop`, what
+    // training runs on the CPU): the loss's gradient from burn, the rest on the host.
+    let feats_host = random(2 * 512, 1);
+    let poses_host: Vec<[f32; 9]> = random(1024 * 9, 2)
+        .chunks(9)
+        .map(|c| std::array::from_fn(|i| c[i]))
+        .collect();
+    let inner = ad.clone().inner();
+    let own = |h: &Head| {
+        let pass = HeadPass::forward(h, &feats_host, poses_host.clone(), 512);
+        let z = Tensor::<1>::from_data(TensorData::new(pass.outputs().to_vec(), [1024]), &ad)
+            .require_grad();
+        let pred = relu(z.clone()) + z.clone().abs().neg().exp().log1p();
+        let loss = (pred - target.clone()).abs().mean();
+        let dz = z
+            .grad(&loss.backward())
+            .unwrap()
+            .into_data()
+            .try_into_vec::<f32>()
+            .unwrap();
+        let mut grads = GradientsParams::new();
+        pass.backward(&dz).register(h, &mut grads, &inner);
+        grads
+    };
+    g.bench_function("mlp_forward_backward_1024_own", |b| {
+        let h = head.as_ref().unwrap();
+        b.iter(|| own(h))
+    });
+    g.bench_function("mlp_train_step_1024_own", |b| {
+        b.iter(|| {
+            let h = head.take().unwrap();
+            let grads = own(&h);
             head = Some(optim.step(2e-3, h, grads));
         })
     });

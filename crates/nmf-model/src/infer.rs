@@ -87,21 +87,23 @@ pub struct ValueField {
     device: Device,
 }
 
-struct Dense {
-    /// `[out, in]` row-major.
-    w: Vec<f32>,
-    b: Vec<f32>,
-    fan_in: usize,
-    fan_out: usize,
+pub(crate) struct Dense {
+    /// The weights transposed, `[in, out]` row-major (burn's layout).
+    pub t: Vec<f32>,
+    pub b: Vec<f32>,
+    pub fan_in: usize,
+    pub fan_out: usize,
     /// The weights packed for [`kernel`]: `w` with the bias, and `wᵀ` for the backward
     /// pass; `w` in bfloat16 where the CPU computes with it.
-    forward: Packed,
-    backward: Packed,
-    bf16: Option<PackedBf16>,
+    pub forward: Packed,
+    pub backward: Packed,
+    pub bf16: Option<PackedBf16>,
 }
 
 impl Dense {
-    fn new(w: Vec<f32>, b: Vec<f32>, fan_out: usize, fan_in: usize) -> Dense {
+    /// The layer `w` `[out, in]`, `b`, packed for float32 and, where the CPU has it,
+    /// bfloat16.
+    pub fn new(w: Vec<f32>, b: Vec<f32>, fan_out: usize, fan_in: usize) -> Dense {
         let mut t = vec![0.0f32; w.len()];
         for o in 0..fan_out {
             for i in 0..fan_in {
@@ -109,13 +111,44 @@ impl Dense {
             }
         }
         Dense {
-            forward: Packed::new(&w, Some(&b), fan_out, fan_in),
-            backward: Packed::new(&t, None, fan_in, fan_out),
             bf16: crate::kernel::has_bf16().then(|| PackedBf16::new(&w, &b, fan_out, fan_in)),
-            w,
+            ..Dense::float32(t, b, fan_out, fan_in)
+        }
+    }
+
+    /// The layer packed for float32 alone, from its transposed weights `t` `[in, out]`.
+    pub fn float32(t: Vec<f32>, b: Vec<f32>, fan_out: usize, fan_in: usize) -> Dense {
+        Dense {
+            forward: Packed::from_transposed(&t, Some(&b), fan_out, fan_in),
+            backward: Packed::new(&t, None, fan_in, fan_out),
+            bf16: None,
+            t,
             b,
             fan_in,
             fan_out,
+        }
+    }
+
+    /// `gin = g·W` for `rows` gradients `g` (`ldg` apart) of this layer's outputs: the
+    /// gradients of its inputs, zero where `mask` (the layer below's outputs, laid out as
+    /// `gin`) is not positive.
+    pub fn backward(
+        &self,
+        rows: usize,
+        g: &[f32],
+        ldg: usize,
+        gin: &mut [f32],
+        mask: Option<&[f32]>,
+    ) {
+        let epilogue = mask.map_or(Epilogue::None, Epilogue::Mask);
+        let ldi = self.backward.stride();
+        if self
+            .backward
+            .forward(rows, g, ldg, Out::F32(gin), epilogue)
+            .is_none()
+        {
+            dense_backward(self, rows, g, ldg, gin, ldi);
+            epilogue.apply(gin);
         }
     }
 }
@@ -372,7 +405,7 @@ fn dense_forward(d: &Dense, rows: usize, x: &[f32], ldx: usize, out: &mut [f32],
     }
     assert!(rows == 0 || (x.len() >= (rows - 1) * ldx + k && out.len() >= (rows - 1) * ldo + n));
     // SAFETY: the assert bounds rows of x (stride ldx, k used) and of out (stride ldo, n
-    // used); w holds n×k.
+    // used); t holds k×n.
     unsafe {
         gemm::gemm(
             rows,
@@ -385,9 +418,9 @@ fn dense_forward(d: &Dense, rows: usize, x: &[f32], ldx: usize, out: &mut [f32],
             x.as_ptr(),
             1,
             ldx as isize,
-            d.w.as_ptr(),
-            k as isize,
+            d.t.as_ptr(),
             1,
+            n as isize,
             1.0,
             1.0,
             false,
@@ -415,9 +448,9 @@ fn dense_backward(d: &Dense, rows: usize, g: &[f32], ldg: usize, gin: &mut [f32]
             g.as_ptr(),
             1,
             ldg as isize,
-            d.w.as_ptr(),
+            d.t.as_ptr(),
+            n as isize,
             1,
-            k as isize,
             0.0,
             1.0,
             false,
@@ -436,28 +469,39 @@ fn grow<T: Clone + Default>(v: &mut Vec<T>, n: usize) {
 }
 
 thread_local! {
-    /// Each thread's layer outputs for [`FoldedHead::forward_chunk`], kept from chunk to
+    /// Each thread's layer outputs for [`Layers::forward_chunk`], kept from chunk to
     /// chunk: every call overwrites them, so they are not allocated and zero-filled anew.
     static ACTIVATIONS: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
     /// The same for layer outputs kept as bfloat16 pairs ([`Precision::Bf16`]).
     static PAIRS: RefCell<Vec<Vec<u32>>> = const { RefCell::new(Vec::new()) };
 }
 
-impl FoldedHead {
+/// A head's layers: the first and the rest (in training, each cloud has a first layer of
+/// its own, its feature folded into the bias).
+pub(crate) struct Layers<'a> {
+    pub first: &'a Dense,
+    pub rest: &'a [Dense],
+}
+
+impl Layers<'_> {
+    fn len(&self) -> usize {
+        1 + self.rest.len()
+    }
+
     /// Raw outputs for one chunk; layer `l`'s output (post-ReLU for hidden layers, rows
     /// padded as the packed layer's outputs) is left in `acts[l]`, which may be longer
     /// (an earlier, larger chunk's) and is only ever overwritten — but for the layers
     /// whose outputs the next layer reads as bfloat16 (`pairs`, given where the CPU has
     /// it: all but the last two layers), which leave theirs in `pairs[l]`. The caller
     /// flushes subnormals on the thread.
-    fn forward_chunk(
+    pub fn forward_chunk(
         &self,
         poses: &[[f32; 9]],
         acts: &mut Vec<Vec<f32>>,
         mut pairs: Option<&mut Vec<Vec<u32>>>,
     ) -> Vec<f32> {
         let rows = poses.len();
-        let count = self.layers.len();
+        let count = self.len();
         if acts.len() < count {
             acts.resize_with(count, Vec::new);
         }
@@ -466,7 +510,7 @@ impl FoldedHead {
         }
         let last = count - 1;
         let mut ldx = 9;
-        for (l, d) in self.layers.iter().enumerate() {
+        for (l, d) in std::iter::once(self.first).chain(self.rest).enumerate() {
             let ldo = d.forward.stride();
             let epilogue = if l < last {
                 Epilogue::Relu
@@ -522,6 +566,15 @@ impl FoldedHead {
             .map(|r| r[0])
             .collect()
     }
+}
+
+impl FoldedHead {
+    fn stack(&self) -> Layers<'_> {
+        Layers {
+            first: &self.layers[0],
+            rest: &self.layers[1..],
+        }
+    }
 
     /// Outputs for all poses, the hidden layers in `precision`.
     fn forward(&self, poses: &[[f32; 9]], precision: Precision) -> Vec<f32> {
@@ -530,9 +583,9 @@ impl FoldedHead {
             let _flush = crate::flush::Flushing::new();
             ACTIVATIONS.with_borrow_mut(|acts| {
                 if bf16 {
-                    PAIRS.with_borrow_mut(|pairs| self.forward_chunk(c, acts, Some(pairs)))
+                    PAIRS.with_borrow_mut(|pairs| self.stack().forward_chunk(c, acts, Some(pairs)))
                 } else {
-                    self.forward_chunk(c, acts, None)
+                    self.stack().forward_chunk(c, acts, None)
                 }
             })
         })
@@ -549,27 +602,17 @@ impl FoldedHead {
             let _flush = crate::flush::Flushing::new();
             let rows = c.len();
             ACTIVATIONS.with_borrow_mut(|acts| {
-                let z = self.forward_chunk(c, acts, None);
+                let z = self.stack().forward_chunk(c, acts, None);
                 let mut g: Vec<f32> = z.iter().map(|&z| dz(z)).collect();
                 let mut ldg = 1;
                 for l in (0..self.layers.len()).rev() {
                     let d = &self.layers[l];
-                    let ldi = d.backward.stride();
-                    let mut gin = vec![0.0f32; rows * ldi];
+                    let mut gin = vec![0.0f32; rows * d.backward.stride()];
                     // ReLU′ of the layer below, from its output.
-                    let epilogue = match l {
-                        0 => Epilogue::None,
-                        _ => Epilogue::Mask(&acts[l - 1]),
-                    };
-                    if d.backward
-                        .forward(rows, &g, ldg, Out::F32(&mut gin), epilogue)
-                        .is_none()
-                    {
-                        dense_backward(d, rows, &g, ldg, &mut gin, ldi);
-                        epilogue.apply(&mut gin);
-                    }
+                    let mask = l.checked_sub(1).map(|b| &acts[b][..]);
+                    d.backward(rows, &g, ldg, &mut gin, mask);
                     g = gin;
-                    ldg = ldi;
+                    ldg = d.backward.stride();
                 }
                 z.into_iter()
                     .enumerate()
@@ -728,7 +771,8 @@ mod tests {
             |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
         // Shapes off the panel and block sizes: 37 outputs, 23 inputs, 13 rows.
         let (n, k, rows) = (37, 23, 13);
-        let d = Dense::new(random(n * k), random(n), n, k);
+        let (w, b) = (random(n * k), random(n));
+        let d = Dense::new(w.clone(), b.clone(), n, k);
         let (ldx, ldo) = (k + 2, d.forward.stride());
         let x = random(rows * ldx);
         let mut want = vec![0.0; rows * ldo];
@@ -745,6 +789,15 @@ mod tests {
                 }
             }
         };
+        // The gemm path itself, against the sums written out.
+        let mut sums = vec![0.0; rows * ldo];
+        for r in 0..rows {
+            for o in 0..n {
+                sums[r * ldo + o] =
+                    b[o] + (0..k).map(|i| x[r * ldx + i] * w[o * k + i]).sum::<f32>();
+            }
+        }
+        close(&want, &sums, n, ldo);
         if d.forward
             .forward(rows, &x, ldx, Out::F32(&mut got), Epilogue::None)
             .is_none()
@@ -763,6 +816,12 @@ mod tests {
         let acts = random(rows * ldi);
         let mut want = vec![0.0; rows * ldi];
         dense_backward(&d, rows, &g, ldo, &mut want, ldi);
+        for r in 0..rows {
+            for i in 0..k {
+                sums[r * ldi + i] = (0..n).map(|o| g[r * ldo + o] * w[o * k + i]).sum::<f32>();
+            }
+        }
+        close(&want, &sums, k, ldi);
         Epilogue::Mask(&acts).apply(&mut want);
         let mut got = vec![0.0; rows * ldi];
         d.backward
@@ -808,7 +867,7 @@ mod tests {
                     // order of the sums differs.
                     let mut want = if o < n { d.b[o] as f64 } else { 0.0 };
                     for i in (0..k).filter(|_| o < n) {
-                        want += (round(x[r * ldx + i]) * round(d.w[o * k + i])) as f64;
+                        want += (round(x[r * ldx + i]) * round(d.t[i * n + o])) as f64;
                     }
                     if relu {
                         want = want.max(0.0);

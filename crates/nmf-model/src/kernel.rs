@@ -300,6 +300,24 @@ impl Packed {
         Packed { panels, bias: b, k }
     }
 
+    /// [`Packed::new`] from the weights transposed, `t` `[k, n]` row-major: each panel
+    /// row is 16 consecutive values of `t`.
+    pub fn from_transposed(t: &[f32], bias: Option<&[f32]>, n: usize, k: usize) -> Packed {
+        let padded = n.div_ceil(NR) * NR;
+        let mut panels = vec![0.0f32; padded * k];
+        for (kk, row) in t.chunks_exact(n).take(k).enumerate() {
+            for (p, values) in row.chunks(NR).enumerate() {
+                let at = p * k * NR + kk * NR;
+                panels[at..at + values.len()].copy_from_slice(values);
+            }
+        }
+        let mut b = vec![0.0f32; padded];
+        if let Some(bias) = bias {
+            b[..n].copy_from_slice(bias);
+        }
+        Packed { panels, bias: b, k }
+    }
+
     /// The output stride: the outputs padded to whole panels.
     pub fn stride(&self) -> usize {
         self.bias.len()

@@ -2,12 +2,15 @@
 //! pose, the **path-length field** predicts the remaining path length to a grasp and the
 //! **collision field** the probability that the gripper collides with the object.
 //!
-//! Each field is a DGCNN encoder and a 20-layer MLP head in burn ([`net`]); [`train()`]
-//! fits both on datasets of `nmf-data` and writes checkpoints ([`checkpoint`]:
-//! safetensors weights + a JSON description); [`ValueField`] is the controller's side:
-//! the cloud is encoded once, folded into the first layer, and thousands of poses are
-//! evaluated (with the gradient of the grasp cost) by a fused f32 kernel.
+//! Each field is a DGCNN encoder and an MLP head in burn ([`net`]; 8 × 128 heads by
+//! default, the paper's 20 × 256 in the configuration); [`train()`] fits both on datasets
+//! of `nmf-data` and writes checkpoints ([`checkpoint`]: safetensors weights + a JSON
+//! description); [`ValueField`] is the controller's side: the cloud is encoded once,
+//! folded into the first layer, and thousands of poses are evaluated (with the gradient
+//! of the grasp cost) by a fused f32 kernel, which on the CPU also runs the heads'
+//! training passes ([`backprop`]).
 
+pub mod backprop;
 pub mod checkpoint;
 pub mod config;
 pub mod data;

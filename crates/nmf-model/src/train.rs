@@ -1,9 +1,13 @@
 //! Training both fields: each step encodes a few fresh surface samples of the objects and
 //! pairs each cloud with many poses (encoding a cloud costs far more than a pose); L1 on
 //! the normalised path length, binary cross-entropy on the collision logits; one Adam
-//! (PyTorch semantics) over both fields' parameters. Every step's randomness derives from
-//! the seed and the step number, so a resumed run equals an uninterrupted one.
+//! (PyTorch semantics) over both fields' parameters. On the CPU the heads' gradients come
+//! from their own pass ([`crate::backprop`]) and the encoders' from burn's autodiff,
+//! started at the features' gradients; on other devices burn's autodiff forms both. Every
+//! step's randomness derives from the seed and the step number, so a resumed run equals
+//! an uninterrupted one.
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -16,13 +20,14 @@ use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::backprop::{HeadGradients, HeadPass};
 use crate::checkpoint::{self, Description, FORMAT};
 use crate::config::{ModelConfig, TrainConfig};
 use crate::data::{self, Normalisation, ObjectData, Samples};
 use crate::device::DeviceKind;
 use crate::infer::{ValueField, cloud_tensor};
 use crate::metrics::{classification, quantile};
-use crate::net::Fields;
+use crate::net::{Fields, Head};
 use crate::weights;
 use crate::{Error, Result};
 use nmf_core::seed::mix;
@@ -387,6 +392,15 @@ impl Batch {
     }
 }
 
+/// A tensor's values on the host.
+fn host<const D: usize>(t: &Tensor<D>) -> Vec<f32> {
+    t.clone()
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32")
+}
+
 /// log(1 + eˣ), stable for large |z|.
 fn softplus(z: Tensor<1>) -> Tensor<1> {
     relu(z.clone()) + z.abs().neg().exp().log1p()
@@ -405,75 +419,151 @@ fn train_step(
     learning_rate: f64,
     devices: &[Device],
 ) -> (Fields, f64, f64) {
-    let (cfg, tc) = (&desc.model, &desc.train);
-    let path_length_scale = desc.normalisation.path_length_scale as f64;
-    let (c, p) = (b.clouds.len(), tc.poses_per_cloud);
+    let c = b.clouds.len();
     let mut grads = Vec::with_capacity(devices.len());
     let (mut l1_sum, mut bce_sum) = (0.0, 0.0);
     for (i, device) in devices.iter().enumerate() {
         // Device i takes clouds lo..hi and their poses.
         let (lo, hi) = (i * c / devices.len(), (i + 1) * c / devices.len());
-        let m = (hi - lo) * p;
         let replica = if i == 0 {
             model.clone()
         } else {
             model.clone().fork(device)
         };
-        let clouds: Vec<&[[f32; 3]]> = b.clouds[lo..hi].iter().map(|c| c.as_slice()).collect();
-        let clouds = cloud_tensor(&clouds, device);
-        let cloud_of: Vec<i32> = b.cloud_of[lo * p..hi * p]
-            .iter()
-            .map(|&k| k - lo as i32)
-            .collect();
-        let cloud_of = Tensor::<1, Int>::from_data(TensorData::new(cloud_of, [m]), device);
-        let rows = lo * p..hi * p;
-        let t2 = |x: &[f32]| {
-            let x = x[rows.start * 9..rows.end * 9].to_vec();
-            Tensor::<2>::from_data(TensorData::new(x, [m, 9]), device)
-        };
-        let t1 = |y: &[f32]| {
-            Tensor::<1>::from_data(TensorData::new(y[rows.clone()].to_vec(), [m]), device)
-        };
-        let zv = replica
-            .path_length
-            .forward(clouds.clone(), cloud_of.clone(), t2(&b.path_x), cfg);
-        let pred = match cfg.path_output {
-            crate::config::PathOutput::Softplus => softplus(zv),
-            crate::config::PathOutput::Linear => zv,
-        };
-        let y = t1(&b.path_y);
-        let error = (pred - y.clone()).abs();
-        let l1 = error.clone().mean();
-        let path_loss = if tc.near_goal_weight > 0.0 {
-            // Labels are in units of the normalisation scale.
-            let scale = tc.near_goal_scale / path_length_scale;
-            let w = y
-                .div_scalar(-scale)
-                .exp()
-                .mul_scalar(tc.near_goal_weight)
-                .add_scalar(1.0);
-            (error * w.clone()).sum() / w.sum()
+        // On the CPU the heads run their own pass (`backprop`), the encoders burn's.
+        let heads = if device.clone().inner() == Device::flex() {
+            HeadsBackward::Own
         } else {
-            l1.clone()
+            HeadsBackward::Autodiff
         };
-        let zc = replica
-            .collision
-            .forward(clouds, cloud_of, t2(&b.collision_x), cfg);
-        let bce = bce_with_logits(zc, t1(&b.collision_y));
-        let values = Tensor::cat(vec![l1.clone(), bce.clone()], 0)
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .expect("f32");
-        // Shards' means weighted by their share add up to the whole batch's mean.
-        let share = (hi - lo) as f64 / c as f64;
-        l1_sum += values[0] as f64 * share;
-        bce_sum += values[1] as f64 * share;
-        let g = (path_loss + bce).mul_scalar(share).backward();
-        grads.push((GradientsParams::from_grads(g, &replica), device.clone()));
+        let (g, l1, bce) = shard_gradients(&replica, b, desc, device, lo..hi, heads);
+        l1_sum += l1;
+        bce_sum += bce;
+        grads.push((g, device.clone()));
     }
     let model = optim.step_multi(learning_rate, model, MultiGradientsParams { grads });
     (model, l1_sum, bce_sum)
+}
+
+/// How the heads' gradients are formed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum HeadsBackward {
+    /// burn's autodiff, as the encoders'.
+    Autodiff,
+    /// [`HeadPass`], the encoders' gradients from their features' (CPU only).
+    Own,
+}
+
+/// The gradients of the step's loss on clouds `shard` of `b` and their poses, on
+/// `device`, scaled by the shard's share of the batch; and the shard's part of the
+/// batch's path L1 and collision BCE.
+fn shard_gradients(
+    replica: &Fields,
+    b: &Batch,
+    desc: &Description,
+    device: &Device,
+    shard: Range<usize>,
+    heads: HeadsBackward,
+) -> (GradientsParams, f64, f64) {
+    let (cfg, tc) = (&desc.model, &desc.train);
+    let path_length_scale = desc.normalisation.path_length_scale as f64;
+    let (c, p) = (b.clouds.len(), tc.poses_per_cloud);
+    let (lo, hi) = (shard.start, shard.end);
+    let m = (hi - lo) * p;
+    let clouds: Vec<&[[f32; 3]]> = b.clouds[lo..hi].iter().map(|c| c.as_slice()).collect();
+    let clouds = cloud_tensor(&clouds, device);
+    let cloud_of: Vec<i32> = b.cloud_of[lo * p..hi * p]
+        .iter()
+        .map(|&k| k - lo as i32)
+        .collect();
+    let cloud_of = Tensor::<1, Int>::from_data(TensorData::new(cloud_of, [m]), device);
+    let rows = lo * p..hi * p;
+    let t2 = |x: &[f32]| {
+        let x = x[rows.start * 9..rows.end * 9].to_vec();
+        Tensor::<2>::from_data(TensorData::new(x, [m, 9]), device)
+    };
+    let t1 =
+        |y: &[f32]| Tensor::<1>::from_data(TensorData::new(y[rows.clone()].to_vec(), [m]), device);
+    let fv = replica.path_length.encoder.forward(clouds.clone(), cfg);
+    let fc = replica.collision.encoder.forward(clouds, cfg);
+    let passes = (heads == HeadsBackward::Own).then(|| {
+        let pass = |head: &Head, f: &Tensor<2>, x: &[f32]| {
+            let x = &x[rows.start * 9..rows.end * 9];
+            HeadPass::forward(head, &host(f), x.as_chunks::<9>().0.to_vec(), p)
+        };
+        (
+            pass(&replica.path_length.head, &fv, &b.path_x),
+            pass(&replica.collision.head, &fc, &b.collision_x),
+        )
+    });
+    let (zv, zc) = match &passes {
+        Some((pv, pc)) => {
+            let leaf = |pass: &HeadPass| {
+                Tensor::<1>::from_data(TensorData::new(pass.outputs().to_vec(), [m]), device)
+                    .require_grad()
+            };
+            (leaf(pv), leaf(pc))
+        }
+        None => (
+            replica
+                .path_length
+                .head
+                .forward(fv.clone(), cloud_of.clone(), t2(&b.path_x)),
+            replica
+                .collision
+                .head
+                .forward(fc.clone(), cloud_of, t2(&b.collision_x)),
+        ),
+    };
+    let pred = match cfg.path_output {
+        crate::config::PathOutput::Softplus => softplus(zv.clone()),
+        crate::config::PathOutput::Linear => zv.clone(),
+    };
+    let y = t1(&b.path_y);
+    let error = (pred - y.clone()).abs();
+    let l1 = error.clone().mean();
+    let path_loss = if tc.near_goal_weight > 0.0 {
+        // Labels are in units of the normalisation scale.
+        let scale = tc.near_goal_scale / path_length_scale;
+        let w = y
+            .div_scalar(-scale)
+            .exp()
+            .mul_scalar(tc.near_goal_weight)
+            .add_scalar(1.0);
+        (error * w.clone()).sum() / w.sum()
+    } else {
+        l1.clone()
+    };
+    let bce = bce_with_logits(zc.clone(), t1(&b.collision_y));
+    let values = Tensor::cat(vec![l1.clone(), bce.clone()], 0)
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32");
+    // Shards' means weighted by their share add up to the whole batch's mean.
+    let share = (hi - lo) as f64 / c as f64;
+    let loss = (path_loss + bce).mul_scalar(share);
+    let g = match passes {
+        None => GradientsParams::from_grads(loss.backward(), replica),
+        Some((pv, pc)) => {
+            // The loss's gradient with respect to the heads' outputs, then the heads'
+            // backward pass, then the encoders' from the features' gradients.
+            let lg = loss.backward();
+            let dz = |z: &Tensor<1>| host(&z.grad(&lg).expect("the outputs are leaves"));
+            let (gv, gc) = (pv.backward(&dz(&zv)), pc.backward(&dz(&zc)));
+            let feature = |g: &HeadGradients| {
+                let shape = [hi - lo, cfg.feature];
+                Tensor::<2>::from_data(TensorData::new(g.features.clone(), shape), device)
+            };
+            let features = (fv * feature(&gv)).sum() + (fc * feature(&gc)).sum();
+            let mut grads = GradientsParams::from_grads(features.backward(), replica);
+            let inner = device.clone().inner();
+            gv.register(&replica.path_length.head, &mut grads, &inner);
+            gc.register(&replica.collision.head, &mut grads, &inner);
+            grads
+        }
+    };
+    (g, values[0] as f64 * share, values[1] as f64 * share)
 }
 
 /// Validation figures of weights `w` on every object's held-out samples, each object's
@@ -547,4 +637,102 @@ fn subsample(s: &Samples, max: usize) -> Samples {
         out.labels.push(s.labels[i]);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PathOutput;
+    use burn::module::ParamId;
+
+    fn uniform(rng: &mut ChaCha8Rng, n: usize, lo: f32, hi: f32) -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(lo..hi)).collect()
+    }
+
+    /// Every parameter's gradient of one step's loss, by both ways of forming the heads'.
+    #[test]
+    fn the_heads_own_backward_pass_gives_the_gradients_of_burns_autodiff() {
+        for (output, near_goal_weight) in [(PathOutput::Linear, 0.0), (PathOutput::Softplus, 3.0)] {
+            // 40 wide (not whole 16-wide panels), and 300 poses a cloud (two chunks, one
+            // partial): the padded paths run.
+            let cfg = ModelConfig {
+                points: 64,
+                k: 8,
+                edge_channels: vec![8, 16],
+                feature: 24,
+                layers: 4,
+                hidden: 40,
+                path_output: output,
+                ..ModelConfig::default()
+            };
+            let tc = TrainConfig {
+                clouds_per_step: 2,
+                poses_per_cloud: 300,
+                near_goal_weight,
+                ..TrainConfig::default()
+            };
+            let desc = Description {
+                format: FORMAT.into(),
+                model: cfg.clone(),
+                train: tc.clone(),
+                seed: 0,
+                normalisation: Normalisation {
+                    translation_mean: [0.0; 3],
+                    translation_std: [1.0; 3],
+                    path_length_scale: 0.3,
+                    translation_range: None,
+                },
+                datasets: Vec::new(),
+                epochs: 0,
+                steps: 0,
+                metrics: Vec::new(),
+                weights_sha256: String::new(),
+                optimizer_sha256: None,
+                sha256: None,
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let m = 2 * tc.poses_per_cloud;
+            let b = Batch {
+                clouds: (0..2)
+                    .map(|_| {
+                        uniform(&mut rng, 3 * cfg.points, -0.05, 0.05)
+                            .chunks(3)
+                            .map(|p| [p[0], p[1], p[2]])
+                            .collect()
+                    })
+                    .collect(),
+                cloud_of: (0..m as i32)
+                    .map(|i| i / tc.poses_per_cloud as i32)
+                    .collect(),
+                path_x: uniform(&mut rng, 9 * m, -1.5, 1.5),
+                path_y: uniform(&mut rng, m, 0.0, 3.0),
+                collision_x: uniform(&mut rng, 9 * m, -1.5, 1.5),
+                collision_y: (0..m).map(|_| rng.random_range(0..2) as f32).collect(),
+            };
+            let device = Device::flex().autodiff();
+            let model = Fields::from_weights(&weights::init(&cfg, 7), &cfg, &device);
+            let run = |heads| shard_gradients(&model, &b, &desc, &device, 0..2, heads);
+            let (burn, l1_burn, bce_burn) = run(HeadsBackward::Autodiff);
+            let (own, l1_own, bce_own) = run(HeadsBackward::Own);
+            assert!((l1_burn - l1_own).abs() < 1e-5 && (bce_burn - bce_own).abs() < 1e-5);
+            for (i, (name, shape)) in weights::layout(&cfg).into_iter().enumerate() {
+                let id = ParamId::from(i as u64 + 1);
+                let values = |g: &GradientsParams| match shape.len() {
+                    2 => host(&g.get::<2>(id).expect("a gradient for each weight")),
+                    _ => host(&g.get::<1>(id).expect("a gradient for each bias")),
+                };
+                let (a, o) = (values(&burn), values(&own));
+                let largest = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+                let worst = a
+                    .iter()
+                    .zip(&o)
+                    .fold(0f32, |m, (a, o)| m.max((a - o).abs()));
+                assert!(largest > 0.0, "{name}: no gradient");
+                assert!(
+                    worst <= 1e-4 * largest,
+                    "{name} ({output:?}): the gradients differ by {worst}, the largest is {largest}"
+                );
+            }
+        }
+    }
 }
