@@ -51,14 +51,8 @@ impl Encoder {
         let mut outs = Vec::with_capacity(self.edges.len());
         for edge in &self.edges {
             let c = x.dims()[1];
-            let idx = knn(x.clone().detach().reshape([b, n, c]), cfg.k);
-            let nb = edge.theta.forward(x.clone());
-            let c_out = nb.dims()[1];
-            let max_nb = nb
-                .select(0, idx)
-                .reshape([b * n, cfg.k, c_out])
-                .max_dim(1)
-                .reshape([b * n, c_out]);
+            let space = x.clone().detach().reshape([b, n, c]);
+            let max_nb = neighbour_max(edge.theta.forward(x.clone()), space, cfg.k);
             x = leaky_relu(edge.phi.forward(x) + max_nb, cfg.leaky_slope);
             outs.push(x.clone());
         }
@@ -69,20 +63,64 @@ impl Encoder {
     }
 }
 
-/// Flat indices (into the `[B·N, ·]` point rows) of each point's k nearest neighbours,
-/// itself included, in feature space: `[B·N·k]`. On the CPU backend the selection runs on
-/// the host (`knn_host`: a partial selection per row, 10× faster than flex's `topk`,
-/// `cargo bench -p nmf-model --bench fields -- knn`); on GPU backends burn's `topk`
-/// keeps the data on the device.
-pub fn knn(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
-    if x.device().inner() == Device::flex() {
-        knn_host(x, k)
+/// `max_j nb_j` over each point's k nearest neighbours in `space` `[B, N, C]`, channel by
+/// channel: `[B·N, C']` from `nb` `[B·N, C']`. On the CPU backend the neighbours and, per
+/// channel, the largest of them are found on the host, and one `gather` takes the
+/// values, so the backward pass scatters B·N·C' gradients; selecting every neighbour's
+/// row and taking the max (GPU backends) makes and scatters k times as many.
+pub fn neighbour_max(nb: Tensor<2>, space: Tensor<3>, k: usize) -> Tensor<2> {
+    if space.device().inner() == Device::flex() {
+        let idx = knn_host_indices(space, k);
+        neighbour_max_gather(nb, &idx, k)
     } else {
-        knn_topk(x, k)
+        neighbour_max_select(nb, knn_topk(space, k), k)
     }
 }
 
-/// k-NN with burn's `topk` on negative squared distances.
+/// [`neighbour_max`] by one `gather` of each channel's largest neighbour; `idx` the
+/// neighbours' rows, k a point.
+pub fn neighbour_max_gather(nb: Tensor<2>, idx: &[i32], k: usize) -> Tensor<2> {
+    use rayon::prelude::*;
+    let [rows, c] = nb.dims();
+    let device = nb.device();
+    let values = nb
+        .clone()
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32");
+    let mut largest = vec![0i32; rows * c];
+    largest
+        .par_chunks_mut(c)
+        .zip(idx.par_chunks(k))
+        .for_each(|(out, neighbours)| {
+            let mut best = vec![f32::NEG_INFINITY; c];
+            for &j in neighbours {
+                let row = &values[j as usize * c..(j as usize + 1) * c];
+                for ((b, o), v) in best.iter_mut().zip(out.iter_mut()).zip(row) {
+                    if *v > *b {
+                        *b = *v;
+                        *o = j;
+                    }
+                }
+            }
+        });
+    let largest = Tensor::<2, Int>::from_data(TensorData::new(largest, [rows, c]), &device);
+    nb.gather(0, largest)
+}
+
+/// [`neighbour_max`] by selecting every neighbour's row and taking the max.
+pub fn neighbour_max_select(nb: Tensor<2>, idx: Tensor<1, Int>, k: usize) -> Tensor<2> {
+    let [rows, c] = nb.dims();
+    nb.select(0, idx)
+        .reshape([rows, k, c])
+        .max_dim(1)
+        .reshape([rows, c])
+}
+
+/// Flat indices (into the `[B·N, ·]` point rows) of each point's k nearest neighbours,
+/// itself included, in feature space, `[B·N·k]`: burn's `topk` on negative squared
+/// distances (GPU backends keep the data on the device).
 pub fn knn_topk(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
     let [b, n, _] = x.dims();
     let device = x.device();
@@ -96,11 +134,19 @@ pub fn knn_topk(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
     (idx + offsets).reshape([b * n * k])
 }
 
-/// k-NN on the host: Gram matrix by GEMM, then `select_nth_unstable` per row.
+/// The same on the host: Gram matrix by GEMM, then `select_nth_unstable` per row (10×
+/// faster than flex's `topk`, `cargo bench -p nmf-model --bench fields -- knn`).
 pub fn knn_host(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
+    let [b, n, _] = x.dims();
+    let device = x.device();
+    let idx = knn_host_indices(x, k);
+    Tensor::<1, Int>::from_data(TensorData::new(idx, [b * n * k]), &device)
+}
+
+/// [`knn_host`]'s indices on the host.
+pub fn knn_host_indices(x: Tensor<3>, k: usize) -> Vec<i32> {
     use rayon::prelude::*;
     let [b, n, c] = x.dims();
-    let device = x.device();
     let data = x
         .into_data()
         .convert::<f32>()
@@ -157,7 +203,7 @@ pub fn knn_host(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
                 }
             });
     }
-    Tensor::<1, Int>::from_data(TensorData::new(idx, [b * n * k]), &device)
+    idx
 }
 
 impl Head {
@@ -328,4 +374,47 @@ fn param<const D: usize>(t: Tensor<D>, id: u64) -> Param<Tensor<D>> {
         t
     };
     Param::initialized(ParamId::from(id), t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn the_gathered_neighbour_max_has_the_values_and_gradients_of_select_and_max() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let mut random =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let device = Device::flex().autodiff();
+        let (b, n, c_in, c, k) = (2, 50, 5, 7, 6);
+        let space =
+            Tensor::<3>::from_data(TensorData::new(random(b * n * c_in), [b, n, c_in]), &device);
+        let nb = Tensor::<2>::from_data(TensorData::new(random(b * n * c), [b * n, c]), &device)
+            .require_grad();
+        let weights =
+            Tensor::<2>::from_data(TensorData::new(random(b * n * c), [b * n, c]), &device);
+        let idx = knn_host_indices(space, k);
+        let idx_tensor =
+            Tensor::<1, Int>::from_data(TensorData::new(idx.clone(), [b * n * k]), &device);
+        let host = |t: Tensor<2>| {
+            t.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap()
+        };
+        let run = |out: Tensor<2>| {
+            let grads = (out.clone() * weights.clone()).sum().backward();
+            (host(out), host(nb.grad(&grads).unwrap()))
+        };
+        let (v_gather, g_gather) = run(neighbour_max_gather(nb.clone(), &idx, k));
+        let (v_select, g_select) = run(neighbour_max_select(nb.clone(), idx_tensor, k));
+        assert_eq!(v_gather, v_select);
+        // Each row's gradient gathers the weights of the points whose largest neighbour it
+        // is, in each channel; some rows are nobody's, so zeros and non-zeros both occur.
+        assert!(g_gather.contains(&0.0) && g_gather.iter().any(|g| *g != 0.0));
+        for (a, s) in g_gather.iter().zip(&g_select) {
+            assert!((a - s).abs() <= 1e-6, "{a} vs {s}");
+        }
+    }
 }
