@@ -56,6 +56,30 @@ pub struct Description {
 }
 
 impl Description {
+    /// The description of a model not yet trained (no epochs, metrics or checksums).
+    pub fn untrained(
+        model: ModelConfig,
+        train: TrainConfig,
+        seed: u64,
+        normalisation: Normalisation,
+        datasets: Vec<DatasetRef>,
+    ) -> Description {
+        Description {
+            format: FORMAT.into(),
+            model,
+            train,
+            seed,
+            normalisation,
+            datasets,
+            epochs: 0,
+            steps: 0,
+            metrics: Vec::new(),
+            weights_sha256: String::new(),
+            optimizer_sha256: None,
+            sha256: None,
+        }
+    }
+
     /// The checksum [`save`] records in `sha256`.
     fn own_sha(&self) -> String {
         let blank = Description {

@@ -240,25 +240,19 @@ impl ValueField {
     /// normalisation: untrained, for benchmarks and tests of what only depends on the
     /// architecture (speed, shapes).
     pub fn untrained(model: &ModelConfig, seed: u64) -> ValueField {
-        let description = Description {
-            format: checkpoint::FORMAT.into(),
-            model: model.clone(),
-            train: crate::TrainConfig::default(),
-            seed,
-            normalisation: crate::data::Normalisation {
-                translation_mean: [0.0; 3],
-                translation_std: [0.1; 3],
-                path_length_scale: 0.3,
-                translation_range: None,
-            },
-            datasets: Vec::new(),
-            epochs: 0,
-            steps: 0,
-            metrics: Vec::new(),
-            weights_sha256: String::new(),
-            optimizer_sha256: None,
-            sha256: None,
+        let normalisation = crate::data::Normalisation {
+            translation_mean: [0.0; 3],
+            translation_std: [0.1; 3],
+            path_length_scale: 0.3,
+            translation_range: None,
         };
+        let description = Description::untrained(
+            model.clone(),
+            crate::TrainConfig::default(),
+            seed,
+            normalisation,
+            Vec::new(),
+        );
         ValueField::new(description, crate::weights::init(model, seed))
     }
 

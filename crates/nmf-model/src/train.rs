@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::backprop::{HeadGradients, HeadPass};
-use crate::checkpoint::{self, Description, FORMAT};
+use crate::checkpoint::{self, Description};
 use crate::config::{ModelConfig, TrainConfig};
 use crate::data::{self, Normalisation, ObjectData, Samples};
 use crate::device::DeviceKind;
@@ -167,20 +167,13 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
                 opts.out.display()
             )));
         }
-        let desc = Description {
-            format: FORMAT.into(),
-            model: cfg.clone(),
-            train: tc.clone(),
-            seed: opts.seed,
-            normalisation: Normalisation::fit(&objects),
-            datasets: objects.iter().map(|o| o.source.clone()).collect(),
-            epochs: 0,
-            steps: 0,
-            metrics: Vec::new(),
-            weights_sha256: String::new(),
-            optimizer_sha256: None,
-            sha256: None,
-        };
+        let desc = Description::untrained(
+            cfg.clone(),
+            tc.clone(),
+            opts.seed,
+            Normalisation::fit(&objects),
+            objects.iter().map(|o| o.source.clone()).collect(),
+        );
         (desc, weights::init(cfg, opts.seed), None)
     };
     // Training time of earlier sessions, for the seconds column.
@@ -671,25 +664,14 @@ mod tests {
                 near_goal_weight,
                 ..TrainConfig::default()
             };
-            let desc = Description {
-                format: FORMAT.into(),
-                model: cfg.clone(),
-                train: tc.clone(),
-                seed: 0,
-                normalisation: Normalisation {
-                    translation_mean: [0.0; 3],
-                    translation_std: [1.0; 3],
-                    path_length_scale: 0.3,
-                    translation_range: None,
-                },
-                datasets: Vec::new(),
-                epochs: 0,
-                steps: 0,
-                metrics: Vec::new(),
-                weights_sha256: String::new(),
-                optimizer_sha256: None,
-                sha256: None,
+            let normalisation = Normalisation {
+                translation_mean: [0.0; 3],
+                translation_std: [1.0; 3],
+                path_length_scale: 0.3,
+                translation_range: None,
             };
+            let desc =
+                Description::untrained(cfg.clone(), tc.clone(), 0, normalisation, Vec::new());
             let mut rng = ChaCha8Rng::seed_from_u64(5);
             let m = 2 * tc.poses_per_cloud;
             let b = Batch {
