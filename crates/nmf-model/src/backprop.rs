@@ -1,12 +1,12 @@
 //! The heads' training pass on the CPU, beside burn's autodiff (which GPU backends keep).
-//! The forward pass runs the inference kernel ([`crate::kernel`]: bias preloaded, ReLU
+//! The forward pass runs the inference kernel (`kernel.rs`: bias preloaded, ReLU
 //! applied in registers) on chunks of poses and keeps every layer's outputs; the backward
 //! pass sends the outputs' gradients down through the transposed layers with the same
 //! kernel, ReLU′ applied as it stores, and forms each layer's weight gradient as GEMMs
 //! over the batch, the layers in parallel. A cloud's feature enters through the first
 //! layer's bias, as at inference, so the pass also gives the gradient with respect to
 //! each feature, which the encoder's backward pass in burn takes from there
-//! ([`crate::train`]).
+//! ([`mod@crate::train`]).
 //!
 //! The weight gradients sum their chunks in order and the chunks are a fixed number of
 //! rows, so the result does not depend on the number of threads.

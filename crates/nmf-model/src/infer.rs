@@ -5,7 +5,7 @@
 //! also back-propagates to the pose for the gradient of the grasp cost. Subnormal numbers
 //! compute as zeros there (flush-to-zero and denormals-are-zero, set per chunk). On CPUs
 //! with AVX-512 BF16, [`Precision::Bf16`] runs the hidden layers of [`Embedded::query`] in
-//! bfloat16 (see [`crate::kernel`]); the gradients stay in float32.
+//! bfloat16 (see `kernel.rs`); the gradients stay in float32.
 
 use std::cell::RefCell;
 use std::path::Path;
@@ -730,7 +730,7 @@ pub fn pose9(pose: &nmf_core::Pose) -> [f32; 9] {
 }
 
 /// A gradient with respect to the 9 pose numbers as one with respect to a twist: the
-/// translation (object frame) and a rotation ω applied on the left, R ← exp([ω]×)·R.
+/// translation (object frame) and a rotation ω applied on the left, R ← exp(\[ω\]×)·R.
 pub fn twist_gradient(pose: &[f32; 9], gradient: &[f32; 9]) -> [f32; 6] {
     let cross = |a: &[f32], b: &[f32]| {
         [

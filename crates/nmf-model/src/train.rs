@@ -528,11 +528,7 @@ fn shard_gradients(
         l1.clone()
     };
     let bce = bce_with_logits(zc.clone(), t1(&b.collision_y));
-    let values = Tensor::cat(vec![l1.clone(), bce.clone()], 0)
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("f32");
+    let values = host(&Tensor::cat(vec![l1.clone(), bce.clone()], 0));
     // Shards' means weighted by their share add up to the whole batch's mean.
     let share = (hi - lo) as f64 / c as f64;
     let loss = (path_loss + bce).mul_scalar(share);
