@@ -13,14 +13,13 @@
 
 use std::ops::Range;
 
-use burn::module::Param;
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use gemm::Parallelism;
 use rayon::prelude::*;
 
 use crate::infer::{Dense, Layers};
-use crate::net::Head;
+use crate::net::{Head, host};
 
 /// Rows per chunk of the forward and backward passes.
 const CHUNK: usize = 256;
@@ -55,14 +54,6 @@ pub struct HeadGradients {
     pub features: Vec<f32>,
 }
 
-fn values<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
-    p.val()
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("float parameters")
-}
-
 impl HeadPass {
     /// The raw outputs of `head` for `poses` (normalised inputs, at least one), pose `i`
     /// belonging to cloud `i / per_cloud`, whose feature is row `i / per_cloud` of
@@ -83,8 +74,11 @@ impl HeadPass {
             clouds * feature,
             "one feature for each cloud"
         );
-        let w0 = values(&first.weight);
-        let b0 = first.bias.as_ref().map_or(vec![0.0; hidden], values);
+        let w0 = host(first.weight.val());
+        let b0 = first
+            .bias
+            .as_ref()
+            .map_or(vec![0.0; hidden], |b| host(b.val()));
         // The pose part: burn's rows `feature..`.
         let t = &w0[feature * hidden..];
         let feature_weights = w0[..feature * hidden].to_vec();
@@ -103,9 +97,12 @@ impl HeadPass {
         let rest = head.layers[1..]
             .par_iter()
             .map(|layer| {
-                let t = values(&layer.weight);
                 let [fan_in, fan_out] = layer.weight.val().dims();
-                let b = layer.bias.as_ref().map_or(vec![0.0; fan_out], values);
+                let t = host(layer.weight.val());
+                let b = layer
+                    .bias
+                    .as_ref()
+                    .map_or(vec![0.0; fan_out], |b| host(b.val()));
                 Dense::float32(t, b, fan_out, fan_in)
             })
             .collect();

@@ -45,6 +45,13 @@ impl std::fmt::Display for DeviceKind {
     }
 }
 
+/// Whether `device` (with or without autodiff) is the CPU backend, where the fields'
+/// own host code (the heads' training pass, the k-NN and neighbour max) replaces burn's
+/// device kernels.
+pub(crate) fn on_cpu(device: &Device) -> bool {
+    device.clone().inner() == Device::flex()
+}
+
 impl DeviceKind {
     /// The burn device (without autodiff); an error when this build lacks the backend.
     pub fn device(self) -> Result<Device> {

@@ -280,14 +280,8 @@ impl ValueField {
             return Err(Error::Data("the cloud holds NaN or infinite values".into()));
         }
         let t = cloud_tensor(&[cloud], &self.device);
-        let features = [&self.fields.path_length, &self.fields.collision].map(|f| {
-            f.encoder
-                .forward(t.clone(), cfg)
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .expect("f32")
-        });
+        let features = [&self.fields.path_length, &self.fields.collision]
+            .map(|f| crate::net::host(f.encoder.forward(t.clone(), cfg)));
         Ok(Embedded {
             path_length: self.fold(FIELDS[0], &features[0]),
             collision: self.fold(FIELDS[1], &features[1]),
@@ -359,10 +353,7 @@ impl ValueField {
                 x.clone(),
                 cfg,
             );
-            z.into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .expect("f32")
+            crate::net::host(z)
         };
         let v = out(&self.fields.path_length);
         let c = out(&self.fields.collision);

@@ -69,7 +69,7 @@ impl Encoder {
 /// values, so the backward pass scatters B·N·C' gradients; selecting every neighbour's
 /// row and taking the max (GPU backends) makes and scatters k times as many.
 pub fn neighbour_max(nb: Tensor<2>, space: Tensor<3>, k: usize) -> Tensor<2> {
-    if space.device().inner() == Device::flex() {
+    if crate::device::on_cpu(&space.device()) {
         let idx = knn_host_indices(space, k);
         neighbour_max_gather(nb, &idx, k)
     } else {
@@ -83,12 +83,7 @@ pub fn neighbour_max_gather(nb: Tensor<2>, idx: &[i32], k: usize) -> Tensor<2> {
     use rayon::prelude::*;
     let [rows, c] = nb.dims();
     let device = nb.device();
-    let values = nb
-        .clone()
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("f32");
+    let values = host(nb.clone());
     let mut largest = vec![0i32; rows * c];
     largest
         .par_chunks_mut(c)
@@ -147,11 +142,7 @@ pub fn knn_host(x: Tensor<3>, k: usize) -> Tensor<1, Int> {
 pub fn knn_host_indices(x: Tensor<3>, k: usize) -> Vec<i32> {
     use rayon::prelude::*;
     let [b, n, c] = x.dims();
-    let data = x
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("f32");
+    let data = host(x);
     let mut idx = vec![0i32; b * n * k];
     let mut gram = vec![0f32; n * n];
     for (cloud, out) in idx.chunks_mut(n * k).enumerate() {
@@ -302,7 +293,7 @@ impl Fields {
                 format!("{name}.weight"),
                 Array {
                     shape: vec![o, i],
-                    data: transposed(&to_vec(w.into_data()), i, o),
+                    data: transposed(&host(w), i, o),
                 },
             );
             if let Some(b) = &l.bias {
@@ -310,7 +301,7 @@ impl Fields {
                     format!("{name}.bias"),
                     Array {
                         shape: vec![o],
-                        data: to_vec(b.val().into_data()),
+                        data: host(b.val()),
                     },
                 );
             }
@@ -329,8 +320,10 @@ impl Fields {
     }
 }
 
-fn to_vec(data: TensorData) -> Vec<f32> {
-    data.convert::<f32>()
+/// A float tensor's values on the host.
+pub(crate) fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
         .try_into_vec::<f32>()
         .expect("float tensor data")
 }
@@ -397,12 +390,6 @@ mod tests {
         let idx = knn_host_indices(space, k);
         let idx_tensor =
             Tensor::<1, Int>::from_data(TensorData::new(idx.clone(), [b * n * k]), &device);
-        let host = |t: Tensor<2>| {
-            t.into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .unwrap()
-        };
         let run = |out: Tensor<2>| {
             let grads = (out.clone() * weights.clone()).sum().backward();
             (host(out), host(nb.grad(&grads).unwrap()))

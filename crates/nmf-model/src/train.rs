@@ -27,7 +27,7 @@ use crate::data::{self, Normalisation, ObjectData, Samples};
 use crate::device::DeviceKind;
 use crate::infer::{ValueField, cloud_tensor};
 use crate::metrics::{classification, quantile};
-use crate::net::{Fields, Head};
+use crate::net::{Fields, Head, host};
 use crate::weights;
 use crate::{Error, Result};
 use nmf_core::seed::mix;
@@ -385,15 +385,6 @@ impl Batch {
     }
 }
 
-/// A tensor's values on the host.
-fn host<const D: usize>(t: &Tensor<D>) -> Vec<f32> {
-    t.clone()
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("f32")
-}
-
 /// log(1 + eˣ), stable for large |z|.
 fn softplus(z: Tensor<1>) -> Tensor<1> {
     relu(z.clone()) + z.abs().neg().exp().log1p()
@@ -424,7 +415,7 @@ fn train_step(
             model.clone().fork(device)
         };
         // On the CPU the heads run their own pass (`backprop`), the encoders burn's.
-        let heads = if device.clone().inner() == Device::flex() {
+        let heads = if crate::device::on_cpu(device) {
             HeadsBackward::Own
         } else {
             HeadsBackward::Autodiff
@@ -465,24 +456,17 @@ fn shard_gradients(
     let m = (hi - lo) * p;
     let clouds: Vec<&[[f32; 3]]> = b.clouds[lo..hi].iter().map(|c| c.as_slice()).collect();
     let clouds = cloud_tensor(&clouds, device);
-    let cloud_of: Vec<i32> = b.cloud_of[lo * p..hi * p]
-        .iter()
-        .map(|&k| k - lo as i32)
-        .collect();
-    let cloud_of = Tensor::<1, Int>::from_data(TensorData::new(cloud_of, [m]), device);
     let rows = lo * p..hi * p;
-    let t2 = |x: &[f32]| {
-        let x = x[rows.start * 9..rows.end * 9].to_vec();
-        Tensor::<2>::from_data(TensorData::new(x, [m, 9]), device)
-    };
+    // The shard's poses, 9 numbers each.
+    let poses = rows.start * 9..rows.end * 9;
     let t1 =
         |y: &[f32]| Tensor::<1>::from_data(TensorData::new(y[rows.clone()].to_vec(), [m]), device);
     let fv = replica.path_length.encoder.forward(clouds.clone(), cfg);
     let fc = replica.collision.encoder.forward(clouds, cfg);
     let passes = (heads == HeadsBackward::Own).then(|| {
         let pass = |head: &Head, f: &Tensor<2>, x: &[f32]| {
-            let x = &x[rows.start * 9..rows.end * 9];
-            HeadPass::forward(head, &host(f), x.as_chunks::<9>().0.to_vec(), p)
+            let x = x[poses.clone()].as_chunks::<9>().0.to_vec();
+            HeadPass::forward(head, &host(f.clone()), x, p)
         };
         (
             pass(&replica.path_length.head, &fv, &b.path_x),
@@ -497,16 +481,26 @@ fn shard_gradients(
             };
             (leaf(pv), leaf(pc))
         }
-        None => (
-            replica
-                .path_length
-                .head
-                .forward(fv.clone(), cloud_of.clone(), t2(&b.path_x)),
-            replica
-                .collision
-                .head
-                .forward(fc.clone(), cloud_of, t2(&b.collision_x)),
-        ),
+        None => {
+            let cloud_of: Vec<i32> = b.cloud_of[rows.clone()]
+                .iter()
+                .map(|&k| k - lo as i32)
+                .collect();
+            let cloud_of = Tensor::<1, Int>::from_data(TensorData::new(cloud_of, [m]), device);
+            let x = |x: &[f32]| {
+                Tensor::<2>::from_data(TensorData::new(x[poses.clone()].to_vec(), [m, 9]), device)
+            };
+            (
+                replica
+                    .path_length
+                    .head
+                    .forward(fv.clone(), cloud_of.clone(), x(&b.path_x)),
+                replica
+                    .collision
+                    .head
+                    .forward(fc.clone(), cloud_of, x(&b.collision_x)),
+            )
+        }
     };
     let pred = match cfg.path_output {
         crate::config::PathOutput::Softplus => softplus(zv.clone()),
@@ -528,7 +522,7 @@ fn shard_gradients(
         l1.clone()
     };
     let bce = bce_with_logits(zc.clone(), t1(&b.collision_y));
-    let values = host(&Tensor::cat(vec![l1.clone(), bce.clone()], 0));
+    let values = host(Tensor::cat(vec![l1.clone(), bce.clone()], 0));
     // Shards' means weighted by their share add up to the whole batch's mean.
     let share = (hi - lo) as f64 / c as f64;
     let loss = (path_loss + bce).mul_scalar(share);
@@ -538,7 +532,7 @@ fn shard_gradients(
             // The loss's gradient with respect to the heads' outputs, then the heads'
             // backward pass, then the encoders' from the features' gradients.
             let lg = loss.backward();
-            let dz = |z: &Tensor<1>| host(&z.grad(&lg).expect("the outputs are leaves"));
+            let dz = |z: &Tensor<1>| host(z.grad(&lg).expect("the outputs are leaves"));
             let (gv, gc) = (pv.backward(&dz(&zv)), pc.backward(&dz(&zc)));
             let feature = |g: &HeadGradients| {
                 let shape = [hi - lo, cfg.feature];
@@ -696,8 +690,8 @@ mod tests {
             for (i, (name, shape)) in weights::layout(&cfg).into_iter().enumerate() {
                 let id = ParamId::from(i as u64 + 1);
                 let values = |g: &GradientsParams| match shape.len() {
-                    2 => host(&g.get::<2>(id).expect("a gradient for each weight")),
-                    _ => host(&g.get::<1>(id).expect("a gradient for each bias")),
+                    2 => host(g.get::<2>(id).expect("a gradient for each weight")),
+                    _ => host(g.get::<1>(id).expect("a gradient for each bias")),
                 };
                 let (a, o) = (values(&burn), values(&own));
                 let largest = a.iter().fold(0f32, |m, v| m.max(v.abs()));
