@@ -160,36 +160,65 @@ pub(crate) fn shortest_labels(
         })
         .collect();
     let keys: Vec<[f32; 9]> = nodes.par_iter().map(|&i| key(&poses[i])).collect();
+    // Waypoints at one pose are one vertex: the tree holds each pose once, the first
+    // waypoint there queries for them all, and the others join it by a zero-length edge.
+    // Every trajectory to a goal ends at its very pose, so a goal has thousands of copies;
+    // kept apart, they fill each other's neighbour lists and every query near the goal
+    // scans them all.
+    let bits = |a: u32| keys[a as usize].map(f32::to_bits);
+    let mut by_key: Vec<u32> = (0..nodes.len() as u32).collect();
+    by_key.par_sort_unstable_by_key(|&a| (bits(a), a));
+    let mut first = vec![0u32; nodes.len()];
+    let mut unique: Vec<u32> = Vec::new();
+    for (r, &a) in by_key.iter().enumerate() {
+        if r == 0 || bits(a) != bits(by_key[r - 1]) {
+            unique.push(a);
+        }
+        first[a as usize] = *unique.last().expect("pushed");
+    }
+    drop(by_key);
+    unique.sort_unstable();
+    let unique_keys: Vec<[f32; 9]> = unique.iter().map(|&a| keys[a as usize]).collect();
     let tree: ImmutableKdTree<f32, 9> =
-        ImmutableKdTree::new_from_slice(&keys).expect("finite keys of a non-empty dataset");
-    let k = NonZeroUsize::new((config.neighbours + 1).min(nodes.len())).expect("positive");
+        ImmutableKdTree::new_from_slice(&unique_keys).expect("finite keys of a non-empty dataset");
+    let k = NonZeroUsize::new((config.neighbours + 1).min(unique.len())).expect("positive");
     // Neighbour lists within the radius, made symmetric; a trajectory's next and previous
     // waypoints are always neighbours (its own steps, already checked when it was made).
-    let found: Vec<Vec<u32>> = nodes
+    let found: Vec<Vec<u32>> = unique
         .par_iter()
-        .zip(&keys)
-        .map(|(&i, q)| {
+        .zip(&unique_keys)
+        .map(|(&a, q)| {
+            let i = nodes[a as usize];
             tree.query(q)
                 .nearest_n::<SquaredEuclidean<f32>>(k)
                 .execute()
                 .into_iter()
-                .map(|r| nodes[r.item as usize])
+                .map(|r| nodes[unique[r.item as usize] as usize])
                 .filter(|&j| j != i && step_length(&poses[i], &poses[j]) <= config.radius)
                 .map(|j| j as u32)
                 .collect()
         })
         .collect();
     log::debug!(
-        "roadmap: k-d tree and neighbours in {:.1?}",
+        "roadmap: k-d tree over {} poses and their neighbours in {:.1?}",
+        unique.len(),
         started.elapsed()
     );
     // Both directions of every edge found (sorted and deduplicated below).
     let mut adjacency: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for (&i, list) in nodes.iter().zip(found) {
+    for (&a, list) in unique.iter().zip(found) {
+        let i = nodes[a as usize];
         for &j in &list {
             adjacency[j as usize].push(i as u32);
         }
         adjacency[i].extend(list);
+    }
+    for (a, &f) in first.iter().enumerate() {
+        if f as usize != a {
+            let (i, j) = (nodes[a], nodes[f as usize]);
+            adjacency[i].push(j as u32);
+            adjacency[j].push(i as u32);
+        }
     }
     for i in 0..n {
         if i + 1 < n && trajectory[i] == trajectory[i + 1] {
@@ -475,5 +504,30 @@ mod tests {
         let (same, _, _) =
             shortest_labels(&poses, &ids, &labels, &goals, &scene, &RoadmapConfig::off());
         assert_eq!(same, labels);
+    }
+
+    #[test]
+    fn waypoints_at_one_pose_are_one_vertex() {
+        // Thirty one-waypoint trajectories at one pose, each with its own label, the
+        // shortest last: every copy takes the shortest, though each waypoint has far fewer
+        // neighbours than the pose has copies.
+        let scene = scene();
+        let p = down([0.1, 0.1, 0.1]);
+        assert!(scene.is_valid(&(scene.object_pose() * p)));
+        let n = 30;
+        let poses = vec![p; n];
+        let ids: Vec<i64> = (0..n as i64).collect();
+        let labels: Vec<f32> = (0..n)
+            .map(|i| if i + 1 == n { 0.3 } else { 1.0 + i as f32 })
+            .collect();
+        let goals: Vec<i32> = (0..n as i32).collect();
+        let config = RoadmapConfig {
+            neighbours: 3,
+            ..RoadmapConfig::default()
+        };
+        let (out, goal, stats) = shortest_labels(&poses, &ids, &labels, &goals, &scene, &config);
+        assert!(out.iter().all(|&l| (l - 0.3).abs() < 1e-6), "{out:?}");
+        assert!(goal.iter().all(|&g| g == n as i32 - 1), "{goal:?}");
+        assert_eq!(stats.edges, n as u64 - 1);
     }
 }
