@@ -184,21 +184,28 @@ pub(crate) fn shortest_labels(
     let k = NonZeroUsize::new((config.neighbours + 1).min(unique.len())).expect("positive");
     // Neighbour lists within the radius, made symmetric; a trajectory's next and previous
     // waypoints are always neighbours (its own steps, already checked when it was made).
-    let found: Vec<Vec<u32>> = unique
-        .par_iter()
-        .zip(&unique_keys)
-        .map(|(&a, q)| {
-            let i = nodes[a as usize];
-            tree.query(q)
-                .nearest_n::<SquaredEuclidean<f32>>(k)
-                .execute()
-                .into_iter()
-                .map(|r| nodes[unique[r.item as usize] as usize])
-                .filter(|&j| j != i && step_length(&poses[i], &poses[j]) <= config.radius)
-                .map(|j| j as u32)
-                .collect()
-        })
-        .collect();
+    let query = |u: u32| -> Vec<u32> {
+        let i = nodes[unique[u as usize] as usize];
+        tree.query(&unique_keys[u as usize])
+            .nearest_n::<SquaredEuclidean<f32>>(k)
+            .execute()
+            .into_iter()
+            .map(|r| nodes[unique[r.item as usize] as usize])
+            .filter(|&j| j != i && step_length(&poses[i], &poses[j]) <= config.radius)
+            .map(|j| j as u32)
+            .collect()
+    };
+    // Queried in the tree's leaf order, so that consecutive queries visit the same leaves
+    // while they are in cache; each answer is the same in any order.
+    let order: Vec<u32> = tree.iter().map(|(u, _)| u).collect();
+    let mut found: Vec<Vec<u32>> = vec![Vec::new(); unique.len()];
+    for (&u, list) in order
+        .iter()
+        .zip(order.par_iter().map(|&u| query(u)).collect::<Vec<_>>())
+    {
+        found[u as usize] = list;
+    }
+    drop(order);
     log::debug!(
         "roadmap: k-d tree over {} poses and their neighbours in {:.1?}",
         unique.len(),
