@@ -179,6 +179,7 @@ pub(crate) fn shortest_labels(
     drop(by_key);
     unique.sort_unstable();
     let unique_keys: Vec<[f32; 9]> = unique.iter().map(|&a| keys[a as usize]).collect();
+    drop(keys);
     let tree: ImmutableKdTree<f32, 9> =
         ImmutableKdTree::new_from_slice(&unique_keys).expect("finite keys of a non-empty dataset");
     let k = NonZeroUsize::new((config.neighbours + 1).min(unique.len())).expect("positive");
