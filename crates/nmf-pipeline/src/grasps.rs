@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 
 use nmf_core::Gripper;
 use nmf_grasp::{sample_grasps, stable_poses};
+use rayon::prelude::*;
 use serde_json::json;
 
 use serde::Serialize;
@@ -224,7 +225,9 @@ pub fn anchor_test(
             Some(held) => held.contains(grasp),
             None => holds(grasp),
         };
-        exact && moves.iter().all(|m| holds(&(grasp * m)))
+        // The perturbed trials are independent, so they run on all threads; `all` gives
+        // the same answer in any order.
+        exact && moves.par_iter().all(|m| holds(&(grasp * m)))
     }))
 }
 
@@ -237,7 +240,6 @@ fn physics_check(
     grasps: &mut [nmf_grasp::Grasp],
     config: &Config,
 ) -> Result<Vec<nmf_sim::TrialResult>> {
-    use rayon::prelude::*;
     let physics = nmf_sim::PhysicsObject::new(object)?;
     let bar = indicatif::ProgressBar::new(grasps.len() as u64).with_style(
         indicatif::ProgressStyle::with_template(
