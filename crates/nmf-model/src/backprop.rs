@@ -16,6 +16,8 @@ use std::ops::Range;
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use gemm::Parallelism;
+
+use crate::matmul::matmul;
 use rayon::prelude::*;
 
 use crate::infer::{Dense, Layers};
@@ -271,36 +273,14 @@ fn accumulate_xt_g(
     (g, ldg): (&[f32], usize),
     add: bool,
 ) {
-    assert!(dw.len() >= fan_in * fan_out);
-    assert!(
-        rows == 0
-            || (x.len() >= (rows - 1) * ldx + fan_in && g.len() >= (rows - 1) * ldg + fan_out)
+    matmul(
+        (fan_in, fan_out, rows),
+        (dw, fan_out, 1),
+        add,
+        (x, 1, ldx),
+        (g, ldg, 1),
+        Parallelism::None,
     );
-    // SAFETY: the asserts bound every element the strides reach: dw's fan_in rows of
-    // fan_out, x's and g's `rows` rows.
-    unsafe {
-        gemm::gemm(
-            fan_in,
-            fan_out,
-            rows,
-            dw.as_mut_ptr(),
-            1,
-            fan_out as isize,
-            add,
-            x.as_ptr(),
-            ldx as isize,
-            1,
-            g.as_ptr(),
-            1,
-            ldg as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        );
-    }
 }
 
 impl HeadGradients {

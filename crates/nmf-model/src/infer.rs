@@ -12,6 +12,8 @@ use std::path::Path;
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use gemm::Parallelism;
+
+use crate::matmul::matmul;
 use rayon::prelude::*;
 
 use crate::checkpoint::{self, Description};
@@ -388,62 +390,27 @@ fn dense_forward(d: &Dense, rows: usize, x: &[f32], ldx: usize, out: &mut [f32],
     for r in out.chunks_exact_mut(ldo).take(rows) {
         r[..n].copy_from_slice(&d.b);
     }
-    assert!(rows == 0 || (x.len() >= (rows - 1) * ldx + k && out.len() >= (rows - 1) * ldo + n));
-    // SAFETY: the assert bounds rows of x (stride ldx, k used) and of out (stride ldo, n
-    // used); t holds k×n.
-    unsafe {
-        gemm::gemm(
-            rows,
-            n,
-            k,
-            out.as_mut_ptr(),
-            1,
-            ldo as isize,
-            true,
-            x.as_ptr(),
-            1,
-            ldx as isize,
-            d.t.as_ptr(),
-            1,
-            n as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        );
-    }
+    matmul(
+        (rows, n, k),
+        (out, ldo, 1),
+        true,
+        (x, ldx, 1),
+        (&d.t, n, 1),
+        Parallelism::None,
+    );
 }
 
 /// `gin[r · ldi + j] = Σ g[r · ldg + o] · w[o, j]` through `gemm`.
 fn dense_backward(d: &Dense, rows: usize, g: &[f32], ldg: usize, gin: &mut [f32], ldi: usize) {
     let (k, n) = (d.fan_in, d.fan_out);
-    assert!(rows == 0 || (g.len() >= (rows - 1) * ldg + n && gin.len() >= (rows - 1) * ldi + k));
-    // SAFETY: as in `dense_forward`.
-    unsafe {
-        gemm::gemm(
-            rows,
-            k,
-            n,
-            gin.as_mut_ptr(),
-            1,
-            ldi as isize,
-            false,
-            g.as_ptr(),
-            1,
-            ldg as isize,
-            d.t.as_ptr(),
-            n as isize,
-            1,
-            0.0,
-            1.0,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        );
-    }
+    matmul(
+        (rows, k, n),
+        (gin, ldi, 1),
+        false,
+        (g, ldg, 1),
+        (&d.t, 1, n),
+        Parallelism::None,
+    );
 }
 
 /// `v` at least `n` long (a buffer only ever overwritten: what it held stays).

@@ -18,6 +18,7 @@ pub mod device;
 mod flush;
 pub mod infer;
 mod kernel;
+mod matmul;
 pub mod metrics;
 pub mod net;
 pub mod train;

@@ -151,30 +151,15 @@ pub fn knn_host_indices(x: Tensor<3>, k: usize) -> Vec<i32> {
             .chunks(c)
             .map(|p| p.iter().map(|v| v * v).sum())
             .collect();
-        // SAFETY: gram is n×n, pts n×c; the strides describe pts·ptsᵀ.
-        unsafe {
-            gemm::gemm(
-                n,
-                n,
-                c,
-                gram.as_mut_ptr(),
-                1,
-                n as isize,
-                false,
-                pts.as_ptr(),
-                1,
-                c as isize,
-                pts.as_ptr(),
-                c as isize,
-                1,
-                0.0,
-                1.0,
-                false,
-                false,
-                false,
-                gemm::Parallelism::Rayon(0),
-            );
-        }
+        // The Gram matrix pts · ptsᵀ.
+        crate::matmul::matmul(
+            (n, n, c),
+            (&mut gram, n, 1),
+            false,
+            (pts, c, 1),
+            (pts, 1, c),
+            gemm::Parallelism::Rayon(0),
+        );
         let base = (cloud * n) as i32;
         out.par_chunks_mut(k)
             .zip(gram.par_chunks(n))
