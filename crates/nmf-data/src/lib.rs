@@ -1003,7 +1003,8 @@ pub fn verify(dir: &Path, m: &Manifest) -> Result<()> {
 /// Rewrites the trajectory files of a complete dataset with roadmap labels (see
 /// [`RoadmapConfig`]; nothing to do when it is off), updating their checksums and
 /// recording what it did in `manifest`. The labels are computed from the files'
-/// `trajectory_length`, so running it again gives the same bytes.
+/// `trajectory_length`, so running it again gives the same bytes. Only the columns the
+/// roadmap needs are held while it runs; each file is read again, whole, to be rewritten.
 fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
     let config = &manifest.spec.roadmap;
     if config.neighbours == 0 {
@@ -1015,34 +1016,72 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
         .filter(|n| n.starts_with("trajectories-"))
         .cloned()
         .collect();
-    let mut columns = Vec::with_capacity(names.len());
-    for name in &names {
-        columns.push(files::read_trajectories(&dir.join(name))?);
+    let total: u64 = names.iter().map(|n| manifest.files[n].rows).sum();
+    if total >= u32::MAX as u64 {
+        return Err(Error::Invalid(format!(
+            "{}: {total} waypoints; roadmap labels join fewer than 2^32 (set [roadmap] neighbours = 0 or make a smaller dataset)",
+            dir.display()
+        )));
     }
-    let mut poses = Vec::new();
-    let (mut trajectory, mut own, mut goals) = (Vec::new(), Vec::new(), Vec::new());
-    for (name, c) in names.iter().zip(&columns) {
-        for r in 0..c.trajectory.len() {
-            let v: [f64; 9] = std::array::from_fn(|k| c.pose[k][r] as f64);
-            poses.push(
-                nmf_core::se3::pose_from_vec9(&v).map_err(|e| {
-                    Error::File(format!("{}: row {r}: {e}", dir.join(name).display()))
-                })?,
-            );
+    let total = total as usize;
+    let mut poses = Vec::with_capacity(total);
+    let (mut continues, mut own, mut goals) = (
+        Vec::with_capacity(total),
+        Vec::with_capacity(total),
+        Vec::with_capacity(total),
+    );
+    let mut previous: Option<i64> = None;
+    let mut rows = Vec::with_capacity(names.len());
+    for name in &names {
+        let path = dir.join(name);
+        let mut pose: [Vec<f32>; 9] = Default::default();
+        for (c, column) in pose.iter_mut().zip(files::POSE_COLUMNS) {
+            *c = files::read_f32_column(&path, column)?;
         }
-        trajectory.extend_from_slice(&c.trajectory);
-        own.extend_from_slice(&c.trajectory_length);
-        goals.extend_from_slice(&c.goal);
+        let trajectory = files::read_i64_column(&path, "trajectory")?;
+        let length = files::read_f32_column(&path, "trajectory_length")?;
+        let goal = files::read_i32_column(&path, "goal")?;
+        let r = trajectory.len();
+        if pose.iter().any(|c| c.len() != r) || length.len() != r || goal.len() != r {
+            return Err(Error::File(format!(
+                "{}: columns of different lengths",
+                path.display()
+            )));
+        }
+        for (i, &t) in trajectory.iter().enumerate() {
+            let v: [f64; 9] = std::array::from_fn(|k| pose[k][i] as f64);
+            poses.push(
+                nmf_core::se3::pose_from_vec9(&v)
+                    .map_err(|e| Error::File(format!("{}: row {i}: {e}", path.display())))?,
+            );
+            if let Some(p) = previous {
+                continues.push(p == t);
+            }
+            previous = Some(t);
+        }
+        own.extend_from_slice(&length);
+        goals.extend_from_slice(&goal);
+        rows.push(r);
+    }
+    if previous.is_some() {
+        continues.push(false);
     }
     let (labels, goals, stats) =
-        roadmap::shortest_labels(&poses, &trajectory, &own, &goals, scene, config);
+        roadmap::shortest_labels(&poses, &continues, &own, &goals, scene, config);
+    drop((poses, continues, own));
     let mut at = 0;
-    for (name, mut c) in names.iter().zip(columns) {
-        let rows = c.trajectory.len();
+    for (name, rows) in names.iter().zip(rows) {
+        let path = dir.join(name);
+        let mut c = files::read_trajectories(&path)?;
+        if c.trajectory.len() != rows {
+            return Err(Error::File(format!(
+                "{}: changed while its labels were computed",
+                path.display()
+            )));
+        }
         c.path_length.copy_from_slice(&labels[at..at + rows]);
         c.goal.copy_from_slice(&goals[at..at + rows]);
         at += rows;
-        let path = dir.join(name);
         files::write_trajectories(&path, &c)?;
         let entry = manifest.files.get_mut(name).expect("listed");
         entry.sha256 = files::sha256(&path)?;

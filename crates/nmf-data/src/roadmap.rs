@@ -122,12 +122,17 @@ fn key(p: &Pose) -> [f32; 9] {
 }
 
 /// Shortest-path labels over the roadmap of `poses` (object frame; rows of one dataset,
-/// trajectories contiguous with `trajectory` their ids, start first), starting from
-/// `labels`. Returns the new labels, the goal each now leads to (propagated along the
-/// shortest path), and the statistics.
+/// trajectories contiguous, start first; `continues[i]` says that row `i + 1` is the next
+/// waypoint of row `i`'s trajectory), starting from `labels`. Returns the new labels, the
+/// goal each now leads to (propagated along the shortest path), and the statistics.
+///
+/// Memory is what bounds the dataset size here, so every per-waypoint array is flat: the
+/// neighbour lists are one array of fixed width, the graph is compressed rows without
+/// stored edge lengths (recomputed when an edge is relaxed), and Dijkstra's initial
+/// queue is one sorted array beside a heap that holds only the improvements.
 pub(crate) fn shortest_labels(
     poses: &[Pose],
-    trajectory: &[i64],
+    continues: &[bool],
     labels: &[f32],
     goals: &[i32],
     scene: &Scene,
@@ -135,6 +140,10 @@ pub(crate) fn shortest_labels(
 ) -> (Vec<f32>, Vec<i32>, RoadmapStats) {
     let started = std::time::Instant::now();
     let n = poses.len();
+    assert!(
+        continues.len() == n && labels.len() == n && goals.len() == n && n < NONE as usize,
+        "one entry a waypoint, fewer than 2^32 waypoints"
+    );
     let mut stats = RoadmapStats {
         waypoints: n as u64,
         mean_before: mean(labels),
@@ -144,22 +153,21 @@ pub(crate) fn shortest_labels(
         stats.mean_after = stats.mean_before;
         return (labels.to_vec(), goals.to_vec(), stats);
     }
+    let own_step = |a: usize, b: usize| a.abs_diff(b) == 1 && continues[a.min(b)];
     // The waypoints joined across trajectories: every `stride`-th of each trajectory and
     // its last (the grasp); the others keep only their own steps, along which the labels
     // pass on.
     let stride = config.stride.max(1);
-    let mut position = vec![0usize; n];
-    for i in 1..n {
-        if trajectory[i] == trajectory[i - 1] {
-            position[i] = position[i - 1] + 1;
+    let mut nodes: Vec<u32> = Vec::new();
+    let mut position = 0usize;
+    for (i, &more) in continues.iter().enumerate() {
+        let last = i + 1 == n || !more;
+        if position.is_multiple_of(stride) || last {
+            nodes.push(i as u32);
         }
+        position = if last { 0 } else { position + 1 };
     }
-    let nodes: Vec<usize> = (0..n)
-        .filter(|&i| {
-            position[i].is_multiple_of(stride) || i + 1 == n || trajectory[i + 1] != trajectory[i]
-        })
-        .collect();
-    let keys: Vec<[f32; 9]> = nodes.par_iter().map(|&i| key(&poses[i])).collect();
+    let keys: Vec<[f32; 9]> = nodes.par_iter().map(|&i| key(&poses[i as usize])).collect();
     // Waypoints at one pose are one vertex: the tree holds each pose once, the first
     // waypoint there queries for them all, and the others join it by a zero-length edge.
     // Every trajectory to a goal ends at its very pose, so a goal has thousands of copies;
@@ -178,92 +186,98 @@ pub(crate) fn shortest_labels(
     }
     drop(by_key);
     unique.sort_unstable();
-    let unique_keys: Vec<[f32; 9]> = unique.iter().map(|&a| keys[a as usize]).collect();
-    drop(keys);
-    let tree: ImmutableKdTree<f32, 9> =
-        ImmutableKdTree::new_from_slice(&unique_keys).expect("finite keys of a non-empty dataset");
+    let tree: ImmutableKdTree<f32, 9> = {
+        let unique_keys: Vec<[f32; 9]> = unique.iter().map(|&a| keys[a as usize]).collect();
+        drop(keys);
+        ImmutableKdTree::new_from_slice(&unique_keys).expect("finite keys of a non-empty dataset")
+    };
+    // The waypoint of each vertex.
+    let row = |u: u32| nodes[unique[u as usize] as usize] as usize;
     let k = NonZeroUsize::new((config.neighbours + 1).min(unique.len())).expect("positive");
-    // Neighbour lists within the radius, made symmetric; a trajectory's next and previous
-    // waypoints are always neighbours (its own steps, already checked when it was made).
-    let query = |u: u32| -> Vec<u32> {
-        let i = nodes[unique[u as usize] as usize];
-        tree.query(&unique_keys[u as usize])
+    // Each vertex's neighbours within the radius (vertex ids, `NONE` past the end), `k`
+    // slots a vertex.
+    let width = k.get();
+    let mut found = vec![NONE; unique.len() * width];
+    let query = |u: u32, point: &[f32; 9]| -> Vec<u32> {
+        let i = row(u);
+        tree.query(point)
             .nearest_n::<SquaredEuclidean<f32>>(k)
             .execute()
             .into_iter()
-            .map(|r| nodes[unique[r.item as usize] as usize])
-            .filter(|&j| j != i && step_length(&poses[i], &poses[j]) <= config.radius)
-            .map(|j| j as u32)
+            .map(|r| r.item)
+            .filter(|&v| v != u && step_length(&poses[i], &poses[row(v)]) <= config.radius)
             .collect()
     };
-    // Queried in the tree's leaf order, so that consecutive queries visit the same leaves
-    // while they are in cache; each answer is the same in any order.
-    let order: Vec<u32> = tree.iter().map(|(u, _)| u).collect();
-    let mut found: Vec<Vec<u32>> = vec![Vec::new(); unique.len()];
-    for (&u, list) in order
-        .iter()
-        .zip(order.par_iter().map(|&u| query(u)).collect::<Vec<_>>())
-    {
-        found[u as usize] = list;
+    // Queried in the tree's leaf order, a block at a time, so that consecutive queries
+    // visit the same leaves while they are in cache; each answer is the same in any order.
+    let mut leaves = tree.iter();
+    loop {
+        let block: Vec<(u32, [f32; 9])> = leaves.by_ref().take(1 << 14).collect();
+        if block.is_empty() {
+            break;
+        }
+        let lists: Vec<Vec<u32>> = block.par_iter().map(|(u, p)| query(*u, p)).collect();
+        for ((u, _), list) in block.iter().zip(lists) {
+            let at = *u as usize * width;
+            found[at..at + list.len()].copy_from_slice(&list);
+        }
     }
-    drop(order);
+    drop(tree);
     log::debug!(
         "roadmap: k-d tree over {} poses and their neighbours in {:.1?}",
         unique.len(),
         started.elapsed()
     );
-    // Both directions of every edge found (sorted and deduplicated below).
-    let mut adjacency: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for (&a, list) in unique.iter().zip(found) {
-        let i = nodes[a as usize];
-        for &j in &list {
-            adjacency[j as usize].push(i as u32);
+    let neighbours = |u: u32| {
+        let at = u as usize * width;
+        found[at..at + width]
+            .iter()
+            .copied()
+            .take_while(|&v| v != NONE)
+    };
+    // Every edge once or more: the neighbour pairs (a pair both found is visited from its
+    // lower vertex; a trajectory's own step is added below), each copy to its first, and
+    // the trajectories' own steps (already checked when they were made).
+    let each_edge = |visit: &mut dyn FnMut(usize, usize)| {
+        for u in 0..unique.len() as u32 {
+            let i = row(u);
+            for v in neighbours(u) {
+                let j = row(v);
+                if !(own_step(i, j) || (v < u && neighbours(v).any(|w| w == u))) {
+                    visit(i, j);
+                }
+            }
         }
-        adjacency[i].extend(list);
-    }
-    for (a, &f) in first.iter().enumerate() {
-        if f as usize != a {
-            let (i, j) = (nodes[a], nodes[f as usize]);
-            adjacency[i].push(j as u32);
-            adjacency[j].push(i as u32);
+        for (a, &f) in first.iter().enumerate() {
+            if f as usize != a {
+                visit(nodes[a] as usize, nodes[f as usize] as usize);
+            }
         }
-    }
-    for i in 0..n {
-        if i + 1 < n && trajectory[i] == trajectory[i + 1] {
-            adjacency[i].push(i as u32 + 1);
-            adjacency[i + 1].push(i as u32);
+        for (i, &more) in continues[..n - 1].iter().enumerate() {
+            if more {
+                visit(i, i + 1);
+            }
         }
-    }
-    adjacency.par_iter_mut().for_each(|a| {
-        a.sort_unstable();
-        a.dedup();
-    });
-    // Each edge with its length (f32: the labels' precision).
-    let weighted: Vec<Vec<(u32, f32)>> = adjacency
-        .par_iter()
-        .enumerate()
-        .map(|(i, a)| {
-            a.iter()
-                .map(|&j| (j, step_length(&poses[i], &poses[j as usize]) as f32))
-                .collect()
+    };
+    let graph = Graph::symmetric(n, each_edge);
+    drop((found, first, unique, nodes));
+    stats.edges = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            graph
+                .neighbours(i)
+                .iter()
+                .filter(|&&j| j as usize > i && !own_step(i, j as usize))
+                .count() as u64
         })
-        .collect();
-    let own_step = |a: usize, b: usize| a.abs_diff(b) == 1 && trajectory[a] == trajectory[b];
-    stats.edges = weighted
-        .iter()
-        .enumerate()
-        .map(|(i, a)| {
-            a.iter()
-                .filter(|&&(j, _)| j as usize > i && !own_step(i, j as usize))
-                .count()
-        })
-        .sum::<usize>() as u64;
-    drop(adjacency);
+        .sum();
     log::debug!(
         "roadmap: {n} waypoints, {} edges in {:.1?}",
         stats.edges,
         started.elapsed()
     );
+    // Edge lengths in f32, the labels' precision.
+    let length = |u: usize, v: usize| step_length(&poses[u], &poses[v]) as f32;
     let clear = |u: usize, v: usize| {
         let (a, b) = (&poses[u], &poses[v]);
         let m = (step_length(a, b) / config.check_spacing).ceil().max(1.0) as usize;
@@ -278,11 +292,12 @@ pub(crate) fn shortest_labels(
     // the blocked ones and checks any other edge when it would shorten a label (few):
     // the shortest paths over the clear edges.
     let edge = |u: u32, v: u32| (u.min(v), u.max(v));
-    let (_, _, parent) = dijkstra(&weighted, labels, |_, _| true);
+    let (_, parent) = dijkstra(&graph, length, labels, |_, _| true, |_, _| {});
     let mut tree_edges: Vec<(u32, u32)> = (0..n)
         .filter(|&v| parent[v] != NONE && !own_step(parent[v] as usize, v))
         .map(|v| edge(parent[v], v as u32))
         .collect();
+    drop(parent);
     tree_edges.sort_unstable();
     tree_edges.dedup();
     let ok: Vec<bool> = tree_edges
@@ -304,7 +319,9 @@ pub(crate) fn shortest_labels(
         blocked.len(),
         started.elapsed()
     );
-    let (dist, order, parent) = dijkstra(&weighted, labels, |u, v| {
+    // Each waypoint leads to the goal of the root of its tree (a parent settles first).
+    let mut goal = goals.to_vec();
+    let usable = |u: u32, v: u32| {
         let e = edge(u, v);
         if own_step(u as usize, v as usize) || cleared.contains(&e) {
             return true;
@@ -320,6 +337,9 @@ pub(crate) fn shortest_labels(
             blocked.insert(e);
         }
         ok
+    };
+    let (dist, _) = dijkstra(&graph, length, labels, usable, |v, p| {
+        goal[v] = goal[p as usize];
     });
     log::debug!(
         "roadmap: {} edges checked in all, {} blocked, at {:.1?}",
@@ -328,13 +348,6 @@ pub(crate) fn shortest_labels(
         started.elapsed()
     );
     stats.rejected = blocked.len() as u64;
-    // Each waypoint leads to the goal of the root of its tree (parents settle first).
-    let mut goal = goals.to_vec();
-    for &v in &order {
-        if parent[v as usize] != NONE {
-            goal[v as usize] = goal[parent[v as usize] as usize];
-        }
-    }
     let out: Vec<f32> = dist
         .iter()
         .zip(labels)
@@ -351,36 +364,131 @@ pub(crate) fn shortest_labels(
 
 const NONE: u32 = u32::MAX;
 
+/// An undirected graph over the waypoints as compressed rows: each waypoint's neighbours,
+/// ascending, at `targets[offsets[i]..offsets[i + 1]]`.
+struct Graph {
+    offsets: Vec<usize>,
+    targets: Vec<u32>,
+}
+
+impl Graph {
+    /// The graph of the edges `each_edge` visits (both directions of each; an edge
+    /// visited twice is one). `each_edge` runs twice, to count and to fill.
+    fn symmetric(n: usize, each_edge: impl Fn(&mut dyn FnMut(usize, usize))) -> Graph {
+        let mut offsets = vec![0usize; n + 1];
+        each_edge(&mut |i, j| {
+            offsets[i] += 1;
+            offsets[j] += 1;
+        });
+        // Starts, then each start advanced past its fill, then shifted back to starts.
+        let mut total = 0;
+        for o in offsets.iter_mut() {
+            let count = *o;
+            *o = total;
+            total += count;
+        }
+        let mut targets = vec![0u32; total];
+        each_edge(&mut |i, j| {
+            targets[offsets[i]] = j as u32;
+            offsets[i] += 1;
+            targets[offsets[j]] = i as u32;
+            offsets[j] += 1;
+        });
+        offsets.copy_within(0..n, 1);
+        offsets[0] = 0;
+        // Each row sorted (in parallel, blocks of rows), then deduplicated and packed.
+        const BLOCK: usize = 4096;
+        let mut rest = &mut targets[..];
+        let mut blocks = Vec::new();
+        for b in (0..n).step_by(BLOCK) {
+            let end = (b + BLOCK).min(n);
+            let (head, tail) = rest.split_at_mut(offsets[end] - offsets[b]);
+            blocks.push((b, end, head));
+            rest = tail;
+        }
+        blocks.into_par_iter().for_each(|(b, end, block)| {
+            let base = offsets[b];
+            for i in b..end {
+                block[offsets[i] - base..offsets[i + 1] - base].sort_unstable();
+            }
+        });
+        let mut w = 0;
+        for i in 0..n {
+            let (from, to) = (offsets[i], offsets[i + 1]);
+            offsets[i] = w;
+            for r in from..to {
+                if r == from || targets[r] != targets[r - 1] {
+                    targets[w] = targets[r];
+                    w += 1;
+                }
+            }
+        }
+        offsets[n] = w;
+        targets.truncate(w);
+        targets.shrink_to_fit();
+        Graph { offsets, targets }
+    }
+
+    fn neighbours(&self, i: usize) -> &[u32] {
+        &self.targets[self.offsets[i]..self.offsets[i + 1]]
+    }
+}
+
 /// Dijkstra from every waypoint at once, each starting at its own label, over the edges
-/// `usable` allows; ties broken by index, so the result does not depend on the thread
-/// count. Returns the distances, the order in which waypoints settled, and each one's
-/// parent on its shortest path (`NONE` for those that kept their own label).
+/// `usable` allows, of lengths `length`; ties broken by index, so the result does not
+/// depend on the thread count. `settled(v, p)` is called as each waypoint `v` settles
+/// with a parent `p` on its shortest path (so `p` settled before). Returns the distances
+/// and each waypoint's parent (`NONE` for those that kept their own label).
 fn dijkstra(
-    adjacency: &[Vec<(u32, f32)>],
+    graph: &Graph,
+    length: impl Fn(usize, usize) -> f32,
     labels: &[f32],
     mut usable: impl FnMut(u32, u32) -> bool,
-) -> (Vec<f64>, Vec<u32>, Vec<u32>) {
-    let n = adjacency.len();
+    mut settled: impl FnMut(usize, u32),
+) -> (Vec<f64>, Vec<u32>) {
+    let n = labels.len();
     let mut dist: Vec<f64> = labels.iter().map(|&l| l as f64).collect();
     let mut parent = vec![NONE; n];
     let mut done = vec![false; n];
-    let mut order = Vec::with_capacity(n);
-    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = (0..n)
-        .map(|i| Reverse((dist[i].to_bits(), i as u32)))
-        .collect();
-    while let Some(Reverse((bits, u))) = heap.pop() {
+    // Every waypoint enters at its own label: those entries are one sorted array, and
+    // the heap holds only the shorter distances found since; popping the smaller head of
+    // the two is popping one heap that held both.
+    let start = |i: u32| ((labels[i as usize] as f64).to_bits(), i);
+    let mut queue: Vec<u32> = (0..n as u32).collect();
+    queue.par_sort_unstable_by_key(|&i| start(i));
+    let mut next = 0;
+    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
+    loop {
+        let from_queue = queue.get(next).map(|&i| start(i));
+        let (bits, u) = match (from_queue, heap.peek()) {
+            (Some(q), Some(&Reverse(h))) if h < q => {
+                heap.pop();
+                h
+            }
+            (Some(q), _) => {
+                next += 1;
+                q
+            }
+            (None, Some(&Reverse(h))) => {
+                heap.pop();
+                h
+            }
+            (None, None) => break,
+        };
         let u = u as usize;
         if done[u] || bits != dist[u].to_bits() {
             continue;
         }
         done[u] = true;
-        order.push(u as u32);
-        for &(v, w) in &adjacency[u] {
+        if parent[u] != NONE {
+            settled(u, parent[u]);
+        }
+        for &v in graph.neighbours(u) {
             let v = v as usize;
             if done[v] {
                 continue;
             }
-            let candidate = dist[u] + w as f64;
+            let candidate = dist[u] + length(u, v) as f64;
             // Gains below a micrometre are rounding (a trajectory's own steps recomputed
             // from the stored f32 poses), not a shorter way.
             if candidate >= dist[v] - 1e-6 || !usable(u as u32, v as u32) {
@@ -391,7 +499,7 @@ fn dijkstra(
             heap.push(Reverse((candidate.to_bits(), v as u32)));
         }
     }
-    (dist, order, parent)
+    (dist, parent)
 }
 
 fn mean(v: &[f32]) -> f64 {
@@ -416,6 +524,13 @@ mod tests {
             [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]],
         )
         .unwrap()
+    }
+
+    /// Whether each row's next row is its trajectory's next waypoint.
+    fn continues(ids: &[i64]) -> Vec<bool> {
+        (0..ids.len())
+            .map(|i| i + 1 < ids.len() && ids[i + 1] == ids[i])
+            .collect()
     }
 
     /// The gripper pointing down with its TCP at `tcp` (object frame).
@@ -477,7 +592,8 @@ mod tests {
             check_spacing: 0.01,
             stride: 1,
         };
-        let (out, goal, stats) = shortest_labels(&poses, &ids, &labels, &goals, &scene, &config);
+        let (out, goal, stats) =
+            shortest_labels(&poses, &continues(&ids), &labels, &goals, &scene, &config);
         let start = |t: usize| trajectories[..t].iter().map(Vec::len).sum::<usize>();
         // Never longer; trajectory 0 is already straight.
         assert!(out.iter().zip(&labels).all(|(a, b)| a <= b));
@@ -504,13 +620,20 @@ mod tests {
             stride: 3,
             ..config
         };
-        let (out3, _, stats3) = shortest_labels(&poses, &ids, &labels, &goals, &scene, &sparse);
+        let (out3, _, stats3) =
+            shortest_labels(&poses, &continues(&ids), &labels, &goals, &scene, &sparse);
         assert!((0.2..=0.241).contains(&out3[s2]), "{}", out3[s2]);
         assert!(out3[s1] > 0.8);
         assert!(stats3.edges < stats.edges);
         // Off: the labels as they were.
-        let (same, _, _) =
-            shortest_labels(&poses, &ids, &labels, &goals, &scene, &RoadmapConfig::off());
+        let (same, _, _) = shortest_labels(
+            &poses,
+            &continues(&ids),
+            &labels,
+            &goals,
+            &scene,
+            &RoadmapConfig::off(),
+        );
         assert_eq!(same, labels);
     }
 
@@ -533,9 +656,73 @@ mod tests {
             neighbours: 3,
             ..RoadmapConfig::default()
         };
-        let (out, goal, stats) = shortest_labels(&poses, &ids, &labels, &goals, &scene, &config);
+        let (out, goal, stats) =
+            shortest_labels(&poses, &continues(&ids), &labels, &goals, &scene, &config);
         assert!(out.iter().all(|&l| (l - 0.3).abs() < 1e-6), "{out:?}");
         assert!(goal.iter().all(|&g| g == n as i32 - 1), "{goal:?}");
         assert_eq!(stats.edges, n as u64 - 1);
+    }
+
+    proptest::proptest! {
+        /// The compressed graph holds exactly the visited edges, both ways, once, in
+        /// order; the search over it gives every waypoint the shortest of its own label
+        /// and a neighbour's distance plus the edge (Bellman-Ford as the reference), with
+        /// parents on those paths.
+        #[test]
+        fn the_graph_and_the_search_match_plain_references(
+            n in 2usize..40,
+            pairs in proptest::collection::vec((0usize..40, 0usize..40, 1u32..200), 0..150),
+            labels in proptest::collection::vec(0u32..1000, 40),
+        ) {
+            let edges: Vec<(usize, usize, f32)> = pairs
+                .iter()
+                .map(|&(a, b, w)| (a % n, b % n, w as f32 * 1e-3))
+                .filter(|&(a, b, _)| a != b)
+                .collect();
+            let graph = Graph::symmetric(n, |visit| {
+                for &(a, b, _) in &edges {
+                    visit(a, b);
+                }
+            });
+            let mut expected = vec![std::collections::BTreeSet::new(); n];
+            for &(a, b, _) in &edges {
+                expected[a].insert(b as u32);
+                expected[b].insert(a as u32);
+            }
+            for (i, e) in expected.iter().enumerate() {
+                proptest::prop_assert_eq!(graph.neighbours(i), &e.iter().copied().collect::<Vec<_>>()[..]);
+            }
+            // One length per pair (the first drawn), the same both ways.
+            let mut lengths = std::collections::HashMap::new();
+            for &(a, b, w) in &edges {
+                lengths.entry((a.min(b), a.max(b))).or_insert(w);
+            }
+            let length = |u: usize, v: usize| lengths[&(u.min(v), u.max(v))];
+            let labels: Vec<f32> = labels[..n].iter().map(|&l| l as f32 * 1e-3).collect();
+            let mut order = Vec::new();
+            let (dist, parent) = dijkstra(&graph, length, &labels, |_, _| true, |v, p| {
+                order.push((v, p));
+            });
+            let mut reference: Vec<f64> = labels.iter().map(|&l| l as f64).collect();
+            for _ in 0..n {
+                for (&(a, b), &w) in &lengths {
+                    for (u, v) in [(a, b), (b, a)] {
+                        reference[v] = reference[v].min(reference[u] + w as f64);
+                    }
+                }
+            }
+            for v in 0..n {
+                // Gains under a micrometre a step are not taken.
+                proptest::prop_assert!((dist[v] - reference[v]).abs() <= 1e-6 * n as f64, "{v}: {} vs {}", dist[v], reference[v]);
+                if parent[v] != NONE {
+                    let p = parent[v] as usize;
+                    proptest::prop_assert!((dist[v] - dist[p] - length(p, v) as f64).abs() < 1e-9);
+                    proptest::prop_assert!(order.iter().position(|&(x, _)| x == p).is_none_or(|i| order.iter().position(|&(x, _)| x == v).is_some_and(|j| i < j)));
+                } else {
+                    proptest::prop_assert_eq!(dist[v], labels[v] as f64);
+                }
+            }
+            proptest::prop_assert_eq!(order.len(), parent.iter().filter(|&&p| p != NONE).count());
+        }
     }
 }
