@@ -407,8 +407,9 @@ impl Embedded {
     }
 }
 
-/// The controller's configuration: the CLI config's `[mpc]` and `[cost]` sections, and
-/// the joint acceleration limits (`[robot] acceleration_limits`); other sections of a
+/// The controller's configuration: the CLI config's `[mpc]`, `[cost]` and `[reach]` (how
+/// `grasp_error` measures) sections, and the joint acceleration limits (`[robot]
+/// acceleration_limits`); other sections of a
 /// CLI config file are left to the stages they belong to.
 #[derive(Default, Deserialize)]
 #[serde(default)]
@@ -416,6 +417,7 @@ struct ControllerConfig {
     mpc: MppiConfig,
     cost: CostConfig,
     robot: RobotLimits,
+    reach: nmf_sim::ReachConfig,
 }
 
 #[derive(Default, Deserialize)]
@@ -475,6 +477,7 @@ struct Controller {
     field: Option<Box<nmf_model::Embedded>>,
     /// The object's pose at the last step (to estimate its velocity when none is given).
     observed: Option<Pose>,
+    reach: nmf_sim::ReachConfig,
 }
 
 #[pymethods]
@@ -513,6 +516,7 @@ impl Controller {
             }
         };
         let config = controller_config(config)?;
+        config.reach.validate().map_err(error)?;
         let (robot, panda_limits) = match robot {
             Some(r) => (r.inner.clone(), r.acceleration_limits.clone()),
             None => (
@@ -555,6 +559,7 @@ impl Controller {
                 mpc: Box::new(mpc),
                 field: field.map(Box::new),
                 observed: None,
+                reach: config.reach,
             })
         })
     }
@@ -633,8 +638,9 @@ impl Controller {
     }
 
     /// The closest ground-truth grasp to the hand at `q` with the object at
-    /// `object_pose`: a dict of `grasp` (its index), `translation_error` (m, between the
-    /// TCPs) and `rotation_error_deg` — the reach errors of `nmf eval reach`.
+    /// `object_pose` (by path length, or as `[reach] closest` says): a dict of `grasp` (its
+    /// index), `translation_error` (m, between the TCPs), `rotation_error_deg` and
+    /// `path_length` (m) — the reach errors of `nmf eval reach`.
     fn grasp_error<'py>(
         &self,
         py: Python<'py>,
@@ -643,11 +649,13 @@ impl Controller {
     ) -> PyResult<Bound<'py, PyDict>> {
         let q = vector(q, "q", self.bench.robot.dof())?;
         let object_pose = pose(object_pose, "object_pose")?;
-        let e = self.bench.grasp_error(&q, &object_pose);
+        let (bench, reach) = (&self.bench, &self.reach);
+        let e = py.detach(|| bench.grasp_error(&q, &object_pose, reach));
         let d = PyDict::new(py);
         d.set_item("grasp", e.grasp)?;
         d.set_item("translation_error", e.translation)?;
         d.set_item("rotation_error_deg", e.rotation_deg)?;
+        d.set_item("path_length", e.path_length)?;
         Ok(d)
     }
 }

@@ -202,20 +202,21 @@ fn write_pretty<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
 fn steps_csv(w: &mut dyn Write, results: &[EpisodeResult]) -> std::io::Result<()> {
     writeln!(
         w,
-        "episode,step,time,translation_error,rotation_error_deg,grasp,gripper_collision,arm_collision,limit_violation,predicted_path_length,predicted_collision,discarded"
+        "episode,step,time,translation_error,rotation_error_deg,grasp,path_length,gripper_collision,arm_collision,limit_violation,predicted_path_length,predicted_collision,discarded"
     )?;
     let opt = |v: Option<f32>| v.map(|v| format!("{v:.5}")).unwrap_or_default();
     for r in results {
         for s in &r.steps {
             writeln!(
                 w,
-                "{},{},{:.3},{:.6},{:.4},{},{},{},{},{},{},{}",
+                "{},{},{:.3},{:.6},{:.4},{},{:.6},{},{},{},{},{},{}",
                 s.episode,
                 s.step,
                 s.time,
                 s.translation_error,
                 s.rotation_error_deg,
                 s.grasp,
+                s.path_length,
                 s.gripper_collision as u8,
                 s.arm_collision as u8,
                 s.limit_violation as u8,

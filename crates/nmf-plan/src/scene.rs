@@ -31,7 +31,18 @@ impl Scene {
         bounds: [[f64; 3]; 2],
     ) -> nmf_core::Result<Scene> {
         let grid = SdfGrid::with_spec(&object, grid)?;
-        Ok(Scene {
+        Ok(Scene::with_grid(object, grid, object_pose, gripper, bounds))
+    }
+
+    /// [`Scene::new`] with the object's grid already built.
+    pub fn with_grid(
+        object: Object,
+        grid: SdfGrid,
+        object_pose: Pose,
+        gripper: Gripper,
+        bounds: [[f64; 3]; 2],
+    ) -> Scene {
+        Scene {
             object,
             grid,
             world_to_object: object_pose.inverse(),
@@ -39,7 +50,7 @@ impl Scene {
             checker: CollisionChecker::new(gripper),
             lo: Point3::from(bounds[0]),
             hi: Point3::from(bounds[1]),
-        })
+        }
     }
 
     pub fn object(&self) -> &Object {

@@ -68,7 +68,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut times = Vec::with_capacity(steps);
     for k in 0..=steps {
         if k % every == 0 {
-            let e = bench.grasp_error(&state.q, &object_pose);
+            let e = bench.grasp_error(&state.q, &object_pose, &nmf_sim::ReachConfig::default());
             println!(
                 "t = {:4.1} s  TCP to grasp {:3}: {:6.1} mm, {:5.1}°",
                 k as f64 * dt,

@@ -18,8 +18,8 @@ pub use physics::{
     Approach, ArmSphere, Contact, Outcome, Part, PhysicsConfig, PhysicsObject, TrialResult,
 };
 pub use reach::{
-    Bench, Command, Controller, EpisodeResult, EpisodeSpec, GraspError, Mode, ReachConfig,
-    StepRecord,
+    Bench, ClosestGrasp, Command, Controller, EpisodeResult, EpisodeSpec, GraspError, Mode,
+    ReachConfig, StepRecord,
 };
 pub use summary::{Curve, Stats, Summary, Timing, summarise, timing, wilson_interval};
 
@@ -117,7 +117,15 @@ impl Bench {
             object: object.name().to_string(),
             source,
         })?;
+        let path_scene = nmf_plan::Scene::with_grid(
+            object.clone(),
+            grid.clone(),
+            rest,
+            gripper.clone(),
+            reach::PATH_BOUNDS,
+        );
         Ok(Bench {
+            path_scene,
             robot,
             acceleration_limits,
             grid,

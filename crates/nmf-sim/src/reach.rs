@@ -35,6 +35,32 @@ pub struct ReachConfig {
     pub reach_translation: f64,
     /// ... and this rotation (degrees) of the closest grasp, with no collision.
     pub reach_rotation_deg: f64,
+    /// Which grasp is the closest one the errors are measured to: "path_length" (the
+    /// paper's: the least path length of the free open gripper, straight where that is
+    /// clear, else planned around the object) or "keypoints" (the least mean keypoint
+    /// distance).
+    pub closest: ClosestGrasp,
+    /// With `closest = "path_length"`: at most this many grasps a step are planned to
+    /// (nearest by keypoint distance first) when the straight motion to them is blocked.
+    pub closest_plans: usize,
+}
+
+/// Which grasp the reach metrics measure the hand against.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ClosestGrasp {
+    /// The paper's: the grasp the free open gripper has the shortest path to (mean
+    /// keypoint metric, as the labels count it) — straight where that motion is clear of
+    /// object and table, else around them by RRT-Connect with shortcutting. The keypoint
+    /// distance bounds every path from below, so grasps are tried nearest first and the
+    /// search stops once none can be shorter.
+    #[default]
+    PathLength,
+    /// The grasp of least mean keypoint distance: the straight-line bound, blind to the
+    /// object between.
+    Keypoints,
 }
 
 impl Default for ReachConfig {
@@ -48,6 +74,8 @@ impl Default for ReachConfig {
             start_rotation: std::f64::consts::FRAC_PI_4,
             reach_translation: 0.02,
             reach_rotation_deg: 15.0,
+            closest: ClosestGrasp::PathLength,
+            closest_plans: 8,
         }
     }
 }
@@ -84,7 +112,14 @@ impl ReachConfig {
         };
         positive("start_rotation", self.start_rotation, std::f64::consts::PI)?;
         positive("reach_translation", self.reach_translation, 1.0)?;
-        positive("reach_rotation_deg", self.reach_rotation_deg, 180.0)
+        positive("reach_rotation_deg", self.reach_rotation_deg, 180.0)?;
+        if self.closest_plans > 1000 {
+            return Err(Error::Config(format!(
+                "reach.closest_plans = {} is out of range 0 ..= 1000",
+                self.closest_plans
+            )));
+        }
+        Ok(())
     }
 
     /// A moving object's velocity: a speed in `speed`, in a random direction in the table
@@ -167,7 +202,16 @@ pub struct Bench {
     /// from the pre-grasp, found when the oracle first asks (a placement on the table does
     /// not change it), and the pre-grasp distance and physics they were found with.
     pub(crate) holds: std::sync::Mutex<HoldCache>,
+    /// The free open gripper around the object at `rest`, for the path lengths of
+    /// [`ClosestGrasp::PathLength`]: an object moved on the table (shifted, turned about
+    /// the vertical) stands to the table as at rest, so its frame maps onto this scene's.
+    pub(crate) path_scene: nmf_plan::Scene,
 }
+
+/// TCP bounds of the path-length scene around the object at rest (the dataset's default
+/// bounds about its place), and the spacing (m) of the checks along a straight motion.
+pub(crate) const PATH_BOUNDS: [[f64; 3]; 2] = [[-0.3, -0.35, 0.0], [0.3, 0.35, 0.6]];
+const STRAIGHT_SPACING: f64 = 0.01;
 
 /// Physics verdicts of a bench's grasps (see [`Bench::holds`]'s field).
 #[derive(Default)]
@@ -195,11 +239,13 @@ pub struct StepRecord {
     pub time: f64,
     /// The arm's joint positions after the step.
     pub q: Vec<f64>,
-    /// Errors to the closest grasp (by keypoint distance): between TCP positions (m),
-    /// and between orientations (degrees); and that grasp's index.
+    /// Errors to the closest grasp (see [`ClosestGrasp`]): between TCP positions (m),
+    /// and between orientations (degrees); that grasp's index and the path length to it
+    /// (m).
     pub translation_error: f64,
     pub rotation_error_deg: f64,
     pub grasp: usize,
+    pub path_length: f64,
     /// The open gripper intersects the object (exact check) or the table.
     pub gripper_collision: bool,
     /// An arm sphere (the gripper's left out) touches the table or the object.
@@ -235,6 +281,8 @@ pub struct GraspError {
     pub grasp: usize,
     pub translation: f64,
     pub rotation_deg: f64,
+    /// The path length to it (m): see [`ClosestGrasp`].
+    pub path_length: f64,
 }
 
 /// What one control step commands ([`Bench::control`]), and why.
@@ -438,17 +486,100 @@ impl Bench {
         (best.0, best.2)
     }
 
-    /// The reach errors of the hand at `q` to the closest grasp (by mean keypoint
-    /// distance) of the object at `object_pose`.
-    pub fn grasp_error(&self, q: &[f64], object_pose: &Pose) -> GraspError {
-        let gripper = self.robot.tcp(q) * Gripper::tcp().inverse();
-        let (grasp, goal) = self.closest_grasp(&gripper, object_pose);
+    /// The reach errors of the hand at `q` to the closest grasp of the object at
+    /// `object_pose`, as `config.closest` measures it.
+    pub fn grasp_error(&self, q: &[f64], object_pose: &Pose, config: &ReachConfig) -> GraspError {
+        self.grasp_error_at(
+            &(self.robot.tcp(q) * Gripper::tcp().inverse()),
+            object_pose,
+            config,
+        )
+    }
+
+    /// [`Bench::grasp_error`] of the open gripper at `gripper` (world frame).
+    pub fn grasp_error_at(
+        &self,
+        gripper: &Pose,
+        object_pose: &Pose,
+        config: &ReachConfig,
+    ) -> GraspError {
+        let gripper = *gripper;
+        let (grasp, path_length) = match config.closest {
+            ClosestGrasp::Keypoints => {
+                let (i, goal) = self.closest_grasp(&gripper, object_pose);
+                (i, nmf_core::step_length(&gripper, &goal))
+            }
+            ClosestGrasp::PathLength => {
+                self.closest_by_path(&(object_pose.inverse() * gripper), config.closest_plans)
+            }
+        };
+        let goal = object_pose * self.grasps[grasp];
         let (a, b) = (gripper * Gripper::tcp(), goal * Gripper::tcp());
         GraspError {
             grasp,
             translation: (a.translation.vector - b.translation.vector).norm(),
             rotation_deg: rotation_angle(&a.rotation, &b.rotation).to_degrees(),
+            path_length,
         }
+    }
+
+    /// The grasp the open gripper at `hand` (object frame) has the shortest path to, and
+    /// that length (see [`ClosestGrasp::PathLength`]); at most `plans` plans. From a pose
+    /// in collision or out of the bounds, or when no path is found, the keypoint-nearest
+    /// grasp and its distance.
+    fn closest_by_path(&self, hand: &Pose, plans: usize) -> (usize, f64) {
+        let mut order: Vec<(f64, usize)> = self
+            .grasps
+            .iter()
+            .enumerate()
+            .map(|(i, g)| (nmf_core::step_length(hand, g), i))
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let nearest = (order[0].1, order[0].0);
+        let scene = &self.path_scene;
+        let at = |p: &Pose| scene.object_pose() * p;
+        if !scene.is_valid(&at(hand)) {
+            return nearest;
+        }
+        let clear = |g: &Pose| {
+            let m = (nmf_core::step_length(hand, g) / STRAIGHT_SPACING)
+                .ceil()
+                .max(1.0) as usize;
+            (1..m).all(|s| {
+                scene.is_valid(&at(&nmf_core::se3::interpolate(
+                    hand,
+                    g,
+                    s as f64 / m as f64,
+                )))
+            })
+        };
+        // One fixed seed: the same pose gives the same answer.
+        let mut rng = ChaCha8Rng::seed_from_u64(0x7061_7468);
+        let planner = nmf_plan::PlannerConfig::default();
+        let (mut best, mut planned): (Option<(usize, f64)>, usize) = (None, 0);
+        for &(distance, i) in &order {
+            if best.is_some_and(|(_, b)| distance >= b) {
+                break;
+            }
+            let g = &self.grasps[i];
+            if clear(g) {
+                // Straight: the keypoint distance, as a roadmap edge counts it, and no
+                // later grasp is nearer.
+                best = Some((i, distance));
+                break;
+            }
+            if planned == plans {
+                break;
+            }
+            planned += 1;
+            if let Ok(path) = nmf_plan::plan(&at(hand), &at(g), scene, &planner, &mut rng) {
+                let length = nmf_core::path_length(&path.poses);
+                if best.is_none_or(|(_, b)| length < b) {
+                    best = Some((i, length));
+                }
+            }
+        }
+        best.unwrap_or(nearest)
     }
 
     /// The controller's guide ([`Mppi::set_guide`], `[cost] guide_speed`): a plan that
@@ -625,7 +756,7 @@ impl Bench {
             let t1 = t + dt;
             let object_next = self.object_at(spec, t1);
             let gripper = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
-            let error = self.grasp_error(&state.q, &object_next);
+            let error = self.grasp_error(&state.q, &object_next, config);
             let (gc, ac) = self.collisions(&state.q, &object_next, &mut spheres);
             let predicted = match controller {
                 Controller::Learned(field) => field
@@ -642,6 +773,7 @@ impl Bench {
                 translation_error: error.translation,
                 rotation_error_deg: error.rotation_deg,
                 grasp: error.grasp,
+                path_length: error.path_length,
                 gripper_collision: gc,
                 arm_collision: ac,
                 limit_violation: command.limited,

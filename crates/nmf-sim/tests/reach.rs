@@ -80,6 +80,16 @@ fn bad_reach_parameters_are_errors() {
             .to_string()
             .contains("reach.steps")
     );
+    let c = ReachConfig {
+        closest_plans: 5000,
+        ..ReachConfig::default()
+    };
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("reach.closest_plans")
+    );
 }
 
 /// A robot base far from the table is found at once (the reach bound), not after a
@@ -103,5 +113,57 @@ fn an_unreachable_placement_is_an_error_at_once() {
     assert!(
         err.contains("no grasp can be reached") && err.contains("robot.base"),
         "{err}"
+    );
+}
+
+#[test]
+fn the_closest_grasp_is_the_one_of_least_path_length() {
+    use nalgebra::{Isometry3, Vector3};
+    use nmf_sim::ClosestGrasp;
+    use rand::{RngExt, SeedableRng};
+    let bench = bench();
+    let by_path = ReachConfig::default();
+    let by_keypoints = ReachConfig {
+        closest: ClosestGrasp::Keypoints,
+        ..ReachConfig::default()
+    };
+    assert_eq!(by_path.closest, ClosestGrasp::PathLength);
+    let object = bench.rest;
+    // At a grasp, that grasp, with no way to go.
+    let g = object * bench.grasps[7];
+    let e = bench.grasp_error_at(&g, &object, &by_path);
+    assert_eq!(e.grasp, 7);
+    assert!(e.path_length < 1e-12 && e.translation < 1e-9 && e.rotation_deg < 1e-6);
+    // Hands all around the object: the path is never shorter than the straight-line
+    // distance to the nearest grasp, equals it where that grasp is the answer, and some
+    // hands have the object between them and it.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let (mut longer, mut elsewhere) = (0, 0);
+    for _ in 0..200 {
+        let tcp = Vector3::new(
+            rng.random_range(-0.12..0.12),
+            rng.random_range(-0.12..0.12),
+            rng.random_range(0.0..0.25),
+        );
+        let rotation = nmf_core::se3::random_rotation(&mut rng);
+        let hand = Isometry3::from_parts(tcp.into(), rotation) * nmf_core::Gripper::tcp().inverse();
+        let k = bench.grasp_error_at(&hand, &object, &by_keypoints);
+        let p = bench.grasp_error_at(&hand, &object, &by_path);
+        assert!(p.path_length >= k.path_length - 1e-12, "{p:?} {k:?}");
+        if p.grasp == k.grasp && p.path_length > k.path_length + 1e-9 {
+            longer += 1;
+        }
+        if p.grasp != k.grasp {
+            elsewhere += 1;
+            assert!(p.path_length > k.path_length);
+        }
+        if p.path_length <= k.path_length + 1e-12 {
+            assert_eq!(p.grasp, k.grasp);
+        }
+    }
+    assert!(longer + elsewhere > 0, "no hand had the object in the way");
+    assert!(
+        elsewhere > 0,
+        "no hand's closest grasp by path was another grasp"
     );
 }
