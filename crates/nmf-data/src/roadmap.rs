@@ -20,7 +20,6 @@ use std::num::NonZeroUsize;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nmf_core::check::{self, OutOfRange};
 use nmf_core::gripper::KEYPOINTS;
-use nmf_core::se3::interpolate;
 use nmf_core::{Pose, step_length};
 use nmf_plan::Scene;
 use rayon::prelude::*;
@@ -278,14 +277,8 @@ pub(crate) fn shortest_labels(
     );
     // Edge lengths in f32, the labels' precision.
     let length = |u: usize, v: usize| step_length(&poses[u], &poses[v]) as f32;
-    let clear = |u: usize, v: usize| {
-        let (a, b) = (&poses[u], &poses[v]);
-        let m = (step_length(a, b) / config.check_spacing).ceil().max(1.0) as usize;
-        (1..m).all(|s| {
-            let p = interpolate(a, b, s as f64 / m as f64);
-            scene.is_valid(&(scene.object_pose() * p))
-        })
-    };
+    let clear =
+        |u: usize, v: usize| scene.straight_is_clear(&poses[u], &poses[v], config.check_spacing);
     // Shortest paths optimistically, taking every edge to be clear; the edges of those
     // shortest-path trees are then checked in parallel — nearly all of the edges that
     // matter, and a tenth of all. A second search uses the cleared edges freely, skips

@@ -89,6 +89,16 @@ impl Scene {
         self.in_bounds(pose) && self.is_clear(pose)
     }
 
+    /// Whether the straight SE(3) motion between `a` and `b` (object frame; the ends
+    /// taken as valid) is valid at every `spacing` metres of keypoint distance along it.
+    pub fn straight_is_clear(&self, a: &Pose, b: &Pose, spacing: f64) -> bool {
+        let m = (nmf_core::step_length(a, b) / spacing).ceil().max(1.0) as usize;
+        (1..m).all(|s| {
+            let p = nmf_core::se3::interpolate(a, b, s as f64 / m as f64);
+            self.is_valid(&(self.object_pose * p))
+        })
+    }
+
     /// Whether the open gripper at `pose` (world frame) is clear of the table and the
     /// object, bounds aside.
     pub fn is_clear(&self, pose: &Pose) -> bool {

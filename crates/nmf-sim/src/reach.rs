@@ -503,11 +503,10 @@ impl Bench {
         object_pose: &Pose,
         config: &ReachConfig,
     ) -> GraspError {
-        let gripper = *gripper;
         let (grasp, path_length) = match config.closest {
             ClosestGrasp::Keypoints => {
-                let (i, goal) = self.closest_grasp(&gripper, object_pose);
-                (i, nmf_core::step_length(&gripper, &goal))
+                let (i, goal) = self.closest_grasp(gripper, object_pose);
+                (i, nmf_core::step_length(gripper, &goal))
             }
             ClosestGrasp::PathLength => {
                 self.closest_by_path(&(object_pose.inverse() * gripper), config.closest_plans)
@@ -528,31 +527,27 @@ impl Bench {
     /// in collision or out of the bounds, or when no path is found, the keypoint-nearest
     /// grasp and its distance.
     fn closest_by_path(&self, hand: &Pose, plans: usize) -> (usize, f64) {
-        let mut order: Vec<(f64, usize)> = self
+        let distances: Vec<f64> = self
             .grasps
             .iter()
-            .enumerate()
-            .map(|(i, g)| (nmf_core::step_length(hand, g), i))
+            .map(|g| nmf_core::step_length(hand, g))
             .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let nearest = (order[0].1, order[0].0);
+        let (nearest, distance) = distances
+            .iter()
+            .copied()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            .expect("a bench has grasps");
         let scene = &self.path_scene;
-        let at = |p: &Pose| scene.object_pose() * p;
-        if !scene.is_valid(&at(hand)) {
-            return nearest;
+        let clear = |g: &Pose| scene.straight_is_clear(hand, g, STRAIGHT_SPACING);
+        // Most steps end here: the straight motion to the nearest grasp is clear, and no
+        // path to another grasp can be shorter than its distance.
+        if !scene.is_valid(&(scene.object_pose() * hand)) || clear(&self.grasps[nearest]) {
+            return (nearest, distance);
         }
-        let clear = |g: &Pose| {
-            let m = (nmf_core::step_length(hand, g) / STRAIGHT_SPACING)
-                .ceil()
-                .max(1.0) as usize;
-            (1..m).all(|s| {
-                scene.is_valid(&at(&nmf_core::se3::interpolate(
-                    hand,
-                    g,
-                    s as f64 / m as f64,
-                )))
-            })
-        };
+        let mut order: Vec<(f64, usize)> = distances.into_iter().zip(0..).collect();
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let at = |p: &Pose| scene.object_pose() * p;
         // One fixed seed: the same pose gives the same answer.
         let mut rng = ChaCha8Rng::seed_from_u64(0x7061_7468);
         let planner = nmf_plan::PlannerConfig::default();
@@ -562,9 +557,10 @@ impl Bench {
                 break;
             }
             let g = &self.grasps[i];
-            if clear(g) {
-                // Straight: the keypoint distance, as a roadmap edge counts it, and no
-                // later grasp is nearer.
+            // The nearest is blocked (above); a later grasp reached straight has the
+            // keypoint distance, as a roadmap edge counts it, and no grasp after it is
+            // nearer.
+            if i != nearest && clear(g) {
                 best = Some((i, distance));
                 break;
             }
@@ -579,7 +575,7 @@ impl Bench {
                 }
             }
         }
-        best.unwrap_or(nearest)
+        best.unwrap_or((nearest, distance))
     }
 
     /// The controller's guide ([`Mppi::set_guide`], `[cost] guide_speed`): a plan that
@@ -756,7 +752,7 @@ impl Bench {
             let t1 = t + dt;
             let object_next = self.object_at(spec, t1);
             let gripper = self.robot.tcp(&state.q) * Gripper::tcp().inverse();
-            let error = self.grasp_error(&state.q, &object_next, config);
+            let error = self.grasp_error_at(&gripper, &object_next, config);
             let (gc, ac) = self.collisions(&state.q, &object_next, &mut spheres);
             let predicted = match controller {
                 Controller::Learned(field) => field
