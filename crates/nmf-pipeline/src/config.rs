@@ -119,16 +119,13 @@ pub struct Config {
 #[serde(deny_unknown_fields, default)]
 pub struct ExperimentConfig {
     /// `nmf experiment`: the paper's ablations on one object. Each variant is this
-    /// configuration with one field changed; it gets a dataset of this many trajectories, ...
+    /// configuration with one field changed; it gets a dataset of this many trajectories
+    /// (the default recipe's: `nmf generate --trajectories 100000`), a training as `nmf
+    /// train` trains (train.epochs) and reach.steps-step reaching episodes, ...
     pub trajectories: u64,
-    /// ... a training of this many epochs (train.samples_per_epoch poses each), ...
-    pub epochs: usize,
-    /// ... and this many learned reaching episodes per setting (static, moving), beside the
-    /// oracle's, ...
+    /// ... this many learned ones per setting (static, moving), beside the oracle's on the
+    /// same episodes.
     pub episodes: usize,
-    /// ... of this many steps (sized so the three experiments run in about two hours on a
-    /// 2-core machine; the paper's are 1,000 steps).
-    pub steps: usize,
     /// train.data_fraction of each variant of `nmf experiment fraction` (paper: 5, 10, 100 %).
     pub fractions: Vec<f64>,
     /// grasps.anchors of each variant of `nmf experiment anchors` (paper: 2, 16, 32).
@@ -142,10 +139,8 @@ pub struct ExperimentConfig {
 impl Default for ExperimentConfig {
     fn default() -> Self {
         ExperimentConfig {
-            trajectories: 20_000,
-            epochs: 2,
-            episodes: 6,
-            steps: 400,
+            trajectories: 100_000,
+            episodes: 20,
             fractions: vec![0.05, 0.1, 1.0],
             anchors: vec![2, 16, 32],
             planners: vec![
@@ -437,10 +432,8 @@ impl Config {
         self.trial.validate()?;
         self.physics.validate()?;
         let e = &self.experiment;
-        if e.trajectories == 0 || e.epochs == 0 || e.episodes == 0 || e.steps == 0 {
-            invalid!(
-                "experiment.trajectories, experiment.epochs, experiment.episodes and experiment.steps must be at least 1"
-            );
+        if e.trajectories == 0 || e.episodes == 0 {
+            invalid!("experiment.trajectories and experiment.episodes must be at least 1");
         }
         if let Some(f) = e.fractions.iter().find(|f| !(**f > 0.0 && **f <= 1.0)) {
             invalid!("experiment.fractions holds {f}; each must be in (0, 1]");

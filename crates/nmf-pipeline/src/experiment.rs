@@ -209,6 +209,8 @@ struct ReachRow {
     mode: String,
     episodes: usize,
     reached: usize,
+    /// Wilson score interval of the reach rate at 95 %.
+    reached_interval: [f64; 2],
     final_translation_median: f64,
     final_rotation_deg_median: f64,
     collisions_at_end: usize,
@@ -221,6 +223,7 @@ fn reach_row(mode: Mode, dir: &Path) -> Result<(ReachRow, nmf_sim::Summary)> {
         mode: mode_name(mode).into(),
         episodes: s.episodes,
         reached: s.reached,
+        reached_interval: s.reached_interval,
         final_translation_median: s.final_translation_error.median,
         final_rotation_deg_median: s.final_rotation_error_deg.median,
         collisions_at_end: s.collisions_at_end,
@@ -302,7 +305,7 @@ pub fn experiment(config: &Config, args: &ExperimentRequest) -> Result<Experimen
             Reacher::Oracle(&object_ref),
             *mode,
             e.episodes,
-            e.steps,
+            base.reach.steps,
             &dir,
         )?;
         let (row, s) = reach_row(*mode, &dir)?;
@@ -332,7 +335,7 @@ pub fn experiment(config: &Config, args: &ExperimentRequest) -> Result<Experimen
         let model_config = stage_config(&model_root.join("config.toml"), &c)?;
         let model = model_root.join("model");
         say("training both fields");
-        once::model(&model_config, &data, &model, e.epochs)?;
+        once::model(&model_config, &data, &model, model_config.train.epochs)?;
 
         let info = nmf_data::inspect(&data, 10)?;
         let training_waypoints = nmf_model::data::load(
@@ -374,7 +377,7 @@ pub fn experiment(config: &Config, args: &ExperimentRequest) -> Result<Experimen
                 Reacher::Model(&model),
                 *mode,
                 e.episodes,
-                e.steps,
+                model_config.reach.steps,
                 &dir,
             )?;
             let (r, s) = reach_row(*mode, &dir)?;
@@ -458,7 +461,14 @@ fn table_block(rows: &[Row]) -> Block {
                 None => cells.extend(["–".into(), "–".into(), "–".into()]),
             }
             for m in &r.reach {
-                cells.push(format!("{}/{}", m.reached, m.episodes));
+                let [lo, hi] = m.reached_interval;
+                cells.push(format!(
+                    "{}/{} ({:.0}–{:.0} %)",
+                    m.reached,
+                    m.episodes,
+                    100.0 * lo,
+                    100.0 * hi
+                ));
                 cells.push(format!(
                     "{:.3}, {:.1}",
                     m.final_translation_median, m.final_rotation_deg_median
@@ -495,18 +505,18 @@ fn blocks(
             args.object,
             config.seed,
             e.trajectories,
-            e.epochs,
+            config.train.epochs,
             config.train.samples_per_epoch,
             e.episodes,
-            e.steps,
-            e.steps as f64 * config.mpc.dt,
+            config.reach.steps,
+            config.reach.steps as f64 * config.mpc.dt,
         )),
         Block::Text(format!("Command: `{}`", command_line(args))),
         Block::Heading("Results".into()),
     ];
     b.push(table_block(rows));
     b.push(Block::Text(format!(
-        "Reached: within {} m and {}° of a grasp at the last step, with no collision there. Final error: median over the episodes of the last step's distance to the closest grasp. Val L1: path-length error on the held-out trajectories of the variant's own dataset (so across planners the labels differ); ÷ mean predictor: that L1 over the L1 of predicting the mean label.",
+        "Reached: within {} m and {}° of a grasp at the last step, with no collision there, with its 95 % Wilson interval. Final error: median over the episodes of the last step's distance to the closest grasp. Val L1: path-length error on the held-out trajectories of the variant's own dataset (so across planners the labels differ); ÷ mean predictor: that L1 over the L1 of predicting the mean label.",
         config.reach.reach_translation, config.reach.reach_rotation_deg
     )));
     for (k, (mode, title)) in MODES.iter().enumerate() {

@@ -854,7 +854,7 @@ fn experiments_share_runs_and_write_their_tables() {
     std::fs::write(
         &config,
         format!(
-            "{TINY_PIPELINE}[experiment]\ntrajectories = 24\nepochs = 1\nepisodes = 1\nsteps = 10\nfractions = [0.5, 1.0]\nanchors = [4]\n",
+            "{TINY_PIPELINE}epochs = 1\n[reach]\nsteps = 10\n[experiment]\ntrajectories = 24\nepisodes = 1\nfractions = [0.5, 1.0]\nanchors = [4]\n",
         ),
     )
     .unwrap();
