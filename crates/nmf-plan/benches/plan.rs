@@ -4,50 +4,20 @@
 //!
 //! cargo bench -p nmf-plan --bench plan
 
+mod common;
+
 use std::time::Instant;
 
+use common::setup;
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::Isometry3;
-use nmf_core::{CollisionChecker, Gripper, Object, Pose};
-use nmf_grasp::{anchor_grasps, sample_grasps, stable_poses};
+use nmf_core::Pose;
 use nmf_plan::{
-    DensifyConfig, PlannerConfig, PlannerKind, Scene, StartConfig, densify, goal_configuration,
-    plan, sample_start,
+    DensifyConfig, PlannerConfig, PlannerKind, StartConfig, densify, goal_configuration, plan,
+    sample_start,
 };
 use nmf_robot::{IkOptions, Robot};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-fn setup(name: &str) -> (Scene, Vec<Pose>) {
-    let object = Object::builtin(name).unwrap();
-    let rest = stable_poses(&object).unwrap()[0].pose;
-    let place = Isometry3::translation(0.5, 0.0, 0.0) * rest;
-    let gripper = Gripper::default();
-    let set = sample_grasps(&object, &rest, &gripper, &Default::default()).unwrap();
-    let goals = anchor_grasps(
-        &set,
-        16,
-        &object,
-        &rest,
-        &CollisionChecker::new(gripper.clone()),
-        |_| true,
-        |_, _| true,
-    )
-    .into_iter()
-    .map(|g| place * g.pose)
-    .collect();
-    (
-        Scene::new(
-            object,
-            place,
-            gripper,
-            &Default::default(),
-            [[0.2, -0.35, 0.0], [0.8, 0.35, 0.6]],
-        )
-        .unwrap(),
-        goals,
-    )
-}
 
 fn trajectories(c: &mut Criterion) {
     let robot = Robot::panda();
