@@ -1,10 +1,12 @@
-//! Objects as a user gives them: the built-ins, a mesh's description, and surface samples.
+//! Objects as a user gives them: the built-ins, a mesh's description, surface samples,
+//! and families of shapes drawn from a seed.
 
 use std::path::PathBuf;
 
 use nmf_core::Object;
+use nmf_core::object::family::{Member, ShapeKind};
 use nmf_core::object::{BUILTIN_OBJECTS, BuiltinInfo, PlyFormat};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::ObjectRef;
 use crate::config::Config;
@@ -122,4 +124,103 @@ pub fn sample(config: &Config, request: &SampleRequest) -> Result<SampleResult> 
         format: name,
         out: request.out.clone(),
     })
+}
+
+/// A family of objects to write: `train` training and `held_out` held-out shapes drawn
+/// from `seed`, the kinds in turn.
+#[derive(Clone, Debug)]
+pub struct FamilyRequest {
+    pub seed: u64,
+    pub kinds: Vec<ShapeKind>,
+    pub train: usize,
+    pub held_out: usize,
+    /// Written: OUT/train/NAME.obj, OUT/held-out/NAME.obj and OUT/family.json (last).
+    pub out: PathBuf,
+}
+
+/// One written member of a family.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FamilyMember {
+    #[serde(flatten)]
+    pub member: Member,
+    /// The mesh, relative to the family's directory.
+    pub file: PathBuf,
+    /// Extents x, y, z (m) and volume (m³) of the mesh as written.
+    pub size: [f64; 3],
+    pub volume: f64,
+}
+
+/// What `family` wrote: also the content of OUT/family.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Family {
+    pub seed: u64,
+    pub kinds: Vec<ShapeKind>,
+    pub members: Vec<FamilyMember>,
+}
+
+/// The file that lists a family's members.
+pub const FAMILY_FILE: &str = "family.json";
+
+/// Draws a family and writes each member's mesh (OBJ) and the list: every mesh is read
+/// back and must be a clean watertight solid, so a family on disk is one the pipeline
+/// accepts. An existing family in `out` is not overwritten.
+pub fn family(request: &FamilyRequest) -> Result<Family> {
+    let total = request.train + request.held_out;
+    if !(1..=100_000).contains(&total) {
+        invalid!("--train + --held-out = {total} is out of range 1 ..= 100000");
+    }
+    if request.kinds.is_empty() {
+        invalid!(
+            "--kinds is empty; give at least one of {:?}",
+            ShapeKind::ALL.map(ShapeKind::name)
+        );
+    }
+    let out = &request.out;
+    let list = out.join(FAMILY_FILE);
+    if list.exists() {
+        invalid!(
+            "{}: a family is already there; remove it or choose another --out",
+            list.display()
+        );
+    }
+    let _lock = nmf_core::io::lock_dir(out)?;
+    let mut members = Vec::new();
+    for member in nmf_core::object::family::family(
+        request.seed,
+        &request.kinds,
+        request.train,
+        request.held_out,
+    ) {
+        let split = if member.held_out { "held-out" } else { "train" };
+        let file = PathBuf::from(split).join(format!("{}.obj", member.name));
+        let path = out.join(&file);
+        let dir = out.join(split);
+        std::fs::create_dir_all(&dir).map_err(|e| crate::error::Error::io(&dir, e))?;
+        let mesh = member.shape.mesh()?;
+        nmf_core::io::write_atomically(&path, |w| nmf_core::object::family::encode_obj(&mesh, w))?;
+        let o = Object::load(&path, 1.0)?;
+        if !o.is_watertight() || !o.warnings().is_empty() {
+            invalid!(
+                "{}: the mesh written is not a clean watertight solid: {:?}",
+                path.display(),
+                o.warnings()
+            );
+        }
+        members.push(FamilyMember {
+            member,
+            file,
+            size: o.extents().into(),
+            volume: o.volume(),
+        });
+    }
+    let family = Family {
+        seed: request.seed,
+        kinds: request.kinds.clone(),
+        members,
+    };
+    let text = serde_json::to_string_pretty(&family)
+        .map_err(|e| crate::error::Error::json(&list, e))?
+        + "\n";
+    nmf_core::io::write_atomically(&list, |w| w.write_all(text.as_bytes()))?;
+    Ok(family)
 }

@@ -111,6 +111,61 @@ enum ObjectsCommand {
         #[arg(long, value_enum, default_value_t = Encoding::Binary)]
         format: Encoding,
     },
+    /// Draw a family of shapes from a seed (boxes, cylinders, bowls, cups, L-blocks, each
+    /// graspable within the hand's opening) and write a training and a held-out set that
+    /// share no object: OUT/train/*.obj, OUT/held-out/*.obj and OUT/family.json (every
+    /// member's kind and parameters).
+    Family {
+        /// Training objects.
+        #[arg(long, default_value_t = 40)]
+        train: usize,
+        /// Held-out objects (never trained on).
+        #[arg(long, default_value_t = 10)]
+        held_out: usize,
+        /// The kinds, in turn (comma-separated).
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = FamilyKind::all())]
+        kinds: Vec<FamilyKind>,
+        /// Random seed (default: the config's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+}
+
+/// A kind of shape of `nmf objects family`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum FamilyKind {
+    Box,
+    Cylinder,
+    Bowl,
+    Cup,
+    LBlock,
+}
+
+impl FamilyKind {
+    fn all() -> Vec<FamilyKind> {
+        use FamilyKind::*;
+        vec![Box, Cylinder, Bowl, Cup, LBlock]
+    }
+
+    fn shape(self) -> nmf_core::object::family::ShapeKind {
+        use nmf_core::object::family::ShapeKind as S;
+        match self {
+            FamilyKind::Box => S::Box,
+            FamilyKind::Cylinder => S::Cylinder,
+            FamilyKind::Bowl => S::Bowl,
+            FamilyKind::Cup => S::Cup,
+            FamilyKind::LBlock => S::LBlock,
+        }
+    }
+}
+
+impl std::fmt::Display for FamilyKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.shape().name())
+    }
 }
 
 #[derive(Args)]
@@ -225,6 +280,31 @@ fn run(cli: Cli) -> Result<u8> {
                     r.object,
                     r.seed,
                     r.out.display()
+                )
+            }))
+        }
+        Command::Objects(ObjectsCommand::Family {
+            train,
+            held_out,
+            kinds,
+            seed,
+            out: dir,
+        }) => {
+            let request = nmf_pipeline::objects::FamilyRequest {
+                seed: seed.unwrap_or(config.seed),
+                kinds: kinds.iter().map(|k| k.shape()).collect(),
+                train,
+                held_out,
+                out: dir,
+            };
+            let f = nmf_pipeline::objects::family(&request)?;
+            done(out.emit(&f, || {
+                let held = f.members.iter().filter(|m| m.member.held_out).count();
+                format!(
+                    "wrote {} training and {held} held-out objects (seed {}) to {}",
+                    f.members.len() - held,
+                    f.seed,
+                    request.out.display()
                 )
             }))
         }

@@ -127,6 +127,97 @@ fn objects_list_and_info() {
 }
 
 #[test]
+fn objects_family_writes_disjoint_sets_the_grasp_stage_accepts() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, seed: &str| {
+        let out = dir.path().join(name);
+        let doc = json(&[
+            "objects",
+            "family",
+            "--seed",
+            seed,
+            "--train",
+            "5",
+            "--held-out",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        (out, doc)
+    };
+    let (a, doc) = write("a", "2");
+    let members = doc["members"].as_array().unwrap();
+    assert_eq!(members.len(), 10);
+    let mut names = std::collections::HashSet::new();
+    for held_out in [false, true] {
+        let set: Vec<_> = members
+            .iter()
+            .filter(|m| m["held_out"] == held_out)
+            .collect();
+        assert_eq!(set.len(), 5);
+        let kinds: std::collections::HashSet<_> = set
+            .iter()
+            .map(|m| m["shape"]["kind"].as_str().unwrap())
+            .collect();
+        assert_eq!(kinds.len(), 5, "every kind in each set: {kinds:?}");
+        for m in set {
+            assert!(names.insert(m["name"].as_str().unwrap().to_string()));
+            assert!(a.join(m["file"].as_str().unwrap()).exists());
+        }
+    }
+    // The same seed writes the same bytes; an existing family stays as it was.
+    let (b, _) = write("b", "2");
+    for m in members {
+        let f = m["file"].as_str().unwrap();
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap()
+        );
+    }
+    let list = std::fs::read(a.join("family.json")).unwrap();
+    let e = fails(&[
+        "objects",
+        "family",
+        "--seed",
+        "3",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    assert!(e.contains("family.json") && e.contains("already"), "{e}");
+    assert_eq!(std::fs::read(a.join("family.json")).unwrap(), list);
+    let e = fails(&[
+        "objects",
+        "family",
+        "--train",
+        "0",
+        "--held-out",
+        "0",
+        "--out",
+        dir.path().join("c").to_str().unwrap(),
+    ]);
+    assert!(e.contains("out of range"), "{e}");
+    // Each held-out kind has anchor grasps, each holding in physics (grasps.anchors_hold).
+    let config = dir.path().join("g.toml");
+    std::fs::write(
+        &config,
+        "[grasps]\nsamples = 400\nanchors = 2\nanchors_robust = 0\n",
+    )
+    .unwrap();
+    for m in members.iter().filter(|m| m["held_out"] == true) {
+        let f = a.join(m["file"].as_str().unwrap());
+        let g = json(&[
+            "--config",
+            config.to_str().unwrap(),
+            "grasps",
+            f.to_str().unwrap(),
+            "--out",
+            dir.path().join("g.json").to_str().unwrap(),
+        ]);
+        assert!(g["anchors"].as_u64().unwrap() >= 1, "{}: {g}", m["name"]);
+    }
+}
+
+#[test]
 fn sample_is_deterministic_and_atomic() {
     let dir = tempfile::tempdir().unwrap();
     let run = |name: &str, seed: &str, format: &str| {

@@ -101,48 +101,28 @@ pub(super) fn cuboid(size: [f64; 3]) -> RawMesh {
     (vertices, triangles)
 }
 
-/// Outer wall radius at height z above the base: flares from the base and is vertical
-/// at the rim, so the rim is a wall of constant thickness that the fingers can pinch.
+/// Outer wall radius at height z above the base (the profile's, see
+/// [`super::family::bowl_profile`]).
+#[cfg(test)]
 fn bowl_outer_radius(z: f64) -> f64 {
     let s = z / BOWL_HEIGHT;
     BOWL_BASE_RADIUS + (BOWL_RIM_RADIUS - BOWL_BASE_RADIUS) * (2.0 * s - s * s)
 }
 
-/// A closed surface of revolution about z: the profile runs from the outer base centre
-/// out to the base edge, up the outer wall, over the rim, down the inner wall and in to
-/// the inner base centre.
+/// The family's bowl at the built-in's sizes, centred on its height.
 fn bowl() -> RawMesh {
-    let outer = bowl_outer_radius;
-    let mut profile = vec![(BOWL_BASE_RADIUS, 0.0)];
-    for i in 1..=BOWL_PROFILE_STEPS {
-        let z = BOWL_HEIGHT * i as f64 / BOWL_PROFILE_STEPS as f64;
-        profile.push((outer(z), z));
-    }
-    for i in (0..=BOWL_PROFILE_STEPS).rev() {
-        let z = BOWL_BASE + (BOWL_HEIGHT - BOWL_BASE) * i as f64 / BOWL_PROFILE_STEPS as f64;
-        profile.push((outer(z) - BOWL_WALL, z));
-    }
-    let n = BOWL_SEGMENTS as u32;
+    let profile = super::family::bowl_profile(
+        BOWL_RIM_RADIUS,
+        BOWL_BASE_RADIUS,
+        BOWL_HEIGHT,
+        BOWL_WALL,
+        BOWL_BASE,
+        BOWL_PROFILE_STEPS,
+    );
+    let (mut vertices, triangles) = super::family::revolve(&profile, BOWL_SEGMENTS);
     let z0 = -BOWL_HEIGHT / 2.0;
-    let mut vertices = vec![Point3::new(0.0, 0.0, z0)];
-    for &(r, z) in &profile {
-        for j in 0..BOWL_SEGMENTS {
-            let a = std::f64::consts::TAU * j as f64 / BOWL_SEGMENTS as f64;
-            vertices.push(Point3::new(r * a.cos(), r * a.sin(), z + z0));
-        }
-    }
-    let top_pole = vertices.len() as u32;
-    vertices.push(Point3::new(0.0, 0.0, BOWL_BASE + z0));
-    let ring = |k: usize, j: u32| 1 + k as u32 * n + (j % n);
-    let mut triangles = Vec::new();
-    for j in 0..n {
-        triangles.push([0, ring(0, j + 1), ring(0, j)]);
-        for k in 0..profile.len() - 1 {
-            triangles.push([ring(k, j), ring(k, j + 1), ring(k + 1, j + 1)]);
-            triangles.push([ring(k, j), ring(k + 1, j + 1), ring(k + 1, j)]);
-        }
-        let last = profile.len() - 1;
-        triangles.push([ring(last, j), ring(last, j + 1), top_pole]);
+    for p in &mut vertices {
+        p.z += z0;
     }
     (vertices, triangles)
 }

@@ -2,6 +2,7 @@
 //! built-in ([`BUILTIN_OBJECTS`]) or loaded from an OBJ or STL file.
 
 mod builtin;
+pub mod family;
 mod load;
 mod sample;
 
