@@ -140,25 +140,18 @@ impl Shape {
     /// thinner than the radius, arms thinner than the sides, a bowl's base inside its
     /// rim).
     pub fn check(&self) -> std::result::Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("{name} = {v} must be a positive length"))
-            }
-        };
-        let below = |what: &str, a: f64, b: f64| {
-            if a < b {
-                Ok(())
-            } else {
-                Err(format!("{what}: {a} must be less than {b}"))
-            }
-        };
-        match *self {
-            Shape::Box { size } => size.iter().try_for_each(|&s| positive("a box side", s)),
+        // The lengths, and the pairs of them that must be in order.
+        let (lengths, ordered): (Vec<(&str, f64)>, Vec<(&str, &str, f64, f64)>) = match *self {
+            Shape::Box { size } => (
+                vec![
+                    ("size x", size[0]),
+                    ("size y", size[1]),
+                    ("size z", size[2]),
+                ],
+                vec![],
+            ),
             Shape::Cylinder { radius, height } => {
-                positive("radius", radius)?;
-                positive("height", height)
+                (vec![("radius", radius), ("height", height)], vec![])
             }
             Shape::Bowl {
                 rim_radius,
@@ -166,54 +159,58 @@ impl Shape {
                 height,
                 wall,
                 base,
-            } => {
-                for (n, v) in [
+            } => (
+                vec![
                     ("rim_radius", rim_radius),
                     ("base_radius", base_radius),
                     ("height", height),
                     ("wall", wall),
                     ("base", base),
-                ] {
-                    positive(n, v)?;
-                }
-                below("base_radius against rim_radius", base_radius, rim_radius)?;
-                below("wall against base_radius", wall, base_radius)?;
-                below("base against height", base, height)
-            }
+                ],
+                vec![
+                    ("base_radius", "rim_radius", base_radius, rim_radius),
+                    ("wall", "base_radius", wall, base_radius),
+                    ("base", "height", base, height),
+                ],
+            ),
             Shape::Cup {
                 radius,
                 height,
                 wall,
                 base,
-            } => {
-                for (n, v) in [
+            } => (
+                vec![
                     ("radius", radius),
                     ("height", height),
                     ("wall", wall),
                     ("base", base),
-                ] {
-                    positive(n, v)?;
-                }
-                below("wall against radius", wall, radius)?;
-                below("base against height", base, height)
-            }
+                ],
+                vec![
+                    ("wall", "radius", wall, radius),
+                    ("base", "height", base, height),
+                ],
+            ),
             Shape::LBlock {
                 width,
                 length,
                 arm,
                 depth,
-            } => {
-                for (n, v) in [
+            } => (
+                vec![
                     ("width", width),
                     ("length", length),
                     ("arm", arm),
                     ("depth", depth),
-                ] {
-                    positive(n, v)?;
-                }
-                below("arm against width", arm, width)?;
-                below("arm against length", arm, length)
-            }
+                ],
+                vec![("arm", "width", arm, width), ("arm", "length", arm, length)],
+            ),
+        };
+        if let Some((name, v)) = lengths.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Err(format!("{name} = {v} must be a positive length"));
+        }
+        match ordered.iter().find(|(_, _, a, b)| a >= b) {
+            Some((a, b, va, vb)) => Err(format!("{a} = {va} must be less than {b} = {vb}")),
+            None => Ok(()),
         }
     }
 
