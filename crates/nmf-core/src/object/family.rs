@@ -140,8 +140,9 @@ impl Shape {
     /// thinner than the radius, arms thinner than the sides, a bowl's base inside its
     /// rim).
     pub fn check(&self) -> std::result::Result<(), String> {
-        // The lengths, and the pairs of them that must be in order.
-        let (lengths, ordered): (Vec<(&str, f64)>, Vec<(&str, &str, f64, f64)>) = match *self {
+        // The lengths, and the pairs of them that must be in order (smaller first).
+        type Named = (&'static str, f64);
+        let (lengths, ordered): (Vec<Named>, Vec<(Named, Named)>) = match *self {
             Shape::Box { size } => (
                 vec![
                     ("size x", size[0]),
@@ -168,9 +169,9 @@ impl Shape {
                     ("base", base),
                 ],
                 vec![
-                    ("base_radius", "rim_radius", base_radius, rim_radius),
-                    ("wall", "base_radius", wall, base_radius),
-                    ("base", "height", base, height),
+                    (("base_radius", base_radius), ("rim_radius", rim_radius)),
+                    (("wall", wall), ("base_radius", base_radius)),
+                    (("base", base), ("height", height)),
                 ],
             ),
             Shape::Cup {
@@ -186,8 +187,8 @@ impl Shape {
                     ("base", base),
                 ],
                 vec![
-                    ("wall", "radius", wall, radius),
-                    ("base", "height", base, height),
+                    (("wall", wall), ("radius", radius)),
+                    (("base", base), ("height", height)),
                 ],
             ),
             Shape::LBlock {
@@ -202,14 +203,17 @@ impl Shape {
                     ("arm", arm),
                     ("depth", depth),
                 ],
-                vec![("arm", "width", arm, width), ("arm", "length", arm, length)],
+                vec![
+                    (("arm", arm), ("width", width)),
+                    (("arm", arm), ("length", length)),
+                ],
             ),
         };
         if let Some((name, v)) = lengths.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(format!("{name} = {v} must be a positive length"));
         }
-        match ordered.iter().find(|(_, _, a, b)| a >= b) {
-            Some((a, b, va, vb)) => Err(format!("{a} = {va} must be less than {b} = {vb}")),
+        match ordered.iter().find(|((_, a), (_, b))| a >= b) {
+            Some(((a, va), (b, vb))) => Err(format!("{a} = {va} must be less than {b} = {vb}")),
             None => Ok(()),
         }
     }
