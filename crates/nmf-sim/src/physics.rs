@@ -347,7 +347,7 @@ pub struct PhysicsObject {
     shape: SharedShape,
     checker: CollisionChecker,
     /// The shape's mass properties at the densities trials have asked for: computing them
-    /// integrates every part of a decomposition, which cost more than a bowl's trial.
+    /// integrates every part of a decomposition, so it is done once, not every trial.
     mass: std::sync::Mutex<Vec<(f64, MassProperties)>>,
 }
 
