@@ -184,6 +184,10 @@ pub fn family(request: &FamilyRequest) -> Result<Family> {
         );
     }
     let _lock = nmf_core::io::lock_dir(out)?;
+    for split in ["train", "held-out"] {
+        let dir = out.join(split);
+        std::fs::create_dir_all(&dir).map_err(|e| crate::error::Error::io(&dir, e))?;
+    }
     let mut members = Vec::new();
     for member in nmf_core::object::family::family(
         request.seed,
@@ -194,8 +198,6 @@ pub fn family(request: &FamilyRequest) -> Result<Family> {
         let split = if member.held_out { "held-out" } else { "train" };
         let file = PathBuf::from(split).join(format!("{}.obj", member.name));
         let path = out.join(&file);
-        let dir = out.join(split);
-        std::fs::create_dir_all(&dir).map_err(|e| crate::error::Error::io(&dir, e))?;
         let mesh = member.shape.mesh()?;
         nmf_core::io::write_atomically(&path, |w| nmf_core::object::family::encode_obj(&mesh, w))?;
         let o = Object::load(&path, 1.0)?;

@@ -346,9 +346,6 @@ pub struct PhysicsObject {
     object: Object,
     shape: SharedShape,
     checker: CollisionChecker,
-    /// The shape's mass properties at the densities trials have asked for: computing them
-    /// integrates every part of a decomposition, so it is done once, not every trial.
-    mass: std::sync::Mutex<Vec<(f64, MassProperties)>>,
 }
 
 /// The bodies of one trial's world.
@@ -455,24 +452,11 @@ impl PhysicsObject {
             object: object.clone(),
             shape,
             checker: CollisionChecker::new(Gripper::default()),
-            mass: std::sync::Mutex::new(Vec::new()),
         })
     }
 
     pub fn object(&self) -> &Object {
         &self.object
-    }
-
-    /// The shape's mass properties at `density`, as the collider would compute them.
-    fn mass_properties(&self, density: f64) -> MassProperties {
-        // A poisoned lock only means another trial panicked; the cache is still sound.
-        let mut cache = self.mass.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, m)) = cache.iter().find(|(d, _)| *d == density) {
-            return *m;
-        }
-        let m = self.shape.mass_properties(density);
-        cache.push((density, m));
-        m
     }
 
     /// The object's lowest point (world z) at `pose`.
@@ -521,7 +505,7 @@ impl PhysicsObject {
             .linvel(bridge::vector(belt))
             .can_sleep(false);
         let collider = ColliderBuilder::new(self.shape.clone())
-            .mass_properties(self.mass_properties(config.density))
+            .density(config.density)
             .friction(config.friction);
         let (object, object_collider) = world.insert(body, collider);
 

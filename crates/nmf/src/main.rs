@@ -15,8 +15,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Result;
+use clap::builder::TypedValueParser;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use nmf_core::Gripper;
+use nmf_core::object::family::ShapeKind;
 use serde::Serialize;
 use serde_json::json;
 
@@ -123,8 +125,14 @@ enum ObjectsCommand {
         #[arg(long, default_value_t = 10)]
         held_out: usize,
         /// The kinds, in turn (comma-separated).
-        #[arg(long, value_enum, value_delimiter = ',', default_values_t = FamilyKind::all())]
-        kinds: Vec<FamilyKind>,
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "box,cylinder,bowl,cup,l-block",
+            value_parser = clap::builder::PossibleValuesParser::new(ShapeKind::ALL.map(ShapeKind::name))
+                .map(|k| k.parse::<ShapeKind>().expect("a listed kind")),
+        )]
+        kinds: Vec<ShapeKind>,
         /// Random seed (default: the config's seed).
         #[arg(long)]
         seed: Option<u64>,
@@ -132,40 +140,6 @@ enum ObjectsCommand {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
-}
-
-/// A kind of shape of `nmf objects family`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-enum FamilyKind {
-    Box,
-    Cylinder,
-    Bowl,
-    Cup,
-    LBlock,
-}
-
-impl FamilyKind {
-    fn all() -> Vec<FamilyKind> {
-        use FamilyKind::*;
-        vec![Box, Cylinder, Bowl, Cup, LBlock]
-    }
-
-    fn shape(self) -> nmf_core::object::family::ShapeKind {
-        use nmf_core::object::family::ShapeKind as S;
-        match self {
-            FamilyKind::Box => S::Box,
-            FamilyKind::Cylinder => S::Cylinder,
-            FamilyKind::Bowl => S::Bowl,
-            FamilyKind::Cup => S::Cup,
-            FamilyKind::LBlock => S::LBlock,
-        }
-    }
-}
-
-impl std::fmt::Display for FamilyKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.shape().name())
-    }
 }
 
 #[derive(Args)]
@@ -292,7 +266,7 @@ fn run(cli: Cli) -> Result<u8> {
         }) => {
             let request = nmf_pipeline::objects::FamilyRequest {
                 seed: seed.unwrap_or(config.seed),
-                kinds: kinds.iter().map(|k| k.shape()).collect(),
+                kinds,
                 train,
                 held_out,
                 out: dir,

@@ -101,14 +101,6 @@ pub(super) fn cuboid(size: [f64; 3]) -> RawMesh {
     (vertices, triangles)
 }
 
-/// Outer wall radius at height z above the base (the profile's, see
-/// [`super::family::bowl_profile`]).
-#[cfg(test)]
-fn bowl_outer_radius(z: f64) -> f64 {
-    let s = z / BOWL_HEIGHT;
-    BOWL_BASE_RADIUS + (BOWL_RIM_RADIUS - BOWL_BASE_RADIUS) * (2.0 * s - s * s)
-}
-
 /// The family's bowl at the built-in's sizes, centred on its height.
 fn bowl() -> RawMesh {
     let profile = super::family::bowl_profile(
@@ -177,7 +169,13 @@ mod tests {
         assert!(o.contains(&Point3::new(0.0, 0.0, z0 + BOWL_BASE / 2.0)));
         // Mid-wall just below the rim: inside, half a wall deep.
         let z = BOWL_HEIGHT - 0.005;
-        let mid = Point3::new(bowl_outer_radius(z) - BOWL_WALL / 2.0, 0.0, z0 + z);
+        let outer = super::super::family::bowl_outer_radius(
+            BOWL_RIM_RADIUS,
+            BOWL_BASE_RADIUS,
+            BOWL_HEIGHT,
+            z,
+        );
+        let mid = Point3::new(outer - BOWL_WALL / 2.0, 0.0, z0 + z);
         assert!(o.contains(&mid));
         assert!(
             (o.signed_distance(&mid) + BOWL_WALL / 2.0).abs() < 2e-4,

@@ -47,6 +47,23 @@ impl ShapeKind {
     }
 }
 
+impl std::str::FromStr for ShapeKind {
+    type Err = String;
+
+    /// A kind by its [`ShapeKind::name`].
+    fn from_str(s: &str) -> std::result::Result<ShapeKind, String> {
+        ShapeKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "{s:?} is not a shape kind; the kinds are {:?}",
+                    ShapeKind::ALL.map(ShapeKind::name)
+                )
+            })
+    }
+}
+
 /// One shape and its parameters (m).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -107,7 +124,7 @@ impl Shape {
             },
             // The open hand pinches a rim with one finger in the cavity: a taller bowl
             // or a narrower cup leaves it no room (measured with `nmf grasps`: bowls
-            // 0.068–0.08 m high and cups of 0.034 m radius gave no grasp).
+            // 0.068–0.08 m high and cups of 0.032–0.037 m radius gave at most two anchors).
             ShapeKind::Bowl => {
                 let rim_radius = u(0.055, 0.08);
                 Shape::Bowl {
@@ -289,10 +306,16 @@ impl Shape {
     }
 }
 
+/// The outer wall's radius at height `z` above the base of a bowl: it flares from the
+/// base and is vertical at the rim, so the rim is a wall of constant thickness that the
+/// fingers can pinch.
+pub(super) fn bowl_outer_radius(rim_radius: f64, base_radius: f64, height: f64, z: f64) -> f64 {
+    let s = z / height;
+    base_radius + (rim_radius - base_radius) * (2.0 * s - s * s)
+}
+
 /// The bowl's profile (radius, height) from the outer base edge up the outer wall, over
-/// the rim and down the inner wall to the inner base, `steps` segments a wall. The outer
-/// radius flares from the base and is vertical at the rim, so the rim is a wall of
-/// constant thickness that the fingers can pinch.
+/// the rim and down the inner wall to the inner base, `steps` segments a wall.
 pub(super) fn bowl_profile(
     rim_radius: f64,
     base_radius: f64,
@@ -301,10 +324,7 @@ pub(super) fn bowl_profile(
     base: f64,
     steps: usize,
 ) -> Vec<(f64, f64)> {
-    let outer = |z: f64| {
-        let s = z / height;
-        base_radius + (rim_radius - base_radius) * (2.0 * s - s * s)
-    };
+    let outer = |z: f64| bowl_outer_radius(rim_radius, base_radius, height, z);
     let mut profile = vec![(base_radius, 0.0)];
     for i in 1..=steps {
         let z = height * i as f64 / steps as f64;
