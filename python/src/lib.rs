@@ -709,6 +709,16 @@ fn mode(name: &str) -> PyResult<nmf_sim::Mode> {
     }
 }
 
+fn cloud(name: &str) -> PyResult<nmf_pipeline::eval::CloudSource> {
+    match name {
+        "surface" => Ok(nmf_pipeline::eval::CloudSource::Surface),
+        "camera" => Ok(nmf_pipeline::eval::CloudSource::Camera),
+        _ => Err(invalid(format!(
+            "cloud: {name:?}, expected \"surface\" or \"camera\""
+        ))),
+    }
+}
+
 /// `nmf grasps`: the grasps of `object` in a stable pose and its anchor goals, written
 /// to `out` (JSON). Returns the counts (grasps, anchors, goals, …).
 #[pyfunction]
@@ -830,9 +840,10 @@ fn train<'py>(
 
 /// `nmf eval reach`: reaching episodes with the learned cost of the model in `model`
 /// (a directory) or, with `oracle`, pose reaching on `object`; files in `out`. `mode`:
-/// "static" or "dynamic". Returns the run's summary and the control step's timing.
+/// "static" or "dynamic"; `cloud`: "surface" or "camera" (the depth camera's view, as
+/// `--cloud`). Returns the run's summary and the control step's timing.
 #[pyfunction]
-#[pyo3(signature = (out, model = None, object = None, scale = 1.0, mode = "static", episodes = 50, steps = None, seed = None, oracle = false, config = None))]
+#[pyo3(signature = (out, model = None, object = None, scale = 1.0, mode = "static", episodes = 50, steps = None, seed = None, oracle = false, cloud = "surface", config = None))]
 #[allow(clippy::too_many_arguments)]
 fn eval_reach<'py>(
     py: Python<'py>,
@@ -845,6 +856,7 @@ fn eval_reach<'py>(
     steps: Option<usize>,
     seed: Option<u64>,
     oracle: bool,
+    cloud: &str,
     config: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     stage(
@@ -859,6 +871,7 @@ fn eval_reach<'py>(
             seed,
             out,
             oracle,
+            cloud: self::cloud(cloud)?,
             record: false,
         },
         nmf_pipeline::eval::reach,
@@ -867,9 +880,9 @@ fn eval_reach<'py>(
 
 /// `nmf eval grasp`: grasp trials in physics on the models' objects (or `objects`, names
 /// or mesh paths), learned and oracle (only the oracle with `oracle`); files in `out`.
-/// Returns table.json's content.
+/// `cloud` as in [`eval_reach`]. Returns table.json's content.
 #[pyfunction]
-#[pyo3(signature = (out, models = Vec::new(), objects = Vec::new(), trials = 10, mode = "static", seed = None, oracle = false, config = None))]
+#[pyo3(signature = (out, models = Vec::new(), objects = Vec::new(), trials = 10, mode = "static", seed = None, oracle = false, cloud = "surface", config = None))]
 #[allow(clippy::too_many_arguments)]
 fn eval_grasp<'py>(
     py: Python<'py>,
@@ -880,6 +893,7 @@ fn eval_grasp<'py>(
     mode: &str,
     seed: Option<u64>,
     oracle: bool,
+    cloud: &str,
     config: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     stage(
@@ -896,6 +910,7 @@ fn eval_grasp<'py>(
             out,
             oracle,
             mode: self::mode(mode)?,
+            cloud: self::cloud(cloud)?,
         },
         nmf_pipeline::eval::grasp,
     )

@@ -12,6 +12,7 @@
 //! +z along the approach and the fingers closing along x.
 
 pub mod bridge;
+pub mod camera;
 pub mod check;
 pub mod collision;
 pub mod distance;

@@ -42,6 +42,10 @@ pub struct Description {
     pub seed: u64,
     pub normalisation: Normalisation,
     pub datasets: Vec<DatasetRef>,
+    /// The depth camera whose views were among the training clouds
+    /// (`train.partial_clouds` > 0); None for whole surfaces only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<nmf_core::camera::Camera>,
     /// Epochs and optimiser steps completed.
     pub epochs: usize,
     pub steps: u64,
@@ -71,6 +75,7 @@ impl Description {
             seed,
             normalisation,
             datasets,
+            camera: None,
             epochs: 0,
             steps: 0,
             metrics: Vec::new(),

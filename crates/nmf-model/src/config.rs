@@ -206,6 +206,11 @@ pub struct TrainConfig {
     pub lr_schedule: LrSchedule,
     /// Cosine: the learning rate at the last step, as a fraction of learning_rate.
     pub lr_final_fraction: f64,
+    /// Share of the training clouds that are a simulated depth camera's view of the
+    /// object (`[camera]`: a random view from `camera.views`, the rest of the object
+    /// unseen) instead of a sample of its whole surface, so that the fields work from
+    /// what a sensor shows. 0 (the paper's): whole surfaces only.
+    pub partial_clouds: f64,
 }
 
 /// The learning rate over a run. A constant rate leaves the weights jittering about the
@@ -268,6 +273,7 @@ impl Default for TrainConfig {
             near_goal_scale: 0.02,
             lr_schedule: LrSchedule::Cosine,
             lr_final_fraction: 0.05,
+            partial_clouds: 0.0,
         }
     }
 }
@@ -324,6 +330,9 @@ impl TrainConfig {
         }
         if !(self.lr_final_fraction > 0.0 && self.lr_final_fraction <= 1.0) {
             return bad("lr_final_fraction", "must be in (0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.partial_clouds) {
+            return bad("partial_clouds", "must be in [0, 1]");
         }
         Ok(())
     }

@@ -52,6 +52,9 @@ pub struct DatasetRef {
 pub struct ObjectData {
     pub source: DatasetRef,
     pub object: nmf_core::Object,
+    /// The table's normal in the object's frame (from the manifest's table plane; +z
+    /// for datasets made before it was recorded): training views look from above it.
+    pub up: nalgebra::Vector3<f64>,
     pub path_train: Samples,
     pub path_val: Samples,
     pub collision_train: Samples,
@@ -222,6 +225,11 @@ pub fn load(
             seed: Some(manifest.spec.seed),
         },
         object,
+        up: manifest
+            .table_plane
+            .map_or_else(nalgebra::Vector3::z, |[x, y, z, _]| {
+                nalgebra::Vector3::new(x, y, z)
+            }),
         path_train: Samples::default(),
         path_val: Samples::default(),
         collision_train: Samples::default(),
@@ -288,6 +296,62 @@ pub fn load(
 fn hash_str(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ b as u64).wrapping_mul(0x1000_0000_01b3)
+    })
+}
+
+/// The fewest points a camera view must hold, as a share of the cloud's size: below it,
+/// repeating the points up to the size would give the encoder a few points many times.
+pub const MIN_VIEW_SHARE: f64 = 0.25;
+
+/// What `camera` sees of `object` from `view` as an `[N, 3]` f32 cloud of `points` points:
+/// a random subset of the view's points, or all of them and random repeats where it holds
+/// fewer. An error when the view holds fewer than [`MIN_VIEW_SHARE`] of `points`.
+pub fn view_cloud(
+    object: &nmf_core::Object,
+    camera: &nmf_core::camera::Camera,
+    view: &nmf_core::camera::View,
+    points: usize,
+    seed: u64,
+) -> Result<Vec<[f32; 3]>> {
+    use rand::{RngExt, SeedableRng};
+    let seen = camera.capture(object, view, seed)?.points;
+    let need = (points as f64 * MIN_VIEW_SHARE).ceil() as usize;
+    if seen.len() < need.max(1) {
+        return Err(Error::Data(format!(
+            "{}: the camera at {:?} (object frame) sees {} points of it; a cloud of {points}              needs at least {need} (move the camera closer, or widen its image)",
+            object.name(),
+            view.eye,
+            seen.len()
+        )));
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(mix(seed ^ 0x7669_6577));
+    let picks: Vec<usize> = if seen.len() >= points {
+        rand::seq::index::sample(&mut rng, seen.len(), points).into_vec()
+    } else {
+        (0..seen.len())
+            .chain((seen.len()..points).map(|_| rng.random_range(0..seen.len())))
+            .collect()
+    };
+    Ok(picks
+        .into_iter()
+        .map(|i| [seen[i].x as f32, seen[i].y as f32, seen[i].z as f32])
+        .collect())
+}
+
+/// What `camera` sees of `o`'s object from a random view of `camera.views`, as in
+/// [`view_cloud`]; a view that holds too few points is drawn again, up to 8 times, and
+/// None if none holds enough (the caller samples the whole surface instead).
+pub fn random_view_cloud(
+    o: &ObjectData,
+    camera: &nmf_core::camera::Camera,
+    points: usize,
+    seed: u64,
+) -> Option<Vec<[f32; 3]>> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..8u64).find_map(|i| {
+        let view = camera.views.draw(&o.object, &o.up, &mut rng);
+        view_cloud(&o.object, camera, &view, points, mix(seed ^ i)).ok()
     })
 }
 

@@ -301,6 +301,24 @@ impl ValueField {
         ))
     }
 
+    /// Encodes what `camera` sees of `object` from `view` (object frame), resampled to
+    /// the model's size ([`crate::data::view_cloud`]).
+    pub fn embed_view(
+        &self,
+        object: &nmf_core::Object,
+        camera: &nmf_core::camera::Camera,
+        view: &nmf_core::camera::View,
+        seed: u64,
+    ) -> Result<Embedded> {
+        self.embed(&crate::data::view_cloud(
+            object,
+            camera,
+            view,
+            self.description.model.points,
+            seed,
+        )?)
+    }
+
     fn fold(&self, field: &str, feature: &[f32]) -> FoldedHead {
         let cfg = &self.description.model;
         let norm = &self.description.normalisation;

@@ -42,6 +42,8 @@ pub struct TrainOptions {
     pub model: ModelConfig,
     pub train: TrainConfig,
     pub seed: u64,
+    /// The depth camera of the partial clouds (`train.partial_clouds`).
+    pub camera: nmf_core::camera::Camera,
     /// burn devices; with several (GPUs), each step's clouds are split among them and
     /// their gradients summed (burn's multi-device step), weighted so the update equals
     /// one device's.
@@ -127,6 +129,10 @@ pub enum Event<'a> {
 pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Description> {
     opts.model.validate()?;
     opts.train.validate()?;
+    let camera = (opts.train.partial_clouds > 0.0).then_some(&opts.camera);
+    if let Some(c) = camera {
+        c.validate()?;
+    }
     if opts.data.is_empty() {
         return Err(Error::Config("at least one dataset is needed".into()));
     }
@@ -159,7 +165,7 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
     let tc = &opts.train;
 
     let (mut desc, w, optimizer_state) = if opts.resume {
-        resume_state(opts, &objects)?
+        resume_state(opts, &objects, camera)?
     } else {
         if opts.out.join(checkpoint::DESCRIPTION).exists() {
             return Err(Error::Config(format!(
@@ -167,13 +173,16 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
                 opts.out.display()
             )));
         }
-        let desc = Description::untrained(
-            cfg.clone(),
-            tc.clone(),
-            opts.seed,
-            Normalisation::fit(&objects),
-            objects.iter().map(|o| o.source.clone()).collect(),
-        );
+        let desc = Description {
+            camera: camera.cloned(),
+            ..Description::untrained(
+                cfg.clone(),
+                tc.clone(),
+                opts.seed,
+                Normalisation::fit(&objects),
+                objects.iter().map(|o| o.source.clone()).collect(),
+            )
+        };
         (desc, weights::init(cfg, opts.seed), None)
     };
     // Training time of earlier sessions, for the seconds column.
@@ -219,7 +228,7 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
         let (mut sum_l1, mut sum_bce) = (0.0, 0.0);
         for _ in 0..steps_per_epoch {
             let step = desc.steps + 1;
-            let batch = Batch::sample(&objects, &desc.normalisation, cfg, tc, opts.seed, step);
+            let batch = Batch::sample(&objects, &desc, opts.seed, step);
             let lr = tc.learning_rate_at(step, total_steps);
             let (next, l1, bce) = train_step(model, &mut optim, &batch, &desc, lr, &devices);
             model = next;
@@ -279,7 +288,11 @@ pub fn train(opts: &TrainOptions, progress: &mut dyn FnMut(Event)) -> Result<Des
 
 type Resumed = (Description, weights::Weights, Option<Vec<u8>>);
 
-fn resume_state(opts: &TrainOptions, objects: &[ObjectData]) -> Result<Resumed> {
+fn resume_state(
+    opts: &TrainOptions,
+    objects: &[ObjectData],
+    camera: Option<&nmf_core::camera::Camera>,
+) -> Result<Resumed> {
     let (desc, w) = checkpoint::load(&opts.out)?;
     let differs = |what: &str| {
         Err(Error::Config(format!(
@@ -296,6 +309,9 @@ fn resume_state(opts: &TrainOptions, objects: &[ObjectData]) -> Result<Resumed> 
     };
     if desc.train != same_recipe {
         return differs("training recipe ([train], apart from epochs)");
+    }
+    if desc.camera.as_ref() != camera {
+        return differs("camera ([camera], with train.partial_clouds)");
     }
     if desc.seed != opts.seed {
         return differs("seed");
@@ -338,14 +354,8 @@ struct Batch {
 }
 
 impl Batch {
-    fn sample(
-        objects: &[ObjectData],
-        norm: &Normalisation,
-        cfg: &ModelConfig,
-        tc: &TrainConfig,
-        seed: u64,
-        step: u64,
-    ) -> Batch {
+    fn sample(objects: &[ObjectData], desc: &Description, seed: u64, step: u64) -> Batch {
+        let (cfg, tc, norm) = (&desc.model, &desc.train, &desc.normalisation);
         let mut rng = ChaCha8Rng::seed_from_u64(mix(seed ^ mix(step)));
         let p = tc.poses_per_cloud;
         let mut b = Batch {
@@ -358,8 +368,14 @@ impl Batch {
         };
         for c in 0..tc.clouds_per_step {
             let o = &objects[rng.random_range(0..objects.len())];
+            let cloud_seed = rng.next_u64();
+            let view = desc
+                .camera
+                .as_ref()
+                .filter(|_| rng.random::<f64>() < tc.partial_clouds)
+                .and_then(|camera| data::random_view_cloud(o, camera, cfg.points, cloud_seed));
             b.clouds
-                .push(data::cloud(&o.object, cfg.points, rng.next_u64()));
+                .push(view.unwrap_or_else(|| data::cloud(&o.object, cfg.points, cloud_seed)));
             let mut take = |s: &Samples, x: &mut Vec<f32>, y: &mut Vec<f32>, scale: f32| {
                 for _ in 0..p {
                     let i = rng.random_range(0..s.len());

@@ -87,6 +87,7 @@ fn options(out: &Path, epochs: usize) -> TrainOptions {
             ..Default::default()
         },
         seed: 11,
+        camera: Default::default(),
         devices: vec![DeviceKind::Cpu],
         resume: false,
     }
@@ -203,6 +204,69 @@ fn two_devices_train_like_one() {
     o.devices = vec![DeviceKind::Cpu; 3];
     let err = train(&o, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("devices"), "{err}");
+}
+
+#[test]
+fn camera_views_train_recorded_and_a_resume_keeps_the_camera() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut o = options(tmp.path(), 3);
+    o.train.partial_clouds = 1.0;
+    let desc = train(&o, &mut |_| {}).unwrap();
+    assert_eq!(desc.camera.as_ref(), Some(&o.camera));
+    let (first, last) = (&desc.metrics[0], desc.metrics.last().unwrap());
+    assert!(
+        last.train_path_l1 < first.train_path_l1,
+        "path L1 {} -> {}",
+        first.train_path_l1,
+        last.train_path_l1
+    );
+    // The views are not the whole surface: another run without them trains otherwise.
+    let whole = tempfile::tempdir().unwrap();
+    let plain = train(&options(whole.path(), 3), &mut |_| {}).unwrap();
+    assert!(plain.camera.is_none());
+    assert_ne!(plain.metrics[0].train_path_l1, first.train_path_l1);
+    // A resume with another camera is refused; an impossible camera is an error first.
+    let mut other = options(tmp.path(), 4);
+    other.train.partial_clouds = 1.0;
+    other.camera.dropout = 0.5;
+    other.resume = true;
+    let err = train(&other, &mut |_| {}).unwrap_err().to_string();
+    assert!(err.contains("camera"), "{err}");
+    other.camera.dropout = 1.0;
+    let err = train(&other, &mut |_| {}).unwrap_err().to_string();
+    assert!(err.contains("camera.dropout"), "{err}");
+}
+
+#[test]
+fn a_view_cloud_is_the_models_size_from_what_the_camera_sees() {
+    let object = Object::builtin("box_a").unwrap();
+    let camera = nmf_core::camera::Camera::default();
+    let view = camera.views.draw(
+        &object,
+        &nalgebra::Vector3::z(),
+        &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1),
+    );
+    let seen = camera.capture(&object, &view, 2).unwrap().points;
+    for points in [256, seen.len() + 300] {
+        let cloud = nmf_model::data::view_cloud(&object, &camera, &view, points, 2).unwrap();
+        assert_eq!(cloud.len(), points);
+        // Every point is one the camera saw.
+        for p in &cloud {
+            assert!(
+                seen.iter()
+                    .any(|s| (s.x as f32, s.y as f32, s.z as f32) == (p[0], p[1], p[2]))
+            );
+        }
+        assert_eq!(
+            cloud,
+            nmf_model::data::view_cloud(&object, &camera, &view, points, 2).unwrap()
+        );
+    }
+    // Too few points for the cloud: a clear error.
+    let err = nmf_model::data::view_cloud(&object, &camera, &view, seen.len() * 8, 2)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("sees") && err.contains("box_a"), "{err}");
 }
 
 #[test]

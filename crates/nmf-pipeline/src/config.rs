@@ -112,6 +112,9 @@ pub struct Config {
     pub reach: nmf_sim::ReachConfig,
     pub trial: nmf_sim::GraspTrialConfig,
     pub physics: nmf_sim::PhysicsConfig,
+    /// The simulated depth camera of partial clouds (`train.partial_clouds`, the
+    /// evaluations' `--cloud camera`).
+    pub camera: nmf_core::camera::Camera,
     pub experiment: ExperimentConfig,
 }
 
@@ -426,6 +429,7 @@ impl Config {
         }
         self.model.validate()?;
         self.train.validate()?;
+        self.camera.validate()?;
         self.mpc.validate()?;
         self.cost.validate()?;
         self.reach.validate()?;

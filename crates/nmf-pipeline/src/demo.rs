@@ -16,7 +16,7 @@ use crate::ObjectRef;
 use crate::config::Config;
 use crate::costmap::{CostmapRequest, costmap};
 use crate::error::{Context, Error, Result};
-use crate::eval::{GraspRequest, GraspTable, grasp, rate_cell};
+use crate::eval::{CloudSource, GraspRequest, GraspTable, grasp, rate_cell};
 use crate::grasps::{GraspsRequest, grasps};
 use crate::once::{self, Reacher};
 use crate::report::{self, Block};
@@ -214,6 +214,7 @@ pub fn demo(config: &Config, args: &DemoRequest) -> Result<DemoResult> {
                     out: path(name),
                     oracle: false,
                     mode,
+                    cloud: CloudSource::Surface,
                 };
                 grasp(&config, &request)?;
             }

@@ -38,8 +38,49 @@ pub struct ReachRequest {
     pub out: PathBuf,
     /// Pose reaching to the ground-truth closest grasp instead of the learned cost.
     pub oracle: bool,
+    /// The cloud the learned cost encodes.
+    pub cloud: CloudSource,
     /// Also write each episode as a Rerun recording (feature `rerun`).
     pub record: bool,
+}
+
+/// The point cloud the learned fields encode in an evaluation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CloudSource {
+    /// A sample of the object's whole surface (the paper's).
+    #[default]
+    Surface,
+    /// What the depth camera (`[camera]`, at `camera.eye`) sees of the object where the
+    /// episode or trial starts; a moving object is seen once, at its start.
+    Camera,
+}
+
+impl CloudSource {
+    /// "whole surface" or "camera view", for people.
+    pub fn describe(self) -> &'static str {
+        match self {
+            CloudSource::Surface => "whole surface",
+            CloudSource::Camera => "camera view",
+        }
+    }
+}
+
+/// The learned fields of `object` as the camera sees it standing at `pose` (world), for
+/// episode or trial `index` (its own noise and dropout).
+fn embed_camera_view(
+    field: &ValueField,
+    object: &nmf_core::Object,
+    camera: &nmf_core::camera::Camera,
+    pose: &nmf_core::Pose,
+    seed: u64,
+    index: usize,
+) -> Result<nmf_model::Embedded> {
+    let view = camera.view_of(object, pose);
+    let seed = nmf_core::seed::mix(seed ^ nmf_core::seed::mix(0x6361_6d00 + index as u64));
+    field
+        .embed_view(object, camera, &view, seed)
+        .with_context(|| format!("episode or trial {index}: the camera's view"))
 }
 
 /// A finished reaching run: what summary.json holds, and the control step's latency.
@@ -71,6 +112,8 @@ pub struct GraspRequest {
     /// Static: a grasp searched on the learned cost and reached through a pre-grasp;
     /// dynamic: the object on a conveyor belt, the arm driven by the learned cost itself.
     pub mode: Mode,
+    /// The cloud the learned cost encodes.
+    pub cloud: CloudSource,
 }
 
 /// One object's row of the grasp table.
@@ -87,6 +130,12 @@ pub struct GraspTable {
     pub models: Vec<PathBuf>,
     pub seed: u64,
     pub mode: Mode,
+    /// The cloud the learned cost encoded (tables written before it: the surface).
+    #[serde(default)]
+    pub cloud: CloudSource,
+    /// The depth camera, for camera views.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<nmf_core::camera::Camera>,
     pub trial: nmf_sim::GraspTrialConfig,
     pub physics: nmf_sim::PhysicsConfig,
     pub place_x: [f64; 2],
@@ -429,16 +478,13 @@ pub fn reach(config: &Config, args: &ReachRequest) -> Result<ReachResult> {
     };
     let name = object_ref.name.clone();
     let object = nmf_core::Object::resolve(&name, object_ref.scale)?;
-    let embedded = match (&field, args.oracle) {
-        (Some(f), false) => Some(f.embed_object(&object, seed)?),
+    let learned = field.as_ref().filter(|_| !args.oracle);
+    let surface = match (learned, args.cloud) {
+        (Some(f), CloudSource::Surface) => Some(f.embed_object(&object, seed)?),
         _ => None,
     };
     let (bench, mut mpc) = make_bench(config, object, seed, field.as_ref())?;
     let mode = args.mode;
-    let controller = match &embedded {
-        Some(e) => Controller::Learned(e),
-        None => Controller::Oracle,
-    };
     // Created here, once the arguments are checked; locked while this run writes.
     let _lock = nmf_core::io::lock_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
@@ -454,6 +500,21 @@ pub fn reach(config: &Config, args: &ReachRequest) -> Result<ReachResult> {
     for i in 0..args.episodes {
         bar.set_message(format!("episode {}/{}", i + 1, args.episodes));
         let spec = bench.draw_episode(&reach, mode, mpc.config().dt, seed, i)?;
+        let viewed = match (learned, args.cloud) {
+            (Some(f), CloudSource::Camera) => Some(embed_camera_view(
+                f,
+                &bench.object,
+                &config.camera,
+                &spec.object_pose,
+                seed,
+                i,
+            )?),
+            _ => None,
+        };
+        let controller = match viewed.as_ref().or(surface.as_ref()) {
+            Some(e) => Controller::Learned(e),
+            None => Controller::Oracle,
+        };
         let r = bench.run_episode(&reach, &mut mpc, &controller, &spec, &mut |_| bar.inc(1));
         log::info!(
             "episode {i}: final {:.4} m, {:.1} deg, reached {}",
@@ -486,6 +547,8 @@ pub fn reach(config: &Config, args: &ReachRequest) -> Result<ReachResult> {
         "model": args.model,
         "controller": if args.oracle { "oracle" } else { "learned" },
         "mode": mode,
+        "cloud": args.cloud,
+        "camera": (args.cloud == CloudSource::Camera).then_some(&config.camera),
         "seed": seed,
         "mpc": config.mpc,
         "cost": config.cost,
@@ -609,21 +672,42 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
         let physics = PhysicsObject::new(&object)?;
         let model = model_for(name).map(|(_, f)| f);
         let (bench, mut mpc) = make_bench(config, object, seed, model)?;
-        let embedded = match model {
-            Some(f) if !args.oracle => Some(f.embed_object(&bench.object, seed)?),
+        let learned = model.filter(|_| !args.oracle);
+        let surface = match (learned, args.cloud) {
+            (Some(f), CloudSource::Surface) => Some(f.embed_object(&bench.object, seed)?),
             _ => None,
         };
-        let mut list: Vec<(&'static str, GraspSource)> = vec![("oracle", GraspSource::Oracle)];
-        if let Some(e) = &embedded {
-            list.push(("learned", GraspSource::Learned(e)));
+        // (label, the learned field or None for the oracle)
+        let mut list = vec![("oracle", None)];
+        if learned.is_some() {
+            list.push(("learned", learned));
         }
-        for (label, source) in &list {
+        for &(label, field) in &list {
             let mut trials = Vec::with_capacity(args.trials);
             for i in 0..args.trials {
                 bar.set_message(format!("{name} {label} {}/{}", i + 1, args.trials));
+                let viewed = match (field, args.cloud) {
+                    (Some(f), CloudSource::Camera) => {
+                        let pose =
+                            bench.trial_object_pose(mode, &config.reach, &config.trial, seed, i)?;
+                        Some(embed_camera_view(
+                            f,
+                            &bench.object,
+                            &config.camera,
+                            &pose,
+                            seed,
+                            i,
+                        )?)
+                    }
+                    _ => None,
+                };
+                let source = match (field, viewed.as_ref().or(surface.as_ref())) {
+                    (Some(_), Some(e)) => GraspSource::Learned(e),
+                    _ => GraspSource::Oracle,
+                };
                 let t = bench.grasp_trial(
                     &physics,
-                    source,
+                    &source,
                     mode,
                     &mut mpc,
                     &config.trial,
@@ -682,6 +766,8 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
         models: args.models.clone(),
         seed,
         mode,
+        cloud: args.cloud,
+        camera: (args.cloud == CloudSource::Camera).then(|| config.camera.clone()),
         trial: config.trial.clone(),
         physics: config.physics.clone(),
         place_x: config.reach.place_x,

@@ -22,7 +22,7 @@
 //! A dataset and a model of a built-in object, then a moving-object reaching run:
 //!
 //! ```no_run
-//! use nmf_pipeline::eval::{ReachRequest, reach};
+//! use nmf_pipeline::eval::{CloudSource, ReachRequest, reach};
 //! use nmf_pipeline::generate::{GenerateRequest, generate};
 //! use nmf_pipeline::train::{TrainRequest, train};
 //! use nmf_pipeline::{Config, Mode, ObjectRef};
@@ -56,6 +56,7 @@
 //!         seed: None,
 //!         out: "reach".into(),
 //!         oracle: false,
+//!         cloud: CloudSource::Surface,
 //!         record: false,
 //!     },
 //! )?;

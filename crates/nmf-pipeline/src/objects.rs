@@ -84,6 +84,10 @@ pub struct SampleRequest {
     pub out: PathBuf,
     /// ASCII PLY instead of binary little-endian.
     pub ascii: bool,
+    /// What the depth camera (`[camera]`, at `camera.eye`) sees of the object standing
+    /// in its stable pose `grasps.stable_pose` at `dataset.place`, instead of a sample of
+    /// its whole surface (`points` is then ignored: every point the camera returns).
+    pub camera: bool,
 }
 
 /// What was written.
@@ -108,7 +112,31 @@ pub fn sample(config: &Config, request: &SampleRequest) -> Result<SampleResult> 
         );
     }
     let o = request.object.load()?;
-    let sample = o.sample_surface(points, seed)?;
+    let sample = if request.camera {
+        let poses = nmf_grasp::stable_poses(&o)?;
+        let Some(rest) = poses.get(config.grasps.stable_pose) else {
+            invalid!(
+                "{}: stable pose {} does not exist (it has {})",
+                o.name(),
+                config.grasps.stable_pose,
+                poses.len()
+            );
+        };
+        let [x, y] = config.dataset.place;
+        let pose = nalgebra::Translation3::new(x, y, 0.0) * rest.pose;
+        config
+            .camera
+            .capture(&o, &config.camera.view_of(&o, &pose), seed)?
+    } else {
+        o.sample_surface(points, seed)?
+    };
+    if sample.is_empty() {
+        invalid!(
+            "the camera at {:?} (camera.eye) sees none of {}",
+            config.camera.eye,
+            o.name()
+        );
+    }
     let (format, name) = if request.ascii {
         (PlyFormat::Ascii, "ascii")
     } else {

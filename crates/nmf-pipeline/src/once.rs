@@ -79,6 +79,7 @@ pub(crate) fn reaching(
         steps: Some(steps),
         seed: None,
         out: out.to_path_buf(),
+        cloud: crate::eval::CloudSource::Surface,
         record: false,
     };
     reach(config, &request).map(|_| ())

@@ -61,6 +61,7 @@ pub fn train(config: &Config, args: &TrainRequest) -> Result<Description> {
         model: config.model.clone(),
         train: recipe,
         seed: args.seed.unwrap_or(config.seed),
+        camera: config.camera.clone(),
         devices: if args.devices.is_empty() {
             vec![nmf_model::device::DeviceKind::Cpu]
         } else {

@@ -1125,6 +1125,36 @@ impl Bench {
         )))
     }
 
+    /// Trial `index`'s own seeded stream, and the object's placement and motion drawn
+    /// from it first.
+    fn trial_start(
+        &self,
+        mode: Mode,
+        area: &crate::ReachConfig,
+        config: &GraspTrialConfig,
+        seed: u64,
+        index: usize,
+    ) -> Result<(ChaCha8Rng, Pose, Motion)> {
+        let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
+            seed ^ nmf_core::seed::mix(0x6772_6173_7000 + index as u64),
+        ));
+        let (object_pose, motion) = self.draw_motion(mode, area, config, &mut rng, index)?;
+        Ok((rng, object_pose, motion))
+    }
+
+    /// The object's world pose where grasp trial `index` starts (what
+    /// [`Bench::grasp_trial`] draws with the same arguments): a camera's view of it.
+    pub fn trial_object_pose(
+        &self,
+        mode: Mode,
+        area: &crate::ReachConfig,
+        config: &GraspTrialConfig,
+        seed: u64,
+        index: usize,
+    ) -> Result<Pose> {
+        Ok(self.trial_start(mode, area, config, seed, index)?.1)
+    }
+
     /// Runs grasp trial `index` (its own seeded stream): the object placed in `area`'s
     /// ranges (at rest, or on a belt: `mode`), the grasp from `source`, the reach by
     /// `mpc`, the `physics` trial. A trial in which no grasp could be chosen is a failed
@@ -1143,10 +1173,7 @@ impl Bench {
         index: usize,
     ) -> Result<GraspTrial> {
         config.validate()?;
-        let mut rng = ChaCha8Rng::seed_from_u64(nmf_core::seed::mix(
-            seed ^ nmf_core::seed::mix(0x6772_6173_7000 + index as u64),
-        ));
-        let (object_pose, motion) = self.draw_motion(mode, area, config, &mut rng, index)?;
+        let (mut rng, object_pose, motion) = self.trial_start(mode, area, config, seed, index)?;
         let record = |error: Option<String>, attempt: Option<GraspAttempt>| GraspTrial {
             index,
             object_pose,

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, Subcommand, ValueEnum};
 use nmf_core::object::BUILTIN_OBJECTS;
-use nmf_pipeline::eval::{BasinsRequest, GraspRequest, ReachRequest, basins, grasp, reach};
+use nmf_pipeline::eval::{
+    BasinsRequest, CloudSource, GraspRequest, ReachRequest, basins, grasp, reach,
+};
 use nmf_pipeline::{Config, ObjectRef};
 use nmf_sim::Mode;
 use serde_json::json;
@@ -86,6 +88,26 @@ pub struct GraspArgs {
     /// trial.close_window: once the cost has stopped falling).
     #[arg(long, value_enum, default_value = "static")]
     mode: ModeArg,
+    /// The cloud the learned cost encodes: the object's whole surface (the paper's), or
+    /// what the simulated depth camera ([camera]: a pinhole at camera.eye, with depth
+    /// noise and dropout) sees of it where each episode or trial starts.
+    #[arg(long, value_enum, default_value = "surface")]
+    cloud: CloudArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum CloudArg {
+    Surface,
+    Camera,
+}
+
+impl From<CloudArg> for CloudSource {
+    fn from(c: CloudArg) -> CloudSource {
+        match c {
+            CloudArg::Surface => CloudSource::Surface,
+            CloudArg::Camera => CloudSource::Camera,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -132,6 +154,11 @@ pub struct ReachArgs {
     /// Pose reaching to the ground-truth closest grasp instead of the learned cost.
     #[arg(long)]
     oracle: bool,
+    /// The cloud the learned cost encodes: the object's whole surface (the paper's), or
+    /// what the simulated depth camera ([camera]: a pinhole at camera.eye, with depth
+    /// noise and dropout) sees of it where each episode or trial starts.
+    #[arg(long, value_enum, default_value = "surface")]
+    cloud: CloudArg,
     /// Also write each episode as a Rerun recording, episode-NNN.rrd (needs a build with
     /// `--features rerun`).
     #[arg(long)]
@@ -186,6 +213,7 @@ fn run_reach(out: &Output, config: &Config, args: &ReachArgs) -> Result<()> {
         seed: args.seed,
         out: args.out.clone(),
         oracle: args.oracle,
+        cloud: args.cloud.into(),
         record: args.record,
     };
     let r = reach(config, &request)?;
@@ -237,13 +265,15 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
         out: args.out.clone(),
         oracle: args.oracle,
         mode: args.mode.into(),
+        cloud: args.cloud.into(),
     };
     let doc = grasp(config, &request)?;
     let table = doc.markdown();
     out.emit(&doc, || {
         format!(
-            "grasp success, {} object ({} trials per cell; success = carried up {} m and held {} s, moving less than {} m and {} deg in the hand):\n{table}wrote trials.json, table.md and table.json to {}",
+            "grasp success, {} object, the learned cost from the {} ({} trials per cell; success = carried up {} m and held {} s, moving less than {} m and {} deg in the hand):\n{table}wrote trials.json, table.md and table.json to {}",
             doc.mode.describe(),
+            doc.cloud.describe(),
             args.trials,
             config.physics.lift,
             config.physics.hold_seconds,

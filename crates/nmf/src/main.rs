@@ -112,6 +112,11 @@ enum ObjectsCommand {
         /// PLY encoding.
         #[arg(long, value_enum, default_value_t = Encoding::Binary)]
         format: Encoding,
+        /// What the depth camera ([camera]) sees of the object standing in its stable
+        /// pose at dataset.place, instead of a sample of its whole surface (--points is
+        /// then ignored).
+        #[arg(long)]
+        camera: bool,
     },
     /// Draw a family of shapes from a seed (boxes, cylinders, bowls, cups, L-blocks, each
     /// graspable within the hand's opening) and write a training and a held-out set that
@@ -238,6 +243,7 @@ fn run(cli: Cli) -> Result<u8> {
             seed,
             out: path,
             format,
+            camera,
         }) => {
             let request = nmf_pipeline::objects::SampleRequest {
                 object: object.to_ref(),
@@ -245,12 +251,14 @@ fn run(cli: Cli) -> Result<u8> {
                 seed,
                 out: path,
                 ascii: matches!(format, Encoding::Ascii),
+                camera,
             };
             let r = nmf_pipeline::objects::sample(&config, &request)?;
             done(out.emit(&r, || {
                 format!(
-                    "wrote {} surface points with normals of {} (seed {}) to {}",
+                    "wrote {} {} points with normals of {} (seed {}) to {}",
                     r.points,
+                    if camera { "camera-view" } else { "surface" },
                     r.object,
                     r.seed,
                     r.out.display()

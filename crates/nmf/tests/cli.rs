@@ -246,6 +246,39 @@ fn sample_is_deterministic_and_atomic() {
         dir.path().join("e.ply").to_str().unwrap(),
     ]);
     assert_eq!(doc["points"], 10);
+    // The depth camera's view of the bowl on the table: its own points, the same for a
+    // seed; a camera that sees nothing is an error.
+    let view = |name: &str, seed: &str| {
+        let p = dir.path().join(name);
+        let doc = json(&[
+            "objects",
+            "sample",
+            "bowl",
+            "--camera",
+            "--seed",
+            seed,
+            "--out",
+            p.to_str().unwrap(),
+        ]);
+        (doc["points"].as_u64().unwrap(), std::fs::read(&p).unwrap())
+    };
+    let (n, v1) = view("v1.ply", "3");
+    assert!(n > 1024, "{n} points in view");
+    assert_eq!(v1, view("v2.ply", "3").1);
+    assert_ne!(v1, view("v3.ply", "4").1);
+    let blind = dir.path().join("blind.toml");
+    std::fs::write(&blind, "[camera]\neye = [30.0, 0.0, 0.5]\n").unwrap();
+    let e = fails(&[
+        "--config",
+        blind.to_str().unwrap(),
+        "objects",
+        "sample",
+        "bowl",
+        "--camera",
+        "--out",
+        dir.path().join("v4.ply").to_str().unwrap(),
+    ]);
+    assert!(e.contains("sees none of bowl"), "{e}");
     // An unwritable destination is an error, not a partial file.
     let bad = Path::new("/nonexistent-dir/cloud.ply").to_str().unwrap();
     assert!(fails(&["objects", "sample", "bowl", "--out", bad]).contains("nonexistent-dir"));
@@ -753,6 +786,42 @@ fn train_and_query_a_tiny_model() {
     );
     let (_, oracle) = run("oracle", &["--oracle", "--object", "box_a"]);
     assert_eq!(oracle["limit_violation_steps"], 0);
+    // The learned cost from the depth camera's view: its own bytes, the camera recorded;
+    // a camera that cannot see the object is a clear error.
+    let (v1, _) = run("view1", &["--model", m, "--cloud", "camera"]);
+    let (v2, _) = run("view2", &["--model", m, "--cloud", "camera"]);
+    let (s1, _) = run("surface1", &["--model", m]);
+    let bytes = |d: &std::path::Path| std::fs::read(d.join("steps.csv")).unwrap();
+    assert_eq!(bytes(&v1), bytes(&v2));
+    assert_ne!(bytes(&v1), bytes(&s1));
+    let viewed: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(v1.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(viewed["cloud"], "camera");
+    assert_eq!(viewed["camera"]["eye"].as_array().unwrap().len(), 3);
+    let blind = dir.path().join("blind.toml");
+    std::fs::write(
+        &blind,
+        std::fs::read_to_string(&config).unwrap() + "\n[camera]\neye = [30.0, 0.0, 0.5]\n",
+    )
+    .unwrap();
+    let e = fails(&[
+        "--config",
+        blind.to_str().unwrap(),
+        "eval",
+        "reach",
+        "--model",
+        m,
+        "--cloud",
+        "camera",
+        "--episodes",
+        "1",
+        "--out",
+        dir.path().join("blind").to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("the camera at") && e.contains("sees 0 points"),
+        "{e}"
+    );
     // A finished run is not overwritten; the oracle needs an object or a model.
     assert!(
         fails(&["eval", "reach", "--model", m, "--out", r1.to_str().unwrap()])
@@ -828,6 +897,9 @@ fn train_and_query_a_tiny_model() {
     let [lo, hi] =
         [&s["success_interval"][0], &s["success_interval"][1]].map(|v| v.as_f64().unwrap());
     assert!(0.0 <= lo && lo <= s["success_rate"].as_f64().unwrap() && hi <= 1.0);
+    let (viewed, _) = grasp("grasp-camera", &["--model", m, "--cloud", "camera"]);
+    assert_eq!(viewed["cloud"], "camera");
+    assert_eq!(viewed["table"][0]["learned"]["trials"], 2);
     let (oracle_only, _) = grasp("grasp3", &["--oracle", "--object", "box_a"]);
     assert!(oracle_only["table"][0]["learned"].is_null());
     let g1 = g1.to_str().unwrap();
