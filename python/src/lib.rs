@@ -880,9 +880,10 @@ fn eval_reach<'py>(
 
 /// `nmf eval grasp`: grasp trials in physics on the models' objects (or `objects`, names
 /// or mesh paths), learned and oracle (only the oracle with `oracle`); files in `out`.
-/// `cloud` as in [`eval_reach`]. Returns table.json's content.
+/// `cloud` as in [`eval_reach`]; `unseen`: the one model on every object, also those it
+/// was not trained on. Returns table.json's content.
 #[pyfunction]
-#[pyo3(signature = (out, models = Vec::new(), objects = Vec::new(), trials = 10, mode = "static", seed = None, oracle = false, cloud = "surface", config = None))]
+#[pyo3(signature = (out, models = Vec::new(), objects = Vec::new(), trials = 10, mode = "static", seed = None, oracle = false, cloud = "surface", unseen = false, config = None))]
 #[allow(clippy::too_many_arguments)]
 fn eval_grasp<'py>(
     py: Python<'py>,
@@ -894,6 +895,7 @@ fn eval_grasp<'py>(
     seed: Option<u64>,
     oracle: bool,
     cloud: &str,
+    unseen: bool,
     config: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     stage(
@@ -911,6 +913,7 @@ fn eval_grasp<'py>(
             oracle,
             mode: self::mode(mode)?,
             cloud: self::cloud(cloud)?,
+            unseen,
         },
         nmf_pipeline::eval::grasp,
     )

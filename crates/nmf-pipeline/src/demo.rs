@@ -215,6 +215,7 @@ pub fn demo(config: &Config, args: &DemoRequest) -> Result<DemoResult> {
                     oracle: false,
                     mode,
                     cloud: CloudSource::Surface,
+                    unseen: false,
                 };
                 grasp(&config, &request)?;
             }

@@ -114,6 +114,10 @@ pub struct GraspRequest {
     pub mode: Mode,
     /// The cloud the learned cost encodes.
     pub cloud: CloudSource,
+    /// The one model given takes every object, also those it was not trained on (a
+    /// model of many objects on unseen ones); otherwise each object needs the model
+    /// trained on it.
+    pub unseen: bool,
 }
 
 /// One object's row of the grasp table.
@@ -636,16 +640,24 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
     if objects.is_empty() {
         invalid!("--object is needed with --oracle");
     }
+    if args.unseen && fields.len() != 1 {
+        invalid!(
+            "--unseen takes exactly one --model ({} given)",
+            fields.len()
+        );
+    }
     let model_for = |name: &str| {
         fields
             .iter()
             .find(|(_, f)| f.description.datasets.iter().any(|d| d.object == name))
+            .or(fields.first().filter(|_| args.unseen))
     };
     if !args.oracle
         && let Some((name, _)) = objects.iter().find(|(n, _)| model_for(n).is_none())
     {
         invalid!(
-            "no --model was trained on {name} (models: {})",
+            "no --model was trained on {name} (models: {}; --unseen uses one model on \
+             objects it was not trained on)",
             args.models
                 .iter()
                 .map(|m| m.display().to_string())

@@ -156,6 +156,106 @@ pub fn generate(config: &Config, args: &GenerateRequest) -> Result<GenerateResul
     })
 }
 
+/// The object meshes (`.obj`, `.stl`, `.dae`) directly in `dir`, by file name: the
+/// members of a set that `nmf objects family` wrote.
+pub fn meshes_in(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))
+        .context("cannot list the object directory")?;
+    let mut meshes = Vec::new();
+    for entry in entries {
+        let path = entry.map_err(|e| Error::io(dir, e))?.path();
+        let mesh = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| ["obj", "stl", "dae"].contains(&e.to_ascii_lowercase().as_str()));
+        if mesh && path.is_file() {
+            meshes.push(path);
+        }
+    }
+    meshes.sort();
+    if meshes.is_empty() {
+        invalid!(
+            "{}: no .obj, .stl or .dae mesh in the directory",
+            dir.display()
+        );
+    }
+    Ok(meshes)
+}
+
+/// One member of [`generate_each`]: its mesh, its dataset directory, and the run that
+/// made it (None when a finished dataset was already there).
+#[derive(Clone, Debug, Serialize)]
+pub struct MemberResult {
+    pub object: PathBuf,
+    pub out: PathBuf,
+    pub generated: Option<GenerateResult>,
+}
+
+/// A dataset of every mesh in the directory `args.object` (a family's set, see
+/// [`meshes_in`]), each into `args.out/<file stem>/` with the request's other settings,
+/// one after another (`started(i, n, mesh)` before each). A member whose dataset is
+/// finished is kept as it is, so a rerun goes on with the next; one interrupted inside
+/// needs `resume`, as a single dataset does. Each object is one whole dataset:
+/// `args.shard` must be whole (on a cluster, give each job one member).
+pub fn generate_each(
+    config: &Config,
+    args: &GenerateRequest,
+    started: &mut dyn FnMut(usize, usize, &Path),
+) -> Result<Vec<MemberResult>> {
+    config.validate()?;
+    if args.shard != Shard::WHOLE {
+        invalid!(
+            "--shard applies to one object; for a directory of objects on a cluster, give \
+             each job one mesh"
+        );
+    }
+    let dir = PathBuf::from(&args.object.name);
+    let meshes = meshes_in(&dir)?;
+    let mut results = Vec::with_capacity(meshes.len());
+    for (i, mesh) in meshes.iter().enumerate() {
+        let stem = mesh.file_stem().unwrap_or_default();
+        let out = args.out.join(stem);
+        started(i, meshes.len(), mesh);
+        let generated = if out.join("manifest.json").exists() {
+            let m = nmf_data::open(&out)?;
+            let (trajectories, seed) = (
+                args.trajectories.unwrap_or(config.dataset.trajectories),
+                args.seed.unwrap_or(config.seed),
+            );
+            if (m.spec.trajectories, m.spec.seed) != (trajectories, seed) {
+                invalid!(
+                    "{}: holds a finished dataset of {} trajectories (seed {}), not the {} \
+                     (seed {}) asked; choose another --out",
+                    out.display(),
+                    m.spec.trajectories,
+                    m.spec.seed,
+                    trajectories,
+                    seed
+                );
+            }
+            log::info!("{}: finished, kept", out.display());
+            None
+        } else {
+            let request = GenerateRequest {
+                object: ObjectRef::new(mesh.to_string_lossy(), args.object.scale),
+                out: out.clone(),
+                ..args.clone()
+            };
+            Some(
+                generate(config, &request)
+                    .with_context(|| format!("member {} of {}", i + 1, dir.display()))?,
+            )
+        };
+        results.push(MemberResult {
+            object: mesh.clone(),
+            out,
+            generated,
+        });
+    }
+    Ok(results)
+}
+
 /// Joins the manifests of all shards in `dir` into its manifest.json, with the roadmap
 /// labels over all their trajectories (the scene rebuilt from the configuration the
 /// shards recorded).

@@ -7,12 +7,13 @@ use nmf_model::{Description, TrainOptions, ValueField};
 
 use crate::ObjectRef;
 use crate::config::Config;
-use crate::error::{Context, Result, invalid};
+use crate::error::{Context, Error, Result, invalid};
 
 /// What `train` trains; `None` takes the configuration's value.
 #[derive(Clone, Debug)]
 pub struct TrainRequest {
-    /// Dataset directories (several: one model over several objects).
+    /// Dataset directories (several: one model over several objects), or directories of
+    /// them ([`datasets_in`]).
     pub data: Vec<PathBuf>,
     /// Model directory: weights, description, optimiser state and metrics.csv, written
     /// after every epoch.
@@ -47,6 +48,30 @@ pub struct QueryResult {
     pub answers: Vec<nmf_model::Answer>,
 }
 
+/// The datasets `dirs` name: each a dataset directory, or a directory of datasets (what
+/// `nmf generate` writes for a directory of meshes), expanded in name order.
+pub fn datasets_in(dirs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for dir in dirs {
+        if dir.join("manifest.json").exists() || !dir.is_dir() {
+            // A dataset, or not a directory at all (the reader says what is wrong).
+            out.push(dir.clone());
+            continue;
+        }
+        let mut inner: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(|e| Error::io(dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.join("manifest.json").exists())
+            .collect();
+        inner.sort();
+        if inner.is_empty() {
+            out.push(dir.clone());
+        }
+        out.extend(inner);
+    }
+    Ok(out)
+}
+
 /// Trains the path-length and collision fields on datasets, with a checkpoint after
 /// every epoch (progress and each epoch's metrics on stderr).
 pub fn train(config: &Config, args: &TrainRequest) -> Result<Description> {
@@ -56,7 +81,7 @@ pub fn train(config: &Config, args: &TrainRequest) -> Result<Description> {
         recipe.epochs = e;
     }
     let opts = TrainOptions {
-        data: args.data.clone(),
+        data: datasets_in(&args.data)?,
         out: args.out.clone(),
         model: config.model.clone(),
         train: recipe,

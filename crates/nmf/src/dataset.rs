@@ -6,7 +6,7 @@ use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use nmf_data::{Shard, inspect};
 use nmf_pipeline::Config;
-use nmf_pipeline::generate::{GenerateRequest, generate, merge, record};
+use nmf_pipeline::generate::{GenerateRequest, generate, generate_each, merge, record};
 use serde_json::json;
 
 use crate::{ObjectArg, Output};
@@ -89,6 +89,47 @@ pub fn run_generate(out: &Output, config: &Config, args: &GenerateArgs) -> Resul
         threads: args.threads,
         seed: args.seed,
     };
+    if std::path::Path::new(&request.object.name).is_dir() {
+        let members = generate_each(config, &request, &mut |i, n, mesh| {
+            eprintln!("[{}/{n}] {}", i + 1, mesh.display());
+        })?;
+        let made = members.iter().filter(|m| m.generated.is_some()).count();
+        let accepted: u64 = members
+            .iter()
+            .filter_map(|m| m.generated.as_ref())
+            .map(|g| g.manifest.counts.accepted)
+            .sum();
+        let seconds: f64 = members
+            .iter()
+            .filter_map(|m| m.generated.as_ref())
+            .map(|g| g.seconds)
+            .sum();
+        let doc = json!({
+            "out": args.out.display().to_string(),
+            "objects": members.len(),
+            "generated": made,
+            "kept": members.len() - made,
+            "accepted": accepted,
+            "seconds": seconds,
+            "members": members.iter().map(|m| json!({
+                "object": m.object,
+                "out": m.out,
+                "accepted": m.generated.as_ref().map(|g| g.manifest.counts.accepted),
+                "seconds": m.generated.as_ref().map(|g| g.seconds),
+            })).collect::<Vec<_>>(),
+        });
+        return out.emit(&doc, || {
+            format!(
+                "{} objects: {made} datasets generated ({accepted} accepted trajectories in \
+                 {seconds:.0} s), {} finished ones kept, in {}/<object>/; train on them all \
+                 with --data {}",
+                members.len(),
+                members.len() - made,
+                args.out.display(),
+                args.out.display()
+            )
+        });
+    }
     let r = generate(config, &request)?;
     let (manifest, seconds) = (&r.manifest, r.seconds);
     let c = &manifest.counts;

@@ -81,6 +81,10 @@ pub struct GraspArgs {
     /// Only the oracle's trials (no model needed).
     #[arg(long)]
     oracle: bool,
+    /// Use the one --model on every --object, also those it was not trained on (a model
+    /// trained on many objects, tried on unseen ones).
+    #[arg(long)]
+    unseen: bool,
     /// Static: the object at rest, a grasp searched on the learned cost, reached through
     /// a pre-grasp. Dynamic: the object on a conveyor belt (reach.speed), the arm driven
     /// by MPPI on the learned cost itself (the oracle: reaching its grasp as it moves),
@@ -266,6 +270,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
         oracle: args.oracle,
         mode: args.mode.into(),
         cloud: args.cloud.into(),
+        unseen: args.unseen,
     };
     let doc = grasp(config, &request)?;
     let table = doc.markdown();

@@ -69,6 +69,9 @@ enum Command {
     /// Grasps on an object in a stable pose, and the anchor goal set (anchors + flips).
     Grasps(grasps::GraspsArgs),
     /// Generate a trajectory dataset (planning, IK, path-length and collision labels).
+    /// OBJECT may be a directory of meshes (a set of `nmf objects family`): then a dataset
+    /// of each, in OUT/<file stem>/, finished ones kept (train on them all with
+    /// `--data OUT`).
     Generate(dataset::GenerateArgs),
     /// Inspect or merge datasets.
     #[command(subcommand)]

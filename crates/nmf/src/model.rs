@@ -13,8 +13,9 @@ use crate::Output;
 
 #[derive(Args)]
 pub struct TrainArgs {
-    /// Dataset directory made by `nmf generate`; repeat it to train one model on several
-    /// objects.
+    /// Dataset directory made by `nmf generate`, or a directory of them (`nmf generate`
+    /// of a directory of meshes); repeat it to train one model on several objects (raise
+    /// [train] clouds_per_step so that each step mixes them).
     #[arg(long, value_name = "DIR", required = true)]
     data: Vec<PathBuf>,
     /// Model directory: weights, description, optimiser state and metrics.csv, written

@@ -218,6 +218,118 @@ fn objects_family_writes_disjoint_sets_the_grasp_stage_accepts() {
 }
 
 #[test]
+fn a_directory_of_objects_makes_a_dataset_each_and_one_model_of_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(&config, TINY_PIPELINE.to_string() + TINY_GRASP_TRIALS).unwrap();
+    let c = config.to_str().unwrap();
+    let fam = dir.path().join("fam");
+    json(&[
+        "objects",
+        "family",
+        "--seed",
+        "4",
+        "--train",
+        "2",
+        "--held-out",
+        "1",
+        "--kinds",
+        "box",
+        "--out",
+        fam.to_str().unwrap(),
+    ]);
+    let (train_set, data) = (fam.join("train"), dir.path().join("data"));
+    let generate = || {
+        json(&[
+            "--config",
+            c,
+            "generate",
+            train_set.to_str().unwrap(),
+            "--trajectories",
+            "16",
+            "--out",
+            data.to_str().unwrap(),
+        ])
+    };
+    let first = generate();
+    assert_eq!(
+        (first["objects"].as_u64(), first["generated"].as_u64()),
+        (Some(2), Some(2))
+    );
+    let members = first["members"].as_array().unwrap();
+    for m in members {
+        assert!(m["accepted"].as_u64().unwrap() > 0, "{m}");
+        let out = std::path::PathBuf::from(m["out"].as_str().unwrap());
+        assert!(out.join("manifest.json").exists());
+    }
+    // A rerun keeps the finished datasets; another size into them is refused.
+    let again = generate();
+    assert_eq!(
+        (again["generated"].as_u64(), again["kept"].as_u64()),
+        (Some(0), Some(2))
+    );
+    let e = fails(&[
+        "--config",
+        c,
+        "generate",
+        train_set.to_str().unwrap(),
+        "--trajectories",
+        "17",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("holds a finished dataset of 16 trajectories"),
+        "{e}"
+    );
+    // One model over the directory of datasets.
+    let model = dir.path().join("model");
+    let m = model.to_str().unwrap();
+    let trained = json(&[
+        "--config",
+        c,
+        "train",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        m,
+        "--epochs",
+        "1",
+    ]);
+    assert_eq!(trained["epochs"], 1);
+    let desc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(model.join("model.json")).unwrap()).unwrap();
+    assert_eq!(desc["datasets"].as_array().unwrap().len(), 2);
+    // The held-out box: refused without --unseen, tried with it.
+    let held_out = nmf_pipeline::generate::meshes_in(&fam.join("held-out")).unwrap();
+    let h = held_out[0].to_str().unwrap();
+    let trial = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "--config", c, "eval", "grasp", "--model", m, "--object", h, "--trials", "1", "--out",
+        ];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(extra);
+        args.iter().map(|a| a.to_string()).collect::<Vec<_>>()
+    };
+    let refused = trial("g0", &[]);
+    let refused: Vec<&str> = refused.iter().map(|a| a.as_str()).collect();
+    assert!(fails(&refused).contains("--unseen"));
+    let tried = trial("g1", &["--unseen"]);
+    let tried: Vec<&str> = tried.iter().map(|a| a.as_str()).collect();
+    let table = json(&tried);
+    assert_eq!(table["table"][0]["learned"]["trials"], 1);
+    // A directory without meshes is a clear error.
+    let e = fails(&[
+        "generate",
+        dir.path().to_str().unwrap(),
+        "--out",
+        dir.path().join("none").to_str().unwrap(),
+    ]);
+    assert!(e.contains("no .obj, .stl or .dae mesh"), "{e}");
+}
+
+#[test]
 fn sample_is_deterministic_and_atomic() {
     let dir = tempfile::tempdir().unwrap();
     let run = |name: &str, seed: &str, format: &str| {
