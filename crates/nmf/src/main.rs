@@ -136,7 +136,7 @@ enum ObjectsCommand {
         #[arg(
             long,
             value_delimiter = ',',
-            default_value = "box,cylinder,bowl,cup,l-block",
+            default_value = "box,cylinder,bowl,cup,l-block,mug",
             value_parser = clap::builder::PossibleValuesParser::new(ShapeKind::ALL.map(ShapeKind::name))
                 .map(|k| k.parse::<ShapeKind>().expect("a listed kind")),
         )]

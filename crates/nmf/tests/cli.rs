@@ -137,9 +137,9 @@ fn objects_family_writes_disjoint_sets_the_grasp_stage_accepts() {
             "--seed",
             seed,
             "--train",
-            "5",
+            "6",
             "--held-out",
-            "5",
+            "6",
             "--out",
             out.to_str().unwrap(),
         ]);
@@ -147,19 +147,19 @@ fn objects_family_writes_disjoint_sets_the_grasp_stage_accepts() {
     };
     let (a, doc) = write("a", "2");
     let members = doc["members"].as_array().unwrap();
-    assert_eq!(members.len(), 10);
+    assert_eq!(members.len(), 12);
     let mut names = std::collections::HashSet::new();
     for held_out in [false, true] {
         let set: Vec<_> = members
             .iter()
             .filter(|m| m["held_out"] == held_out)
             .collect();
-        assert_eq!(set.len(), 5);
+        assert_eq!(set.len(), 6);
         let kinds: std::collections::HashSet<_> = set
             .iter()
             .map(|m| m["shape"]["kind"].as_str().unwrap())
             .collect();
-        assert_eq!(kinds.len(), 5, "every kind in each set: {kinds:?}");
+        assert_eq!(kinds.len(), 6, "every kind in each set: {kinds:?}");
         for m in set {
             assert!(names.insert(m["name"].as_str().unwrap().to_string()));
             assert!(a.join(m["file"].as_str().unwrap()).exists());

@@ -25,15 +25,18 @@ pub enum ShapeKind {
     Cup,
     /// An L-shaped block: an L extruded.
     LBlock,
+    /// A cup with a handle.
+    Mug,
 }
 
 impl ShapeKind {
-    pub const ALL: [ShapeKind; 5] = [
+    pub const ALL: [ShapeKind; 6] = [
         ShapeKind::Box,
         ShapeKind::Cylinder,
         ShapeKind::Bowl,
         ShapeKind::Cup,
         ShapeKind::LBlock,
+        ShapeKind::Mug,
     ];
 
     pub fn name(self) -> &'static str {
@@ -43,6 +46,7 @@ impl ShapeKind {
             ShapeKind::Bowl => "bowl",
             ShapeKind::Cup => "cup",
             ShapeKind::LBlock => "l-block",
+            ShapeKind::Mug => "mug",
         }
     }
 }
@@ -96,6 +100,20 @@ pub enum Shape {
         arm: f64,
         depth: f64,
     },
+    /// A straight-walled cup about z with a handle on its +x side: a bar of
+    /// `handle_thickness` (vertical) by `handle_width` (around the wall, whole segments of
+    /// the wall) bent in a half circle from the wall back to the wall, its two ends
+    /// `handle_span` apart (centre to centre) about mid-height; it stands out
+    /// (handle_span + handle_thickness) / 2 from the wall.
+    Mug {
+        radius: f64,
+        height: f64,
+        wall: f64,
+        base: f64,
+        handle_span: f64,
+        handle_thickness: f64,
+        handle_width: f64,
+    },
 }
 
 impl Shape {
@@ -106,6 +124,7 @@ impl Shape {
             Shape::Bowl { .. } => ShapeKind::Bowl,
             Shape::Cup { .. } => ShapeKind::Cup,
             Shape::LBlock { .. } => ShapeKind::LBlock,
+            Shape::Mug { .. } => ShapeKind::Mug,
         }
     }
 
@@ -148,6 +167,20 @@ impl Shape {
                     length: u(arm + 0.03, 0.14),
                     arm,
                     depth: u(0.03, 0.06),
+                }
+            }
+            // A coffee mug's proportions: the cup's ranges, a handle of half to
+            // three-fifths the height standing out about 3 cm.
+            ShapeKind::Mug => {
+                let height = u(0.07, 0.11);
+                Shape::Mug {
+                    radius: u(0.042, 0.058),
+                    height,
+                    wall: u(0.004, 0.008),
+                    base: u(0.005, 0.01),
+                    handle_span: height * u(0.45, 0.6),
+                    handle_thickness: u(0.008, 0.012),
+                    handle_width: u(0.012, 0.02),
                 }
             }
         }
@@ -225,6 +258,41 @@ impl Shape {
                     (("arm", arm), ("length", length)),
                 ],
             ),
+            Shape::Mug {
+                radius,
+                height,
+                wall,
+                base,
+                handle_span,
+                handle_thickness,
+                handle_width,
+            } => (
+                vec![
+                    ("radius", radius),
+                    ("height", height),
+                    ("wall", wall),
+                    ("base", base),
+                    ("handle_span", handle_span),
+                    ("handle_thickness", handle_thickness),
+                    ("handle_width", handle_width),
+                ],
+                vec![
+                    (("wall", wall), ("radius", radius)),
+                    (("base", base), ("height", height)),
+                    (
+                        ("handle_thickness", handle_thickness),
+                        ("handle_span", handle_span),
+                    ),
+                    (
+                        (
+                            "handle_span + handle_thickness",
+                            handle_span + handle_thickness,
+                        ),
+                        ("height", height),
+                    ),
+                    (("handle_width", handle_width), ("radius", radius)),
+                ],
+            ),
         };
         if let Some((name, v)) = lengths.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(format!("{name} = {v} must be a positive length"));
@@ -283,6 +351,23 @@ impl Shape {
                     (0.0, length),
                 ],
                 depth,
+            ),
+            Shape::Mug {
+                radius,
+                height,
+                wall,
+                base,
+                handle_span,
+                handle_thickness,
+                handle_width,
+            } => mug(
+                radius,
+                height,
+                wall,
+                base,
+                handle_span,
+                handle_thickness,
+                handle_width,
             ),
         };
         let (lo, hi) = vertices.iter().fold(
@@ -361,6 +446,121 @@ pub(super) fn revolve(profile: &[(f64, f64)], segments: usize) -> RawMesh {
         }
         let last = profile.len() - 1;
         triangles.push([ring(last, j), ring(last, j + 1), top_pole]);
+    }
+    (vertices, triangles)
+}
+
+/// Segments of the handle's half circle.
+const HANDLE_SEGMENTS: usize = 16;
+
+/// The mug of [`Shape::Mug`]: the cup revolved with its outer wall cut into rows at the
+/// handle's two ends; the wall's quads there are taken out and joined by the handle, a
+/// tube whose cross-section is those quads' outline, swept in a half circle about the
+/// horizontal axis between the ends (each outline point keeps its offset from the wall
+/// and turns about the axis by its height above it, so the far end lands exactly on the
+/// lower quads). One closed surface with one hole through it.
+#[allow(clippy::too_many_arguments)]
+fn mug(
+    radius: f64,
+    height: f64,
+    wall: f64,
+    base: f64,
+    span: f64,
+    thickness: f64,
+    width: f64,
+) -> RawMesh {
+    let (upper, lower) = (height / 2.0 + span / 2.0, height / 2.0 - span / 2.0);
+    let h = thickness / 2.0;
+    // Rings 1–2 bound the lower end's row, rings 3–4 the upper end's.
+    let profile = [
+        (radius, 0.0),
+        (radius, lower - h),
+        (radius, lower + h),
+        (radius, upper - h),
+        (radius, upper + h),
+        (radius, height),
+        (radius - wall, height),
+        (radius - wall, base),
+    ];
+    let (mut vertices, triangles) = revolve(&profile, SEGMENTS);
+    let n = SEGMENTS as u32;
+    let ring = |k: u32, j: u32| 1 + k * n + (j % n);
+    // Whole wall segments about the +x axis.
+    let step = std::f64::consts::TAU * radius / SEGMENTS as f64;
+    let columns = ((width / step).round() as u32).max(1);
+    let first = n - columns / 2;
+    let cut: std::collections::HashSet<[u32; 2]> = (0..columns)
+        .flat_map(|c| [[1, first + c], [3, first + c]])
+        .map(|[k, j]| [k, j % n])
+        .collect();
+    // The revolved wall's quad (row k, column j) is its two triangles; keep the others.
+    let mut triangles: Vec<[u32; 3]> = triangles
+        .into_iter()
+        .filter(|t| {
+            !cut.iter().any(|&[k, j]| {
+                let quad = [
+                    ring(k, j),
+                    ring(k, j + 1),
+                    ring(k + 1, j + 1),
+                    ring(k + 1, j),
+                ];
+                t.iter().all(|v| quad.contains(v))
+            })
+        })
+        .collect();
+    // The upper end's outline, round the quads: its lower edge left to right, its upper
+    // edge back; the lower end's is the same points mirrored about the axis.
+    let outline_up: Vec<u32> = (0..=columns)
+        .map(|c| ring(3, first + c))
+        .chain((0..=columns).rev().map(|c| ring(4, first + c)))
+        .collect();
+    let outline_down: Vec<u32> = (0..=columns)
+        .map(|c| ring(2, first + c))
+        .chain((0..=columns).rev().map(|c| ring(1, first + c)))
+        .collect();
+    let axis_z = height / 2.0;
+    let mut rings = vec![outline_up.clone()];
+    for m in 1..HANDLE_SEGMENTS {
+        let phi = std::f64::consts::PI * m as f64 / HANDLE_SEGMENTS as f64;
+        let next: Vec<u32> = outline_up
+            .iter()
+            .map(|&i| {
+                let p = vertices[i as usize];
+                let above = p.z - axis_z;
+                vertices.push(Point3::new(
+                    p.x + above * phi.sin(),
+                    p.y,
+                    axis_z + above * phi.cos(),
+                ));
+                vertices.len() as u32 - 1
+            })
+            .collect();
+        rings.push(next);
+    }
+    rings.push(outline_down);
+    // The tube's quads, each turned to face away from its section's centre.
+    let len = outline_up.len();
+    for pair in rings.windows(2) {
+        let centre = |r: &[u32]| {
+            r.iter()
+                .map(|&i| vertices[i as usize].coords)
+                .sum::<nalgebra::Vector3<f64>>()
+                / r.len() as f64
+        };
+        let c = (centre(&pair[0]) + centre(&pair[1])) / 2.0;
+        for i in 0..len {
+            let (a, b) = (pair[0][i], pair[0][(i + 1) % len]);
+            let (d, e) = (pair[1][i], pair[1][(i + 1) % len]);
+            for mut t in [[a, b, e], [a, e, d]] {
+                let [p, q, r] = t.map(|v| vertices[v as usize]);
+                let normal = (q - p).cross(&(r - p));
+                let out = (p.coords + q.coords + r.coords) / 3.0 - c;
+                if normal.dot(&out) < 0.0 {
+                    t.swap(1, 2);
+                }
+                triangles.push(t);
+            }
+        }
     }
     (vertices, triangles)
 }
@@ -491,7 +691,7 @@ mod tests {
                     arm,
                     depth,
                 } => Some((width * arm + (length - arm) * arm) * depth),
-                Shape::Bowl { .. } => None,
+                Shape::Bowl { .. } | Shape::Mug { .. } => None,
             };
             assert!(o.volume() > 0.0, "{}", m.name);
             if let Some(v) = expected {
@@ -505,7 +705,9 @@ mod tests {
             // Graspable: some width within the 0.08 m opening.
             let e = o.extents();
             let narrow = match m.shape {
-                Shape::Bowl { wall, .. } | Shape::Cup { wall, .. } => wall,
+                Shape::Bowl { wall, .. } | Shape::Cup { wall, .. } | Shape::Mug { wall, .. } => {
+                    wall
+                }
                 Shape::LBlock { arm, .. } => arm,
                 _ => e.min(),
             };
@@ -515,12 +717,12 @@ mod tests {
 
     #[test]
     fn a_family_is_its_seed_and_its_sets_share_no_member() {
-        let a = family(3, &ShapeKind::ALL, 10, 5);
-        assert_eq!(a, family(3, &ShapeKind::ALL, 10, 5));
-        assert_ne!(a, family(4, &ShapeKind::ALL, 10, 5));
+        let a = family(3, &ShapeKind::ALL, 12, 6);
+        assert_eq!(a, family(3, &ShapeKind::ALL, 12, 6));
+        assert_ne!(a, family(4, &ShapeKind::ALL, 12, 6));
         let names: std::collections::HashSet<_> = a.iter().map(|m| &m.name).collect();
-        assert_eq!(names.len(), 15);
-        assert_eq!(a.iter().filter(|m| m.held_out).count(), 5);
+        assert_eq!(names.len(), 18);
+        assert_eq!(a.iter().filter(|m| m.held_out).count(), 6);
         // Every kind in both sets.
         for held_out in [false, true] {
             let kinds: std::collections::HashSet<_> = a
@@ -556,6 +758,59 @@ mod tests {
         // The L's inner corner region (x, y beyond the arms) is outside.
         assert!(!l.contains(&Point3::new(0.03, 0.03, 0.0)));
         assert!(l.contains(&Point3::new(-0.04, -0.03, 0.0)));
+    }
+
+    #[test]
+    fn a_mug_is_its_cup_and_a_handle_with_a_hole_through_it() {
+        let (radius, height, wall, base) = (0.045, 0.09, 0.005, 0.008);
+        let (span, thickness, width) = (0.05, 0.01, 0.015);
+        let (v, t) = mug(radius, height, wall, base, span, thickness, width);
+        let o = Object::from_triangles("mug", v, t).unwrap();
+        assert!(
+            o.is_watertight() && o.warnings().is_empty(),
+            "{:?}",
+            o.warnings()
+        );
+        let ring = SEGMENTS as f64 / 2.0 * (2.0 * PI / SEGMENTS as f64).sin();
+        let cup = ring * (radius * radius * height - (radius - wall).powi(2) * (height - base));
+        // The handle by Pappus: its section (whole wall segments by the thickness) swept
+        // through a half circle of radius span / 2.
+        let step = 2.0 * PI * radius / SEGMENTS as f64;
+        let columns = (width / step).round();
+        let handle = PI * span / 2.0 * columns * step * thickness;
+        let extra = o.volume() - cup;
+        assert!(
+            (extra / handle - 1.0).abs() < 0.03,
+            "handle {extra} against {handle}"
+        );
+        let z = height / 2.0;
+        // In the bar at the top of its arc; in the hole between the bar and the wall;
+        // in the wall; in the cavity.
+        assert!(o.contains(&Point3::new(radius + span / 2.0, 0.0, z)));
+        assert!(!o.contains(&Point3::new(radius + 0.3 * span, 0.0, z)));
+        assert!(o.contains(&Point3::new(radius - wall / 2.0, 0.0, z)));
+        assert!(!o.contains(&Point3::new(0.0, 0.0, z)));
+        // It stands out (span + thickness) / 2 from the wall.
+        let (_, hi) = o.bounds();
+        assert!(
+            (hi.x - (radius + (span + thickness) / 2.0)).abs() < 2e-3,
+            "{}",
+            hi.x
+        );
+        // A handle that would reach past the rim is refused.
+        let e = Shape::Mug {
+            radius,
+            height,
+            wall,
+            base,
+            handle_span: 0.085,
+            handle_thickness: thickness,
+            handle_width: width,
+        }
+        .mesh()
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("handle_span + handle_thickness"), "{e}");
     }
 
     #[test]
