@@ -21,13 +21,16 @@ const WIDTH: usize = 88;
 pub fn documented_toml() -> String {
     let schema = schemars::schema_for!(Config);
     let root = schema.as_value();
-    // The properties of a section's schema (a reference into the definitions).
-    let section = |name: &str| -> &serde_json::Value {
-        let s = &root["properties"][name];
-        match s.get("$ref").and_then(|r| r.as_str()) {
-            Some(r) => &root["$defs"][r.rsplit('/').next().unwrap_or_default()],
-            None => s,
-        }
+    // The schema of a table name (dotted: a table within a section), each step's
+    // reference into the definitions followed.
+    let section = |name: &str| {
+        name.split('.').fold(root, |s, part| {
+            let s = &s["properties"][part];
+            match s.get("$ref").and_then(|r| r.as_str()) {
+                Some(r) => &root["$defs"][r.rsplit('/').next().unwrap_or_default()],
+                None => s,
+            }
+        })
     };
     // The defaults in the structs' field order, as the TOML serialiser writes them; each
     // key gets its field's doc comment above it.
