@@ -381,16 +381,7 @@ pub fn place_scene(
 
 /// The object's stable pose `scene.stable_pose` (most likely first).
 fn rest_pose(object: &nmf_core::Object, scene: &SceneConfig) -> Result<Pose> {
-    let poses = nmf_grasp::stable_poses(object)?;
-    let rest = poses.get(scene.stable_pose).ok_or_else(|| {
-        Error::Invalid(format!(
-            "{}: stable pose {} does not exist (it has {})",
-            object.name(),
-            scene.stable_pose,
-            poses.len()
-        ))
-    })?;
-    Ok(rest.pose)
+    Ok(nmf_grasp::stable_pose(object, scene.stable_pose)?.pose)
 }
 
 /// Shard `index` of `count` (`0 ≤ index < count`).

@@ -14,7 +14,7 @@ mod stable;
 
 pub use anchors::{Goal, GoalKind, anchor_grasps, flipped, grasp_distance};
 pub use antipodal::{Grasp, GraspConfig, GraspSet, sample_grasps};
-pub use stable::{StablePose, stable_poses};
+pub use stable::{StablePose, stable_pose, stable_poses};
 
 /// Errors of the grasp crate.
 #[derive(Debug, thiserror::Error)]

@@ -34,6 +34,20 @@ struct Facet {
     triangles: Vec<[u32; 3]>,
 }
 
+/// Stable pose `index` of [`stable_poses`] (0: the most likely), or an error naming the
+/// object and how many it has.
+pub fn stable_pose(object: &Object, index: usize) -> Result<StablePose> {
+    let mut poses = stable_poses(object)?;
+    let count = poses.len();
+    if index >= count {
+        return Err(Error::Object(format!(
+            "{}: stable pose {index} does not exist (it has {count})",
+            object.name()
+        )));
+    }
+    Ok(poses.swap_remove(index))
+}
+
 /// Stable poses ordered by decreasing probability (ties by facet order).
 ///
 /// Probabilities follow the usual quasi-static model: a uniformly random direction from

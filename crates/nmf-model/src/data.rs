@@ -318,7 +318,8 @@ pub fn view_cloud(
     let need = (points as f64 * MIN_VIEW_SHARE).ceil() as usize;
     if seen.len() < need.max(1) {
         return Err(Error::Data(format!(
-            "{}: the camera at {:?} (object frame) sees {} points of it; a cloud of {points}              needs at least {need} (move the camera closer, or widen its image)",
+            "{}: the camera at {:?} (object frame) sees {} points of it; a cloud of {points} \
+             needs at least {need} (move the camera closer, or widen its image)",
             object.name(),
             view.eye,
             seen.len()

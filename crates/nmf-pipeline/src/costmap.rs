@@ -108,14 +108,7 @@ pub fn costmap(config: &Config, args: &CostmapRequest) -> Result<CostmapResult> 
     let name = object_ref.name.clone();
     let object = nmf_core::Object::resolve(&name, object_ref.scale)?;
     let seed = args.seed.unwrap_or(config.seed);
-    let poses = nmf_grasp::stable_poses(&object)?;
-    let Some(rest) = poses.get(config.grasps.stable_pose) else {
-        invalid!(
-            "{name}: stable pose {} does not exist (it has {})",
-            config.grasps.stable_pose,
-            poses.len()
-        );
-    };
+    let rest = nmf_grasp::stable_pose(&object, config.grasps.stable_pose)?;
     let gripper = Gripper::franka(config.gripper.opening)?;
     let set = nmf_grasp::sample_grasps(
         &object,

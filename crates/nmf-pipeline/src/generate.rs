@@ -165,11 +165,7 @@ pub fn meshes_in(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut meshes = Vec::new();
     for entry in entries {
         let path = entry.map_err(|e| Error::io(dir, e))?.path();
-        let mesh = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .is_some_and(|e| ["obj", "stl", "dae"].contains(&e.to_ascii_lowercase().as_str()));
-        if mesh && path.is_file() {
+        if nmf_core::object::is_mesh_file(&path) {
             meshes.push(path);
         }
     }

@@ -113,30 +113,23 @@ pub fn sample(config: &Config, request: &SampleRequest) -> Result<SampleResult> 
     }
     let o = request.object.load()?;
     let sample = if request.camera {
-        let poses = nmf_grasp::stable_poses(&o)?;
-        let Some(rest) = poses.get(config.grasps.stable_pose) else {
-            invalid!(
-                "{}: stable pose {} does not exist (it has {})",
-                o.name(),
-                config.grasps.stable_pose,
-                poses.len()
-            );
-        };
+        let rest = nmf_grasp::stable_pose(&o, config.grasps.stable_pose)?;
         let [x, y] = config.dataset.place;
         let pose = nalgebra::Translation3::new(x, y, 0.0) * rest.pose;
-        config
+        let view = config
             .camera
-            .capture(&o, &config.camera.view_of(&o, &pose), seed)?
+            .capture(&o, &config.camera.view_of(&o, &pose), seed)?;
+        if view.is_empty() {
+            invalid!(
+                "the camera at {:?} (camera.eye) sees none of {}",
+                config.camera.eye,
+                o.name()
+            );
+        }
+        view
     } else {
         o.sample_surface(points, seed)?
     };
-    if sample.is_empty() {
-        invalid!(
-            "the camera at {:?} (camera.eye) sees none of {}",
-            config.camera.eye,
-            o.name()
-        );
-    }
     let (format, name) = if request.ascii {
         (PlyFormat::Ascii, "ascii")
     } else {

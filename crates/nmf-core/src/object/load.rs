@@ -13,6 +13,18 @@ use nalgebra::Point3;
 use super::RawMesh;
 use crate::{Error, Result};
 
+/// The mesh formats [`read_mesh`] reads, by file extension (any case).
+pub const MESH_EXTENSIONS: [&str; 3] = ["obj", "stl", "dae"];
+
+/// Whether `path` names a file of a format [`read_mesh`] reads (by its extension).
+pub fn is_mesh_file(path: &Path) -> bool {
+    path.is_file()
+        && path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+}
+
 pub(super) fn read_mesh(path: &Path) -> Result<RawMesh> {
     let name = path.display().to_string();
     let ext = path

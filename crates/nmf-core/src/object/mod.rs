@@ -14,6 +14,7 @@ use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::{TriMesh, TriMeshFlags};
 
 pub use builtin::{BUILTIN_OBJECTS, BuiltinInfo};
+pub use load::{MESH_EXTENSIONS, is_mesh_file};
 pub use sample::{PlyFormat, SurfaceSample};
 
 use crate::bridge;
