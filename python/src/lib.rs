@@ -883,7 +883,7 @@ fn eval_reach<'py>(
 /// `cloud` as in [`eval_reach`]; `unseen`: the one model on every object, also those it
 /// was not trained on. Returns table.json's content.
 #[pyfunction]
-#[pyo3(signature = (out, models = Vec::new(), objects = Vec::new(), trials = 10, mode = "static", seed = None, oracle = false, cloud = "surface", unseen = false, config = None))]
+#[pyo3(signature = (out, models = Vec::new(), objects = Vec::new(), trials = 10, mode = "static", seed = None, oracle = false, no_oracle = false, cloud = "surface", unseen = false, config = None))]
 #[allow(clippy::too_many_arguments)]
 fn eval_grasp<'py>(
     py: Python<'py>,
@@ -894,6 +894,7 @@ fn eval_grasp<'py>(
     mode: &str,
     seed: Option<u64>,
     oracle: bool,
+    no_oracle: bool,
     cloud: &str,
     unseen: bool,
     config: Option<&Bound<'py, PyAny>>,
@@ -911,6 +912,7 @@ fn eval_grasp<'py>(
             seed,
             out,
             oracle,
+            no_oracle,
             mode: self::mode(mode)?,
             cloud: self::cloud(cloud)?,
             unseen,

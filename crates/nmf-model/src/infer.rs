@@ -221,9 +221,15 @@ impl ValueField {
         (d.object.clone(), d.scale)
     }
 
-    /// The seed that drew the grasp set of the model's first dataset, when recorded.
-    pub fn grasp_seed(&self) -> Option<u64> {
-        self.description.datasets[0].seed
+    /// The seed that drew the grasp set of the model's dataset of `object` (a name or
+    /// mesh path as the dataset names it), when recorded; None for an object the model
+    /// was not trained on.
+    pub fn grasp_seed(&self, object: &str) -> Option<u64> {
+        self.description
+            .datasets
+            .iter()
+            .find(|d| d.object == object)
+            .and_then(|d| d.seed)
     }
 
     /// From a description and weights that belong together.

@@ -318,7 +318,12 @@ fn save_load_gives_identical_outputs() {
     let again = ValueField::load(copy.path()).unwrap();
     // The dataset's seed (3), which drew the grasp set its goals came from, travels with
     // the model; a description from before it was recorded has none.
-    assert_eq!((field.grasp_seed(), again.grasp_seed()), (Some(3), Some(3)));
+    let trained = field.training_object().0;
+    assert_eq!(
+        (field.grasp_seed(&trained), again.grasp_seed(&trained)),
+        (Some(3), Some(3))
+    );
+    assert_eq!(field.grasp_seed("box_c"), None);
     let cloud = nmf_model::data::cloud(&Object::builtin("box_a").unwrap(), 96, 5);
     let poses = random_poses(300, 1);
     let a = field.embed(&cloud).unwrap().query(&poses);

@@ -213,6 +213,7 @@ pub fn demo(config: &Config, args: &DemoRequest) -> Result<DemoResult> {
                     seed: None,
                     out: path(name),
                     oracle: false,
+                    no_oracle: false,
                     mode,
                     cloud: CloudSource::Surface,
                     unseen: false,

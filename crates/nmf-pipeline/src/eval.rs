@@ -109,6 +109,9 @@ pub struct GraspRequest {
     pub out: PathBuf,
     /// Only the oracle's trials (no model needed).
     pub oracle: bool,
+    /// Only the learned cost's trials: the oracle's are the same for every model on the
+    /// same objects, seed and configuration, so a second model's run can skip them.
+    pub no_oracle: bool,
     /// Static: a grasp searched on the learned cost and reached through a pre-grasp;
     /// dynamic: the object on a conveyor belt, the arm driven by the learned cost itself.
     pub mode: Mode,
@@ -411,18 +414,20 @@ fn unfinished(dir: &Path, marker: &str) -> Result<PathBuf> {
 }
 
 /// The simulation bench of `object` (grasps, robot, limits) and the configuration's MPPI
-/// controller, seeded with `seed`. The ground-truth grasps are the draw the dataset of
-/// `field` made (so its goals are among them), or without a model the configuration's
-/// seed's, which `nmf generate` uses by default; never `seed`, which varies the
+/// controller, seeded with `seed`. The ground-truth grasps are the draw that `field`'s
+/// dataset of the object `name` made (so its goals are among them), or for an object the
+/// field was not trained on (or without a field) the configuration's seed's, which `nmf
+/// generate` uses by default; never `seed`, which varies the
 /// placements, the search and the noise, not what counts as a grasp of the object.
 pub fn make_bench(
     config: &Config,
     object: nmf_core::Object,
+    name: &str,
     seed: u64,
     field: Option<&ValueField>,
 ) -> Result<(Bench, Mppi)> {
     let grasp_seed = field
-        .and_then(ValueField::grasp_seed)
+        .and_then(|f| f.grasp_seed(name))
         .unwrap_or(config.seed);
     let robot = crate::robot::load_robot(config, None, None)?;
     let gripper_link = robot.link_index(crate::robot::gripper_link_name(config));
@@ -487,7 +492,7 @@ pub fn reach(config: &Config, args: &ReachRequest) -> Result<ReachResult> {
         (Some(f), CloudSource::Surface) => Some(f.embed_object(&object, seed)?),
         _ => None,
     };
-    let (bench, mut mpc) = make_bench(config, object, seed, field.as_ref())?;
+    let (bench, mut mpc) = make_bench(config, object, &name, seed, field.as_ref())?;
     let mode = args.mode;
     // Created here, once the arguments are checked; locked while this run writes.
     let _lock = nmf_core::io::lock_dir(&args.out)?;
@@ -616,6 +621,9 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
     if !args.oracle && args.models.is_empty() {
         invalid!("--model is needed (or --oracle)");
     }
+    if args.oracle && args.no_oracle {
+        invalid!("--oracle and --no-oracle exclude each other");
+    }
     let seed = args.seed.unwrap_or(config.seed);
     let mode = args.mode;
     let fields = if args.oracle {
@@ -665,7 +673,7 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
                 .join(", ")
         );
     }
-    let sources = if args.oracle { 1 } else { 2 };
+    let sources = if args.oracle || args.no_oracle { 1 } else { 2 };
     // Created here, once the arguments are checked; locked while this run writes.
     let _lock = nmf_core::io::lock_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
@@ -683,14 +691,17 @@ pub fn grasp(config: &Config, args: &GraspRequest) -> Result<GraspTable> {
         let object = nmf_core::Object::resolve(name, *scale)?;
         let physics = PhysicsObject::new(&object)?;
         let model = model_for(name).map(|(_, f)| f);
-        let (bench, mut mpc) = make_bench(config, object, seed, model)?;
+        let (bench, mut mpc) = make_bench(config, object, name, seed, model)?;
         let learned = model.filter(|_| !args.oracle);
         let surface = match (learned, args.cloud) {
             (Some(f), CloudSource::Surface) => Some(f.embed_object(&bench.object, seed)?),
             _ => None,
         };
         // (label, the learned field or None for the oracle)
-        let mut list = vec![("oracle", None)];
+        let mut list = Vec::new();
+        if !args.no_oracle {
+            list.push(("oracle", None));
+        }
         if learned.is_some() {
             list.push(("learned", learned));
         }

@@ -81,6 +81,10 @@ pub struct GraspArgs {
     /// Only the oracle's trials (no model needed).
     #[arg(long)]
     oracle: bool,
+    /// Only the learned cost's trials, without the oracle's (which are the same for
+    /// every model on the same objects, seed and configuration).
+    #[arg(long, conflicts_with = "oracle")]
+    no_oracle: bool,
     /// Use the one --model on every --object, also those it was not trained on (a model
     /// trained on many objects, tried on unseen ones).
     #[arg(long)]
@@ -268,6 +272,7 @@ fn run_grasp(out: &Output, config: &Config, args: &GraspArgs) -> Result<()> {
         seed: args.seed,
         out: args.out.clone(),
         oracle: args.oracle,
+        no_oracle: args.no_oracle,
         mode: args.mode.into(),
         cloud: args.cloud.into(),
         unseen: args.unseen,

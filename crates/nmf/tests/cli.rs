@@ -319,6 +319,25 @@ fn a_directory_of_objects_makes_a_dataset_each_and_one_model_of_them() {
     let tried: Vec<&str> = tried.iter().map(|a| a.as_str()).collect();
     let table = json(&tried);
     assert_eq!(table["table"][0]["learned"]["trials"], 1);
+    // Without the oracle's trials: the learned cost's are the same ones.
+    let alone = trial("g2", &["--unseen", "--no-oracle"]);
+    let alone: Vec<&str> = alone.iter().map(|a| a.as_str()).collect();
+    let alone_table = json(&alone);
+    assert!(alone_table["table"][0]["oracle"].is_null());
+    assert_eq!(
+        alone_table["table"][0]["learned"],
+        table["table"][0]["learned"]
+    );
+    let read_trials = |name: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.path().join(name).join("trials.json")).unwrap())
+            .unwrap()
+    };
+    let (all, learned) = (read_trials("g1"), read_trials("g2"));
+    assert_eq!(learned.as_array().unwrap().len(), 1);
+    assert_eq!(all[1], learned[0]);
+    let both = trial("g3", &["--oracle", "--no-oracle"]);
+    let both: Vec<&str> = both.iter().map(|a| a.as_str()).collect();
+    assert!(fails(&both).contains("--no-oracle"));
     // A directory without meshes is a clear error.
     let e = fails(&[
         "generate",
