@@ -205,6 +205,9 @@ def test_bad_input_raises(tmp_path):
         nmf.Controller("oracle")
     with pytest.raises(nmf.Error, match="no_such_object"):
         nmf.Controller("oracle", object="no_such_object")
+    with pytest.raises(nmf.Error, match="exclude each other"):
+        nmf.eval_grasp(tmp_path / "g", objects=["box_a"], oracle=True, no_oracle=True)
+    assert not (tmp_path / "g").exists()
 
 
 def test_a_third_party_urdf_with_mesh_collisions():
@@ -291,4 +294,4 @@ def test_stages_check_their_configuration(tmp_path):
         nmf.eval_reach(tmp_path / "r", object="box_a", oracle=True, mode="sideways")
     assert not (tmp_path / "g.json").exists() and not (tmp_path / "d").exists()
     defaults = nmf.check_config()
-    assert defaults["mpc"]["particles"] == 256 and defaults["seed"] == 0
+    assert defaults["mpc"]["particles"] == 500 and defaults["seed"] == 0

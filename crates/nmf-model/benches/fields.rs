@@ -168,8 +168,8 @@ fn bench(c: &mut Criterion) {
             }
         })
     });
-    // 1,280 poses (128 particles × 10 task steps; the default 256 particles make a step
-    // twice that) through heads of several shapes: what picked the default 8 × 128.
+    // 1,280 poses (128 particles × 10 task steps; the default 500 particles make a step
+    // about four times that) through heads of several shapes: what picked the default 8 × 128.
     let step: Vec<[f32; 9]> = poses[..1280].to_vec();
     for (layers, hidden) in [
         (20, 256),

@@ -9,8 +9,9 @@ use crate::{Error, Result};
 #[serde(deny_unknown_fields, default)]
 pub struct MppiConfig {
     /// MPPI in joint space over joint accelerations (STORM's Franka reacher where it has a
-    /// number). Sampled acceleration sequences per control step (STORM: 500; fewer here,
-    /// since each costs 10 poses through both fields, and a step has 20 ms: BENCHMARKS.md).
+    /// number). Sampled acceleration sequences per control step (STORM: 500). Each costs
+    /// horizon / cost.task_every poses through both fields, and a step has 20 ms: the
+    /// step's time and how fewer particles reach are in BENCHMARKS.md.
     pub particles: usize,
     /// Steps of the horizon (STORM: 30).
     pub horizon: usize,
@@ -41,7 +42,7 @@ pub struct MppiConfig {
 impl Default for MppiConfig {
     fn default() -> Self {
         MppiConfig {
-            particles: 256,
+            particles: 500,
             horizon: 30,
             dt: 0.02,
             dt_last: 0.2,

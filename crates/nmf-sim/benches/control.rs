@@ -1,11 +1,11 @@
-//! MPC control-step latency at the default settings (`MppiConfig::default()`,
-//! `CostConfig::default()`) with the learned grasp cost of the default architecture,
+//! MPC control-step latency at the default settings (`MppiConfig::default()`: STORM's
+//! 500 particles; `CostConfig::default()`) with the learned grasp cost of the default architecture,
 //! along a real box_a reaching episode. Prints the median, p99 and the model's share over
 //! 300 steps of one episode for an untrained field (with and without the descent guide,
 //! `[cost] guide_speed`), for the same field with one head weight in 30 made subnormal
 //! (as long training leaves them: the latency depends on the weights only through such
 //! values), and for a trained model when `NMF_BENCH_MODEL` names its directory; the same
-//! at STORM's 500 particles, in float32 and (on CPUs with AVX-512 BF16) with the fields'
+//! at 256 particles (the default before) and (on CPUs with AVX-512 BF16) with the fields'
 //! hidden layers in bfloat16; the fields' rate on one step's poses beside the machine's
 //! GEMM rate measured in the same run; then criterion's estimate of one step from a fixed
 //! state.
@@ -165,50 +165,50 @@ fn bench(c: &mut Criterion) {
         episode(name, &bench, &mut mpc, trained, &config, &spec);
     }
 
-    // STORM's 500 particles (the target: 20 ms a step), and the fields' rate
-    // on a step's poses against the machine's GEMM rate, measured here, in this run.
-    let storm = MppiConfig {
-        particles: 500,
+    // 256 particles, the default before STORM's 500 fitted a step's 20 ms: what the
+    // particles cost.
+    let fewer = MppiConfig {
+        particles: 256,
         ..MppiConfig::default()
     };
-    let mut mpc500 = Mppi::new(
+    let mut mpc256 = Mppi::new(
         &bench.robot,
         &bench.acceleration_limits,
-        storm.clone(),
+        fewer,
         costs.clone(),
     )
     .unwrap();
     episode(
-        "untrained, 500 particles",
+        "untrained, 256 particles",
         &bench,
-        &mut mpc500,
+        &mut mpc256,
         &embedded,
         &config,
         &spec,
     );
     if let Some((name, trained)) = &trained {
-        let name = format!("{name}, 500 particles");
-        episode(&name, &bench, &mut mpc500, trained, &config, &spec);
+        let name = format!("{name}, 256 particles");
+        episode(&name, &bench, &mut mpc256, trained, &config, &spec);
     }
-    // The same with the fields' hidden layers in bfloat16 (`[cost] precision`), where
+    // The default with the fields' hidden layers in bfloat16 (`[cost] precision`), where
     // this CPU has AVX-512 BF16.
     let bf16 = Precision::Bf16.on_this_cpu() == Precision::Bf16;
     if bf16 {
-        let mut mpc500 = Mppi::new(
+        let mut mpc_bf16 = Mppi::new(
             &bench.robot,
             &bench.acceleration_limits,
-            storm,
+            MppiConfig::default(),
             CostConfig {
                 precision: Precision::Bf16,
                 ..costs.clone()
             },
         )
         .unwrap();
-        let name = "untrained, 500 particles, bf16";
-        episode(name, &bench, &mut mpc500, &embedded, &config, &spec);
+        let name = "untrained, bf16";
+        episode(name, &bench, &mut mpc_bf16, &embedded, &config, &spec);
         if let Some((name, trained)) = &trained {
-            let name = format!("{name}, 500 particles, bf16");
-            episode(&name, &bench, &mut mpc500, trained, &config, &spec);
+            let name = format!("{name}, bf16");
+            episode(&name, &bench, &mut mpc_bf16, trained, &config, &spec);
         }
     }
     // The fields' rate on those poses (both heads; float32 multiply-adds, whatever the
@@ -216,10 +216,10 @@ fn bench(c: &mut Criterion) {
     // so a slow spell of the machine hits both.
     let mut cases = vec![
         (&mpc, step_poses(&mpc), Precision::F32),
-        (&mpc500, step_poses(&mpc500), Precision::F32),
+        (&mpc256, step_poses(&mpc256), Precision::F32),
     ];
     if bf16 {
-        cases.push((&mpc500, step_poses(&mpc500), Precision::Bf16));
+        cases.push((&mpc, step_poses(&mpc), Precision::Bf16));
     }
     let (mut peak, mut fields) = (0.0f64, vec![f64::INFINITY; cases.len()]);
     for _ in 0..5 {

@@ -1535,16 +1535,32 @@ mod tests {
         );
         let axis = (b - a).normalize();
         let first = (turned / reach.dt).round() as usize;
-        let off_line = reach.path[first..]
+        // Each pose's distance from the line and how far along it (0 at the pre-grasp, 1
+        // at the grasp) its TCP is.
+        let length = (b - a).norm();
+        let on_line: Vec<(f64, f64)> = reach.path[first..]
             .iter()
             .map(|q| {
                 let p = tcp(&(bench.robot.tcp(q) * Gripper::tcp().inverse())) - a;
-                (p - axis * p.dot(&axis)).norm()
+                let along = p.dot(&axis);
+                ((p - axis * along).norm(), along / length)
             })
-            .fold(0.0, f64::max);
+            .collect();
+        // The turn onto the line starts up to NEAR_TRANSLATION off it (the pre-grasp's
+        // tolerance) and may swing a little past that before the plan settles on it; the
+        // last half of the line, where the fingers come to the object, keeps close to it.
+        let widest = |closing: bool| {
+            on_line
+                .iter()
+                .filter(|(_, s)| !closing || *s >= 0.5)
+                .map(|(d, _)| *d)
+                .fold(0.0, f64::max)
+        };
         assert!(
-            off_line < NEAR_TRANSLATION,
-            "{off_line} m off the line; turned at {turned} s of {seconds} s"
+            widest(false) < 1.5 * NEAR_TRANSLATION && widest(true) < 0.5 * NEAR_TRANSLATION,
+            "{} m off the line, {} m on its last half; turned at {turned} s of {seconds} s",
+            widest(false),
+            widest(true)
         );
     }
 
