@@ -179,7 +179,10 @@ pub struct TrainConfig {
     /// Point clouds per step, each a fresh surface sample of a dataset's object. The paper's
     /// batch of 32 counts clouds; on a CPU the encoders dominate a step (a cloud costs as
     /// much as ~1,000 poses), so the default encodes 1 cloud and pairs it with
-    /// poses_per_cloud poses. With several datasets, raise it so steps mix objects.
+    /// poses_per_cloud poses. With several datasets, successive steps draw different
+    /// objects, and on a CPU one cloud a step still fits best for its cost (more steps for
+    /// the same encodings: BENCHMARKS.md "One model for many objects"); several GPUs need
+    /// at least one cloud each.
     pub clouds_per_step: usize,
     /// Poses per cloud and step, for each field.
     pub poses_per_cloud: usize,

@@ -14,8 +14,8 @@ use crate::Output;
 #[derive(Args)]
 pub struct TrainArgs {
     /// Dataset directory made by `nmf generate`, or a directory of them (`nmf generate`
-    /// of a directory of meshes); repeat it to train one model on several objects (raise
-    /// [train] clouds_per_step so that each step mixes them).
+    /// of a directory of meshes); repeat it to train one model on several objects (each
+    /// step draws its [train] clouds_per_step clouds from objects at random).
     #[arg(long, value_name = "DIR", required = true)]
     data: Vec<PathBuf>,
     /// Model directory: weights, description, optimiser state and metrics.csv, written
