@@ -1,6 +1,6 @@
 //! MPC control-step latency at the default settings (`MppiConfig::default()`: STORM's
-//! 500 particles; `CostConfig::default()`) with the learned grasp cost of the default architecture,
-//! along a real box_a reaching episode. Prints the median, p99 and the model's share over
+//! 500 particles; `CostConfig::default()`) with the learned grasp cost of the default
+//! architecture, along a real box_a reaching episode. Prints the median, p99 and the model's share over
 //! 300 steps of one episode for an untrained field (with and without the descent guide,
 //! `[cost] guide_speed`), for the same field with one head weight in 30 made subnormal
 //! (as long training leaves them: the latency depends on the weights only through such

@@ -1556,11 +1556,11 @@ mod tests {
                 .map(|(d, _)| *d)
                 .fold(0.0, f64::max)
         };
+        let (anywhere, last_half) = (widest(false), widest(true));
         assert!(
-            widest(false) < 1.5 * NEAR_TRANSLATION && widest(true) < 0.5 * NEAR_TRANSLATION,
-            "{} m off the line, {} m on its last half; turned at {turned} s of {seconds} s",
-            widest(false),
-            widest(true)
+            anywhere < 1.5 * NEAR_TRANSLATION && last_half < 0.5 * NEAR_TRANSLATION,
+            "{anywhere} m off the line, {last_half} m on its last half; turned at {turned} s \
+             of {seconds} s"
         );
     }
 
