@@ -345,7 +345,94 @@ pub struct TrialResult {
 pub struct PhysicsObject {
     object: Object,
     shape: SharedShape,
+    /// Massless pieces inside `shape` that spread its large faces' contacts (see
+    /// [`face_supports`]).
+    supports: Vec<SharedShape>,
     checker: CollisionChecker,
+}
+
+/// Massless colliders that spread the contact of each large flat face of `shape` over
+/// the face. parry's contact manifolds take at most 4 vertices of a face — the first 4 of
+/// its polygon —, so a cylinder's many-sided cap rests on a sliver at one side of it: the
+/// object rocks on the sliver and walks across the table untouched. For each convex
+/// piece with a face those 4 vertices cover less than two thirds of, one support: the hull
+/// of the piece's centre and of a large quad inscribed in each such face. It lies inside
+/// the piece (the shape is unchanged) and gives those faces well-spread corners.
+fn face_supports(shape: &SharedShape) -> Vec<SharedShape> {
+    let pieces: Vec<(Pose3, &ConvexPolyhedron)> = match shape.as_compound() {
+        Some(c) => c
+            .shapes()
+            .iter()
+            .filter_map(|(pose, s)| s.as_convex_polyhedron().map(|p| (*pose, p)))
+            .collect(),
+        None => shape
+            .as_convex_polyhedron()
+            .map(|p| vec![(Pose3::IDENTITY, p)])
+            .unwrap_or_default(),
+    };
+    let mut out = Vec::new();
+    for (pose, piece) in pieces {
+        let points = piece.points();
+        let mut corners = Vec::new();
+        for face in piece.faces() {
+            let first = face.first_vertex_or_edge as usize;
+            let n = face.num_vertices_or_edges as usize;
+            if n <= 4 {
+                continue;
+            }
+            let polygon: Vec<Vector> = piece.vertices_adj_to_face()[first..first + n]
+                .iter()
+                .map(|&v| points[v as usize])
+                .collect();
+            let contact = polygon_area(&polygon[..4], face.normal);
+            if contact < 2.0 / 3.0 * polygon_area(&polygon, face.normal) {
+                corners.extend(inscribed_quad(&polygon, face.normal));
+            }
+        }
+        if corners.is_empty() {
+            continue;
+        }
+        corners.push(points.iter().copied().sum::<Vector>() / points.len() as Real);
+        let corners: Vec<Vector> = corners.iter().map(|&p| pose.transform_point(p)).collect();
+        out.extend(SharedShape::convex_hull(&corners));
+    }
+    out
+}
+
+/// The area of a convex polygon (vertices in order around `normal`).
+fn polygon_area(polygon: &[Vector], normal: Vector) -> Real {
+    let a = polygon[0];
+    let twice: Real = polygon
+        .windows(2)
+        .skip(1)
+        .map(|w| (w[0] - a).cross(w[1] - a).dot(normal))
+        .sum();
+    twice.abs() / 2.0
+}
+
+/// A large quadrilateral on a convex polygon's vertices (normal `normal`): its diameter
+/// and, on each side of it, the vertex farthest from it.
+fn inscribed_quad(polygon: &[Vector], normal: Vector) -> [Vector; 4] {
+    let mut diameter = (0, 1, -1.0);
+    for i in 0..polygon.len() {
+        for j in i + 1..polygon.len() {
+            let d = (polygon[i] - polygon[j]).length_squared();
+            if d > diameter.2 {
+                diameter = (i, j, d);
+            }
+        }
+    }
+    let (a, b) = (polygon[diameter.0], polygon[diameter.1]);
+    // Signed distance from the chord a-b within the face's plane.
+    let side = normal.cross(b - a);
+    let farthest = |sign: Real| {
+        polygon
+            .iter()
+            .copied()
+            .max_by(|p, q| (sign * side.dot(*p - a)).total_cmp(&(sign * side.dot(*q - a))))
+            .expect("a face has vertices")
+    };
+    [a, farthest(1.0), b, farthest(-1.0)]
 }
 
 /// The bodies of one trial's world.
@@ -450,6 +537,7 @@ impl PhysicsObject {
         };
         Ok(PhysicsObject {
             object: object.clone(),
+            supports: face_supports(&shape),
             shape,
             checker: CollisionChecker::new(Gripper::default()),
         })
@@ -508,6 +596,12 @@ impl PhysicsObject {
             .density(config.density)
             .friction(config.friction);
         let (object, object_collider) = world.insert(body, collider);
+        for support in &self.supports {
+            let c = ColliderBuilder::new(support.clone())
+                .density(0.0)
+                .friction(config.friction);
+            world.insert_collider(c, Some(object));
+        }
 
         let start = approach.hand[0];
         let gripper = self.checker.gripper();
@@ -822,5 +916,31 @@ mod tests {
         assert!(!r.knocked && r.first_contact.is_none(), "{r:?}");
         assert!(r.lifted.abs() < 1e-3, "{r:?}");
         assert!(r.closed_opening < 1e-3, "{r:?}");
+    }
+
+    #[test]
+    fn a_cylinder_resting_on_its_cap_stays_put_untouched() {
+        // cylinder-041 of `nmf objects family --seed 1`: with only parry's 4-vertex contact
+        // its 48-sided cap rests on a sliver at one side and the cylinder walks.
+        let shape = nmf_core::object::family::Shape::Cylinder {
+            radius: 0.0229,
+            height: 0.0495,
+        };
+        let p = PhysicsObject::new(&shape.object("cylinder").unwrap()).unwrap();
+        assert!(p.shape.as_convex_polyhedron().is_some());
+        assert_eq!(p.supports.len(), 1, "one for both caps");
+        let config = PhysicsConfig::default();
+        for (i, turn) in [0.0, 0.7, 2.0].into_iter().enumerate() {
+            let rest = Translation3::new(0.1 * i as f64, 0.0, 0.0495 / 2.0)
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn);
+            // Six seconds with the hand far above.
+            let hand = top_down(Vector3::new(0.0, 0.0, 0.5));
+            let r = p.trial(&Approach::straight(&hand, 0.3, 0.05), &rest, &config);
+            assert!(r.moved_before_close < 1e-3, "{turn}: {r:?}");
+            assert_eq!(r.outcome, Outcome::Missed, "{turn}: {r:?}");
+        }
+        // A box's faces are quads: nothing to add.
+        let b = PhysicsObject::new(&Object::builtin("box_d").unwrap()).unwrap();
+        assert!(b.supports.is_empty());
     }
 }
