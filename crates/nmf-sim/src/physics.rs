@@ -940,7 +940,11 @@ mod tests {
             assert_eq!(r.outcome, Outcome::Missed, "{turn}: {r:?}");
         }
         // A box's faces are quads: nothing to add.
-        let b = PhysicsObject::new(&Object::builtin("box_d").unwrap()).unwrap();
-        assert!(b.supports.is_empty());
+        for name in ["box_a", "box_b", "box_c", "box_d"] {
+            let b = PhysicsObject::new(&Object::builtin(name).unwrap()).unwrap();
+            assert!(b.supports.is_empty(), "{name}");
+        }
+        let bowl = PhysicsObject::new(&Object::builtin("bowl").unwrap()).unwrap();
+        assert!(!bowl.supports.is_empty());
     }
 }
