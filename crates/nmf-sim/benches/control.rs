@@ -1,14 +1,14 @@
 //! MPC control-step latency at the default settings (`MppiConfig::default()`: STORM's
 //! 500 particles; `CostConfig::default()`) with the learned grasp cost of the default
-//! architecture, along a real box_a reaching episode. Prints the median, p99 and the model's share over
-//! 300 steps of one episode for an untrained field (with and without the descent guide,
-//! `[cost] guide_speed`), for the same field with one head weight in 30 made subnormal
-//! (as long training leaves them: the latency depends on the weights only through such
-//! values), and for a trained model when `NMF_BENCH_MODEL` names its directory; the same
-//! at 256 particles (the default before) and (on CPUs with AVX-512 BF16) with the fields'
-//! hidden layers in bfloat16; the fields' rate on one step's poses beside the machine's
-//! GEMM rate measured in the same run; then criterion's estimate of one step from a fixed
-//! state.
+//! architecture, along a real box_a reaching episode. Prints the median, p99 and the
+//! model's share over 300 steps of one episode for an untrained field (with and without
+//! the descent guide, `[cost] guide_speed`), for the same field with one head weight in
+//! 30 made subnormal (as long training leaves them: the latency depends on the weights
+//! only through such values), and for a trained model when `NMF_BENCH_MODEL` names its
+//! directory; the same at 256 particles (the default before) and (on CPUs with AVX-512
+//! BF16) with the fields' hidden layers in bfloat16; the fields' rate on one step's poses
+//! beside the machine's GEMM rate measured in the same run; then criterion's estimate of
+//! one step from a fixed state.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nmf_core::Object;

@@ -393,7 +393,9 @@ fn face_supports(shape: &SharedShape) -> Vec<SharedShape> {
             continue;
         }
         corners.push(points.iter().copied().sum::<Vector>() / points.len() as Real);
-        let corners: Vec<Vector> = corners.iter().map(|&p| pose.transform_point(p)).collect();
+        for c in &mut corners {
+            *c = pose.transform_point(*c);
+        }
         out.extend(SharedShape::convex_hull(&corners));
     }
     out
