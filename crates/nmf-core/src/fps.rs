@@ -10,23 +10,28 @@ pub fn farthest_point_sampling<T, F>(items: &[T], k: usize, first: usize, dist: 
 where
     F: Fn(&T, &T) -> f64,
 {
-    farthest_point_sampling_admitted(items, k, first, dist, |_| true)
+    farthest_point_sampling_admitted(items, k, first, dist, 1, |_| true)
 }
 
 /// [`farthest_point_sampling`] over the items `admit` accepts, asked lazily — only of
-/// each item about to be picked, so an expensive test (an IK solve) runs about `k`
-/// times, not `n`. A rejected item is never asked again nor picked. `first` must be
-/// admitted (it is not asked); fewer than `k` indices come back when fewer are admitted.
+/// the items about to be picked, so an expensive test (an IK solve, a physics trial) runs
+/// about `k` times, not `n`. The farthest unjudged items are asked a few at once (up to
+/// `max_batch`, see [`first_admitted`]): the picks are those of asking one at a time
+/// (each step picks the farthest admitted item, and a verdict does not depend on when it
+/// is asked), so only the items asked beyond each step's pick are extra work. An item is asked at
+/// most once; a rejected one is never picked. `first` must be admitted (it is not asked);
+/// fewer than `k` indices come back when fewer are admitted.
 pub fn farthest_point_sampling_admitted<T, F, A>(
     items: &[T],
     k: usize,
     first: usize,
     dist: F,
-    mut admit: A,
+    max_batch: usize,
+    admit: A,
 ) -> Vec<usize>
 where
     F: Fn(&T, &T) -> f64,
-    A: FnMut(usize) -> bool,
+    A: Fn(usize) -> bool + Sync,
 {
     let n = items.len();
     if n == 0 || k == 0 {
@@ -39,21 +44,22 @@ where
     // rejected.
     let mut nearest: Vec<f64> = items.iter().map(|x| dist(&items[first], x)).collect();
     nearest[first] = f64::NEG_INFINITY;
+    let mut verdicts: Vec<Option<bool>> = vec![None; n];
     while picked.len() < k.min(n) {
-        let mut best = 0;
-        for i in 1..n {
-            if nearest[i] > nearest[best] {
-                best = i;
-            }
-        }
-        if nearest[best] == f64::NEG_INFINITY {
+        // Farthest first; ties to the lowest index, as a scan for the maximum keeps the
+        // first.
+        let mut order: Vec<usize> = (0..n).filter(|&i| nearest[i] > f64::NEG_INFINITY).collect();
+        if order.is_empty() {
             break;
         }
-        nearest[best] = f64::NEG_INFINITY;
-        if !admit(best) {
-            continue;
+        order.sort_by(|&a, &b| nearest[b].total_cmp(&nearest[a]).then(a.cmp(&b)));
+        let best = first_admitted(&order, max_batch, &admit, &mut verdicts);
+        for &i in order.iter().take_while(|&&i| Some(i) != best) {
+            nearest[i] = f64::NEG_INFINITY;
         }
+        let Some(best) = best else { break };
         picked.push(best);
+        nearest[best] = f64::NEG_INFINITY;
         for (i, d) in nearest.iter_mut().enumerate() {
             if *d != f64::NEG_INFINITY {
                 *d = d.min(dist(&items[best], &items[i]));
@@ -61,6 +67,56 @@ where
         }
     }
     picked
+}
+
+/// The first item of `order` that `admit` accepts. Unjudged items are asked a few at a
+/// time on rayon's threads — as many as the verdicts so far say one admitted item takes
+/// (asked + 1 over admitted + 1), at most `max_batch` — so a test that mostly admits runs
+/// one at a time and one that mostly rejects in parallel; the answer is that of asking
+/// them one by one. `verdicts` holds every item's verdict once asked, so none is asked
+/// twice.
+pub fn first_admitted<A>(
+    order: &[usize],
+    max_batch: usize,
+    admit: &A,
+    verdicts: &mut [Option<bool>],
+) -> Option<usize>
+where
+    A: Fn(usize) -> bool + Sync,
+{
+    use rayon::prelude::*;
+    let mut at = 0;
+    loop {
+        // Judged items up to the first unjudged one decide without asking.
+        while let Some(&i) = order.get(at) {
+            match verdicts[i] {
+                Some(true) => return Some(i),
+                Some(false) => at += 1,
+                None => break,
+            }
+        }
+        if at == order.len() {
+            return None;
+        }
+        let asked = verdicts.iter().filter(|v| v.is_some()).count();
+        let admitted = verdicts.iter().filter(|v| **v == Some(true)).count();
+        let batch = (asked + 1)
+            .div_ceil(admitted + 1)
+            .clamp(1, max_batch.max(1));
+        // The next unjudged items, up to an item already known to be admitted: past it
+        // nothing needs asking.
+        let ask: Vec<usize> = order[at..]
+            .iter()
+            .copied()
+            .take_while(|&i| verdicts[i] != Some(true))
+            .filter(|&i| verdicts[i].is_none())
+            .take(batch)
+            .collect();
+        let answers: Vec<bool> = ask.par_iter().map(|&i| admit(i)).collect();
+        for (&i, a) in ask.iter().zip(answers) {
+            verdicts[i] = Some(a);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -81,19 +137,45 @@ mod tests {
     fn rejected_items_are_skipped_and_asked_once() {
         let xs: Vec<f64> = (0..=10).map(|i| i as f64).collect();
         let d = |a: &f64, b: &f64| (a - b).abs();
-        let mut asked = Vec::new();
-        let picked = farthest_point_sampling_admitted(&xs, 3, 0, d, |i| {
-            asked.push(i);
+        let asked = std::sync::Mutex::new(Vec::new());
+        let picked = farthest_point_sampling_admitted(&xs, 3, 0, d, 1, |i| {
+            asked.lock().unwrap().push(i);
             i != 10
         });
         // 10 is rejected, so 9 is the farthest admitted, then the middle of 0 and 9.
         assert_eq!(picked, vec![0, 9, 4]);
-        assert_eq!(asked, vec![10, 9, 4]);
-        let none = farthest_point_sampling_admitted(&xs, 5, 0, d, |_| false);
+        assert_eq!(asked.into_inner().unwrap(), vec![10, 9, 4]);
+        let none = farthest_point_sampling_admitted(&xs, 5, 0, d, 1, |_| false);
         assert_eq!(none, vec![0]);
     }
 
     proptest! {
+        #[test]
+        fn asking_in_batches_picks_as_asking_one_by_one(
+            pts in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 2..60),
+            rejected in proptest::collection::vec(any::<bool>(), 60),
+            k in 1usize..12,
+            batch in 2usize..9,
+        ) {
+            let d = |a: &(f64, f64), b: &(f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+            let run = |batch: usize| {
+                let asked = std::sync::Mutex::new(vec![0usize; pts.len()]);
+                let picked = farthest_point_sampling_admitted(&pts, k, 0, d, batch, |i| {
+                    asked.lock().unwrap()[i] += 1;
+                    !rejected[i]
+                });
+                (picked, asked.into_inner().unwrap())
+            };
+            let (one, _) = run(1);
+            let (many, asked) = run(batch);
+            prop_assert_eq!(one, many.clone());
+            prop_assert!(asked.iter().all(|&n| n <= 1));
+            // A test that admits everything is asked one item at a time: no extra work.
+            if rejected[..pts.len()].iter().all(|r| !r) {
+                prop_assert_eq!(asked.iter().sum::<usize>(), many.len() - 1);
+            }
+        }
+
         #[test]
         fn greedy_choice_is_spread_out(pts in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 5..60), k in 2usize..5) {
             let d = |a: &(f64, f64), b: &(f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();

@@ -31,7 +31,7 @@ pub mod spheres;
 pub use collision::{CollisionChecker, TABLE_HEIGHT};
 pub use distance::SdfGrid;
 pub use error::{Error, Result, explain};
-pub use fps::{farthest_point_sampling, farthest_point_sampling_admitted};
+pub use fps::{farthest_point_sampling, farthest_point_sampling_admitted, first_admitted};
 pub use gripper::Gripper;
 pub use object::{Object, SurfaceSample};
 pub use path::{path_length, remaining_path_lengths, step_length};

@@ -216,7 +216,7 @@ impl Setup {
         grasps: &nmf_grasp::GraspConfig,
         robot: Robot,
         ik: IkOptions,
-        holds: &mut dyn FnMut(&Pose, &Pose) -> bool,
+        holds: &(dyn Fn(&Pose, &Pose) -> bool + Sync),
     ) -> Result<(Setup, Vec<String>)> {
         scene.validate()?;
         ik.validate()?;
@@ -294,13 +294,13 @@ pub fn reachable_goals(
     sdf: &nmf_core::distance::GridSpec,
     robot: &Robot,
     ik: &IkOptions,
-    holds: &mut dyn FnMut(&Pose, &Pose) -> bool,
+    holds: &(dyn Fn(&Pose, &Pose) -> bool + Sync),
 ) -> Result<ReachableGoals> {
     let place = placement(rest, scene);
     let planning = Scene::new(object.clone(), place, gripper.clone(), sdf, scene.bounds)?;
     let checker = CollisionChecker::new(gripper.clone());
     // The IK solutions found while the anchors are picked, kept for the goals.
-    let mut solved: Vec<(Pose, Vec<f64>)> = Vec::new();
+    let solved: std::sync::Mutex<Vec<(Pose, Vec<f64>)>> = Default::default();
     let goals = nmf_grasp::anchor_grasps(
         set,
         scene.anchors,
@@ -309,7 +309,7 @@ pub fn reachable_goals(
         &checker,
         |p| match nmf_plan::goal_configuration(&(place * p), &planning, robot, ik) {
             Some(q) => {
-                solved.push((*p, q));
+                solved.lock().expect("no IK solve panics").push((*p, q));
                 true
             }
             None => false,
@@ -327,6 +327,7 @@ pub fn reachable_goals(
             scene.place[1]
         )));
     }
+    let solved = solved.into_inner().expect("no IK solve panics");
     let configurations = goals
         .iter()
         .map(|g| {

@@ -25,7 +25,7 @@ fn setup() -> Setup {
         &grasps,
         Robot::panda(),
         IkOptions::default(),
-        &mut |_, _| true,
+        &|_, _| true,
     )
     .unwrap()
     .0
@@ -419,7 +419,7 @@ fn generate_validates_its_specification() {
         &nmf_grasp::GraspConfig::default(),
         Robot::panda(),
         ik,
-        &mut |_, _| true,
+        &|_, _| true,
     )
     .err()
     .unwrap();

@@ -3,7 +3,11 @@
 //! the grasps whose both goals are free and reachable; each anchor followed by its flip.
 
 use nalgebra::{UnitQuaternion, Vector3};
-use nmf_core::{CollisionChecker, Object, Pose, farthest_point_sampling_admitted, step_length};
+use std::sync::OnceLock;
+
+use nmf_core::{
+    CollisionChecker, Object, Pose, farthest_point_sampling_admitted, first_admitted, step_length,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::GraspSet;
@@ -44,25 +48,27 @@ pub fn grasp_distance(a: &Pose, b: &Pose) -> f64 {
 /// the object's pose in the world) and accepted by `reachable` (the gripper pose in the
 /// object frame; the caller's arm and placement); the anchor's grasp is also accepted by
 /// `holds` (its pose in the object frame and `rest`; asked once per grasp, last, as it may
-/// be a physics trial). The first anchor is the best-scoring such grasp; the rest follow by farthest point sampling under [`grasp_distance`], a
-/// grasp that fails a check giving way to the next farthest. Fewer than `k` anchors come
-/// back only when fewer grasps pass.
+/// be a physics trial). The first anchor is the best-scoring such grasp; the rest follow
+/// by farthest point sampling under [`grasp_distance`], a grasp that fails a check giving
+/// way to the next farthest. The grasps next in line are judged a few at a time, one on
+/// each of rayon's threads, with the same anchors as judging them one by one. Fewer than
+/// `k` anchors come back only when fewer grasps pass.
 pub fn anchor_grasps(
     set: &GraspSet,
     k: usize,
     object: &Object,
     rest: &Pose,
     checker: &CollisionChecker,
-    mut reachable: impl FnMut(&Pose) -> bool,
-    mut holds: impl FnMut(&Pose, &Pose) -> bool,
+    reachable: impl Fn(&Pose) -> bool + Sync,
+    holds: impl Fn(&Pose, &Pose) -> bool + Sync,
 ) -> Vec<Goal> {
     let collides =
         |p: &Pose| checker.collides_exact(object, p) || checker.hits_table_exact(&(rest * p));
     // Each grasp is judged once: the search for the first anchor and the sampling after
     // it may both ask about the same grasp.
-    let mut verdicts: Vec<Option<bool>> = vec![None; set.grasps.len()];
-    let mut admit = |i: usize| {
-        *verdicts[i].get_or_insert_with(|| {
+    let verdicts: Vec<OnceLock<bool>> = (0..set.grasps.len()).map(|_| OnceLock::new()).collect();
+    let admit = |i: usize| {
+        *verdicts[i].get_or_init(|| {
             let pose = set.grasps[i].pose;
             let twin = flipped(&pose);
             !collides(&pose)
@@ -72,9 +78,11 @@ pub fn anchor_grasps(
                 && holds(&pose, rest)
         })
     };
+    let batch = rayon::current_num_threads();
     let mut by_score: Vec<usize> = (0..set.grasps.len()).collect();
     by_score.sort_by(|&a, &b| set.grasps[b].score.total_cmp(&set.grasps[a].score));
-    let Some(best) = by_score.into_iter().find(|&i| admit(i)) else {
+    let mut asked = vec![None; set.grasps.len()];
+    let Some(best) = first_admitted(&by_score, batch, &admit, &mut asked) else {
         return Vec::new();
     };
     let picked = farthest_point_sampling_admitted(
@@ -82,6 +90,7 @@ pub fn anchor_grasps(
         k,
         best,
         |a, b| grasp_distance(&a.pose, &b.pose),
+        batch,
         admit,
     );
     picked

@@ -1,5 +1,8 @@
 //! Grasps on the built-in objects and on meshes made here.
 
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use nalgebra::{Point3, Vector3};
 use nmf_core::gripper::TCP_Z;
 use nmf_core::{CollisionChecker, Gripper, Object, step_length};
@@ -209,7 +212,7 @@ fn anchors_and_their_flips_are_all_reachable() {
     // too: the anchors are picked among those, not dropped after picking.
     let (object, rest, checker, set) = grasps_on("box_b");
     let tcp = |p: &nmf_core::Pose| p * Point3::new(0.0, 0.0, TCP_Z);
-    let mut asked = 0;
+    let asked = AtomicUsize::new(0);
     let goals = anchor_grasps(
         &set,
         8,
@@ -217,13 +220,14 @@ fn anchors_and_their_flips_are_all_reachable() {
         &rest,
         &checker,
         |p| {
-            asked += 1;
+            asked.fetch_add(1, Ordering::Relaxed);
             tcp(p).x > 0.0
         },
         |_, _| true,
     );
     assert_eq!(goals.len(), 16);
     assert!(goals.iter().all(|g| tcp(&g.pose).x > 0.0));
+    let asked = asked.into_inner();
     assert!(asked < set.grasps.len(), "{asked} of {}", set.grasps.len());
     // Nothing reachable: no goals.
     assert!(anchor_grasps(&set, 8, &object, &rest, &checker, |_| false, |_, _| true).is_empty());
@@ -236,7 +240,7 @@ fn anchors_are_picked_among_the_grasps_that_hold() {
     // with the rest pose the anchors are picked in.
     let (object, rest, checker, set) = grasps_on("box_b");
     let tcp = |p: &nmf_core::Pose| p * Point3::new(0.0, 0.0, TCP_Z);
-    let (mut reached, mut asked) = (0, Vec::new());
+    let (reached, asked) = (AtomicUsize::new(0), Mutex::new(Vec::new()));
     let goals = anchor_grasps(
         &set,
         8,
@@ -244,15 +248,16 @@ fn anchors_are_picked_among_the_grasps_that_hold() {
         &rest,
         &checker,
         |_| {
-            reached += 1;
+            reached.fetch_add(1, Ordering::Relaxed);
             true
         },
         |p, r| {
             assert_eq!(*r, rest);
-            asked.push(*p);
+            asked.lock().unwrap().push(*p);
             tcp(p).y > 0.0
         },
     );
+    let (reached, asked) = (reached.into_inner(), asked.into_inner().unwrap());
     assert_eq!(goals.len(), 16);
     assert!(goals.iter().all(|g| tcp(&g.pose).y > 0.0));
     assert_eq!(reached, 2 * asked.len());

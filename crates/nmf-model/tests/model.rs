@@ -32,7 +32,7 @@ fn dataset() -> &'static Path {
             &grasps,
             Robot::panda(),
             IkOptions::default(),
-            &mut |_, _| true,
+            &|_, _| true,
         )
         .unwrap();
         let spec = DatasetSpec {

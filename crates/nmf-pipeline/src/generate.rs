@@ -109,7 +109,7 @@ pub fn generate(config: &Config, args: &GenerateRequest) -> Result<GenerateResul
     let robot = crate::robot::load_robot(config, None, None)?;
     let gripper = Gripper::franka(config.gripper.opening)?;
     let grasps = config.grasps.sampler(config.sdf, seed);
-    let mut holds = crate::grasps::anchor_test(&object, config, None)?;
+    let holds = crate::grasps::anchor_test(&object, config, None)?;
     let (setup, notes) = pool
         .install(|| {
             Setup::new(
@@ -119,7 +119,7 @@ pub fn generate(config: &Config, args: &GenerateRequest) -> Result<GenerateResul
                 &grasps,
                 robot,
                 config.ik.options(seed),
-                &mut *holds,
+                &*holds,
             )
         })
         .context("setting up the scene")?;

@@ -116,7 +116,7 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
             .map(|g| g.pose)
             .collect()
     });
-    let mut holds = anchor_test(&object, config, verdicts)?;
+    let holds = anchor_test(&object, config, verdicts)?;
     let reachable = nmf_data::reachable_goals(
         &object,
         &rest.pose,
@@ -126,7 +126,7 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
         &config.sdf,
         &robot,
         &config.ik.options(seed),
-        &mut *holds,
+        &*holds,
     )?;
     if let Some(s) = &reachable.shortfall {
         log::warn!("{s}");
@@ -191,7 +191,7 @@ pub fn grasps(config: &Config, args: &GraspsRequest) -> Result<GraspsResult> {
 const ROBUST_SEED: u64 = 0x726f_6275_7374;
 
 /// A test of an anchor's grasp: its pose in the object frame, the object's rest pose.
-pub type AnchorTest = Box<dyn FnMut(&nmf_core::Pose, &nmf_core::Pose) -> bool + Send>;
+pub type AnchorTest = Box<dyn Fn(&nmf_core::Pose, &nmf_core::Pose) -> bool + Send + Sync>;
 
 /// The anchors' grasp test of `[grasps] anchors_hold`: the physics trial of
 /// `nmf grasps --physics` (the hand straight in from `trial.pregrasp`) at the grasp and at
