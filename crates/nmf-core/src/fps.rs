@@ -46,18 +46,39 @@ where
     nearest[first] = f64::NEG_INFINITY;
     let mut verdicts: Vec<Option<bool>> = vec![None; n];
     while picked.len() < k.min(n) {
-        // Farthest first; ties to the lowest index, as a scan for the maximum keeps the
-        // first.
-        let mut order: Vec<usize> = (0..n).filter(|&i| nearest[i] > f64::NEG_INFINITY).collect();
-        if order.is_empty() {
+        // The farthest item; ties to the lowest index.
+        let mut best = 0;
+        for i in 1..n {
+            if nearest[i] > nearest[best] {
+                best = i;
+            }
+        }
+        if nearest[best] == f64::NEG_INFINITY {
             break;
         }
-        order.sort_by(|&a, &b| nearest[b].total_cmp(&nearest[a]).then(a.cmp(&b)));
-        let best = first_admitted(&order, max_batch, &admit, &mut verdicts);
-        for &i in order.iter().take_while(|&&i| Some(i) != best) {
-            nearest[i] = f64::NEG_INFINITY;
+        match verdicts[best] {
+            Some(true) => {}
+            Some(false) => {
+                nearest[best] = f64::NEG_INFINITY;
+                continue;
+            }
+            None => {
+                // Ask it, and with it the next farthest unjudged items when the verdicts so
+                // far expect rejections (up to one known to be admitted: past it nothing
+                // needs asking).
+                let batch = batch_size(&verdicts, max_batch);
+                let ask = if batch == 1 {
+                    vec![best]
+                } else {
+                    let mut order: Vec<usize> =
+                        (0..n).filter(|&i| nearest[i] > f64::NEG_INFINITY).collect();
+                    order.sort_by(|&a, &b| nearest[b].total_cmp(&nearest[a]).then(a.cmp(&b)));
+                    unjudged(&order, &verdicts, batch)
+                };
+                ask_all(&ask, &admit, &mut verdicts);
+                continue;
+            }
         }
-        let Some(best) = best else { break };
         picked.push(best);
         nearest[best] = f64::NEG_INFINITY;
         for (i, d) in nearest.iter_mut().enumerate() {
@@ -84,7 +105,6 @@ pub fn first_admitted<A>(
 where
     A: Fn(usize) -> bool + Sync,
 {
-    use rayon::prelude::*;
     let mut at = 0;
     loop {
         // Judged items up to the first unjudged one decide without asking.
@@ -98,24 +118,42 @@ where
         if at == order.len() {
             return None;
         }
-        let asked = verdicts.iter().filter(|v| v.is_some()).count();
-        let admitted = verdicts.iter().filter(|v| **v == Some(true)).count();
-        let batch = (asked + 1)
-            .div_ceil(admitted + 1)
-            .clamp(1, max_batch.max(1));
-        // The next unjudged items, up to an item already known to be admitted: past it
-        // nothing needs asking.
-        let ask: Vec<usize> = order[at..]
-            .iter()
-            .copied()
-            .take_while(|&i| verdicts[i] != Some(true))
-            .filter(|&i| verdicts[i].is_none())
-            .take(batch)
-            .collect();
-        let answers: Vec<bool> = ask.par_iter().map(|&i| admit(i)).collect();
-        for (&i, a) in ask.iter().zip(answers) {
-            verdicts[i] = Some(a);
-        }
+        let batch = batch_size(verdicts, max_batch);
+        let ask = unjudged(&order[at..], verdicts, batch);
+        ask_all(&ask, admit, verdicts);
+    }
+}
+
+/// How many items to ask at once: as many as the verdicts so far say one admitted item
+/// takes (asked + 1 over admitted + 1), at least 1 and at most `max_batch`.
+fn batch_size(verdicts: &[Option<bool>], max_batch: usize) -> usize {
+    let asked = verdicts.iter().filter(|v| v.is_some()).count();
+    let admitted = verdicts.iter().filter(|v| **v == Some(true)).count();
+    (asked + 1)
+        .div_ceil(admitted + 1)
+        .clamp(1, max_batch.max(1))
+}
+
+/// The first `batch` unjudged items of `order`, up to an item known to be admitted.
+fn unjudged(order: &[usize], verdicts: &[Option<bool>], batch: usize) -> Vec<usize> {
+    order
+        .iter()
+        .copied()
+        .take_while(|&i| verdicts[i] != Some(true))
+        .filter(|&i| verdicts[i].is_none())
+        .take(batch)
+        .collect()
+}
+
+/// Asks `admit` about `items` on rayon's threads and records the verdicts.
+fn ask_all<A>(items: &[usize], admit: &A, verdicts: &mut [Option<bool>])
+where
+    A: Fn(usize) -> bool + Sync,
+{
+    use rayon::prelude::*;
+    let answers: Vec<bool> = items.par_iter().map(|&i| admit(i)).collect();
+    for (&i, a) in items.iter().zip(answers) {
+        verdicts[i] = Some(a);
     }
 }
 
