@@ -2,19 +2,17 @@
 //! the mean distance the gripper keypoints move.
 
 use crate::{Pose, gripper::KEYPOINTS};
-use nalgebra::Vector3;
+use nalgebra::Point3;
 
 /// Mean keypoint displacement between two gripper poses: (1/m) Σ_{x∈M} ‖(R_a x + T_a) −
 /// (R_b x + T_b)‖. This is also the planner's distance and the anchor-grasp distance.
 pub fn step_length(a: &Pose, b: &Pose) -> f64 {
-    // (R_a − R_b) x + (T_a − T_b): the two rotations as matrices once, instead of every
-    // keypoint rotated by both quaternions (the roadmap's searches call this per edge).
-    let d =
-        a.rotation.to_rotation_matrix().into_inner() - b.rotation.to_rotation_matrix().into_inner();
-    let t = a.translation.vector - b.translation.vector;
     KEYPOINTS
         .iter()
-        .map(|k| (d * Vector3::from(*k) + t).norm())
+        .map(|k| {
+            let x = Point3::from(*k);
+            (a * x - b * x).norm()
+        })
         .sum::<f64>()
         / KEYPOINTS.len() as f64
 }
@@ -40,30 +38,8 @@ pub fn remaining_path_lengths(poses: &[Pose]) -> Vec<f64> {
 mod tests {
     use super::*;
     use crate::{Gripper, se3::interpolate};
-    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
-    use proptest::prelude::*;
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
     use std::f64::consts::PI;
-
-    proptest! {
-        /// The matrix form equals the definition: each keypoint moved by both poses.
-        #[test]
-        fn step_length_is_the_mean_keypoint_displacement(
-            ta in prop::array::uniform3(-1.0..1.0f64), ra in prop::array::uniform3(-4.0..4.0f64),
-            tb in prop::array::uniform3(-1.0..1.0f64), rb in prop::array::uniform3(-4.0..4.0f64),
-        ) {
-            let pose = |t: [f64; 3], r: [f64; 3]| Isometry3::from_parts(
-                Translation3::from(Vector3::from(t)),
-                UnitQuaternion::from_scaled_axis(Vector3::from(r)),
-            );
-            let (a, b) = (pose(ta, ra), pose(tb, rb));
-            let want = KEYPOINTS
-                .iter()
-                .map(|k| (a * Point3::from(*k) - b * Point3::from(*k)).norm())
-                .sum::<f64>()
-                / 6.0;
-            prop_assert!((step_length(&a, &b) - want).abs() < 1e-12);
-        }
-    }
 
     /// Rotation by `angle` about axis `axis` through the TCP of the gripper at `base`.
     fn about_tcp(base: &Pose, axis: nalgebra::Unit<Vector3<f64>>, angle: f64) -> Pose {

@@ -253,18 +253,9 @@ impl LaneChain {
     }
 }
 
-/// A joint's motion about (or along) its z axis. The revolute quaternion is written out
-/// rather than built by the general axis–angle constructor, which normalises an axis
-/// known to be z on every joint of every forward kinematics.
 fn motion(kind: JointKind, v: f64) -> Pose {
     match kind {
-        JointKind::Revolute => {
-            let (s, c) = (0.5 * v).sin_cos();
-            Pose::from_parts(
-                Translation3::identity(),
-                UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, 0.0, 0.0, s)),
-            )
-        }
+        JointKind::Revolute => Pose::rotation(Vector3::z() * v),
         JointKind::Prismatic => Pose::translation(0.0, 0.0, v),
     }
 }
