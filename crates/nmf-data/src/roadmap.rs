@@ -41,14 +41,10 @@ pub struct RoadmapConfig {
     /// Spacing (m) of the collision checks along an edge.
     pub check_spacing: f64,
     /// Every stride-th waypoint of each trajectory (and its last) is joined to its
-    /// neighbours; 1 joins all. Larger is faster (the k-NN is the roadmap's main cost; see
-    /// BENCHMARKS.md for what 4 gives).
-    #[serde(default = "one")]
+    /// neighbours; the others pass their labels on along their own trajectory. 1 joins
+    /// all; 4 gives labels as consistent at a third of the k-NN, the roadmap's main cost
+    /// (see BENCHMARKS.md).
     pub stride: usize,
-}
-
-fn one() -> usize {
-    1
 }
 
 impl Default for RoadmapConfig {
@@ -57,7 +53,7 @@ impl Default for RoadmapConfig {
             neighbours: 8,
             radius: 0.05,
             check_spacing: 0.01,
-            stride: 1,
+            stride: 4,
         }
     }
 }
