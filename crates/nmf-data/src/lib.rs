@@ -1022,9 +1022,16 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
         Vec::with_capacity(total),
         Vec::with_capacity(total),
     );
-    let mut previous: Option<i64> = None;
-    let mut rows = Vec::with_capacity(names.len());
-    for name in &names {
+    /// What the roadmap reads of one file.
+    struct Columns {
+        poses: Vec<Pose>,
+        trajectory: Vec<i64>,
+        length: Vec<f32>,
+        goal: Vec<i32>,
+    }
+    // Files are read and rewritten in parallel (each is decoded and encoded on its own);
+    // an error is that of the first bad file in order, as when they went one by one.
+    let read = |name: &String| -> Result<Columns> {
         let path = dir.join(name);
         let mut pose: [Vec<f32>; 9] = Default::default();
         for (c, column) in pose.iter_mut().zip(files::POSE_COLUMNS) {
@@ -1040,20 +1047,39 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
                 path.display()
             )));
         }
-        for (i, &t) in trajectory.iter().enumerate() {
-            let v: [f64; 9] = std::array::from_fn(|k| pose[k][i] as f64);
-            poses.push(
+        let poses = (0..r)
+            .map(|i| {
+                let v: [f64; 9] = std::array::from_fn(|k| pose[k][i] as f64);
                 nmf_core::se3::pose_from_vec9(&v)
-                    .map_err(|e| Error::File(format!("{}: row {i}: {e}", path.display())))?,
-            );
+                    .map_err(|e| Error::File(format!("{}: row {i}: {e}", path.display())))
+            })
+            .collect::<Result<Vec<Pose>>>()?;
+        Ok(Columns {
+            poses,
+            trajectory,
+            length,
+            goal,
+        })
+    };
+    let mut previous: Option<i64> = None;
+    let mut rows = Vec::with_capacity(names.len());
+    for columns in names.par_iter().map(read).collect::<Vec<_>>() {
+        let Columns {
+            poses: file_poses,
+            trajectory,
+            length,
+            goal,
+        } = columns?;
+        for &t in &trajectory {
             if let Some(p) = previous {
                 continues.push(p == t);
             }
             previous = Some(t);
         }
+        poses.extend(file_poses);
         own.extend_from_slice(&length);
         goals.extend_from_slice(&goal);
-        rows.push(r);
+        rows.push(trajectory.len());
     }
     if previous.is_some() {
         continues.push(false);
@@ -1061,8 +1087,14 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
     let (labels, goals, stats) =
         roadmap::shortest_labels(&poses, &continues, &own, &goals, scene, config);
     drop((poses, continues, own));
-    let mut at = 0;
-    for (name, rows) in names.iter().zip(rows) {
+    let starts: Vec<usize> = rows
+        .iter()
+        .scan(0, |at, &r| {
+            *at += r;
+            Some(*at - r)
+        })
+        .collect();
+    let rewrite = |((name, &rows), &at): ((&String, &usize), &usize)| -> Result<String> {
         let path = dir.join(name);
         let mut c = files::read_trajectories(&path)?;
         if c.trajectory.len() != rows {
@@ -1073,10 +1105,17 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
         }
         c.path_length.copy_from_slice(&labels[at..at + rows]);
         c.goal.copy_from_slice(&goals[at..at + rows]);
-        at += rows;
         files::write_trajectories(&path, &c)?;
-        let entry = manifest.files.get_mut(name).expect("listed");
-        entry.sha256 = files::sha256(&path)?;
+        files::sha256(&path)
+    };
+    let sums: Vec<Result<String>> = names
+        .par_iter()
+        .zip(&rows)
+        .zip(&starts)
+        .map(rewrite)
+        .collect();
+    for (name, sum) in names.iter().zip(sums) {
+        manifest.files.get_mut(name).expect("listed").sha256 = sum?;
     }
     manifest.roadmap = Some(stats);
     Ok(())
