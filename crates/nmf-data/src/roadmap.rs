@@ -271,8 +271,17 @@ pub(crate) fn shortest_labels(
         stats.edges,
         started.elapsed()
     );
-    // Edge lengths in f32, the labels' precision.
-    let length = |u: usize, v: usize| step_length(&poses[u], &poses[v]) as f32;
+    // Edge lengths in f32, the labels' precision: each directed edge's once, in parallel,
+    // in the graph's order, for both searches.
+    let lengths: Vec<f32> = (0..n)
+        .into_par_iter()
+        .flat_map_iter(|u| {
+            graph
+                .neighbours(u)
+                .iter()
+                .map(move |&v| step_length(&poses[u], &poses[v as usize]) as f32)
+        })
+        .collect();
     let clear =
         |u: usize, v: usize| scene.straight_is_clear(&poses[u], &poses[v], config.check_spacing);
     // Shortest paths optimistically, taking every edge to be clear; the edges of those
@@ -281,7 +290,7 @@ pub(crate) fn shortest_labels(
     // the blocked ones and checks any other edge when it would shorten a label (few):
     // the shortest paths over the clear edges.
     let edge = |u: u32, v: u32| (u.min(v), u.max(v));
-    let (_, parent) = dijkstra(&graph, length, labels, |_, _| true, |_, _| {});
+    let (_, parent) = dijkstra(&graph, &lengths, labels, |_, _| true, |_, _| {});
     let mut tree_edges: Vec<(u32, u32)> = (0..n)
         .filter(|&v| parent[v] != NONE && !own_step(parent[v] as usize, v))
         .map(|v| edge(parent[v], v as u32))
@@ -327,7 +336,7 @@ pub(crate) fn shortest_labels(
         }
         ok
     };
-    let (dist, _) = dijkstra(&graph, length, labels, usable, |v, p| {
+    let (dist, _) = dijkstra(&graph, &lengths, labels, usable, |v, p| {
         goal[v] = goal[p as usize];
     });
     log::debug!(
@@ -424,13 +433,14 @@ impl Graph {
 }
 
 /// Dijkstra from every waypoint at once, each starting at its own label, over the edges
-/// `usable` allows, of lengths `length`; ties broken by index, so the result does not
-/// depend on the thread count. `settled(v, p)` is called as each waypoint `v` settles
-/// with a parent `p` on its shortest path (so `p` settled before). Returns the distances
-/// and each waypoint's parent (`NONE` for those that kept their own label).
+/// `usable` allows, of lengths `lengths` (one a directed edge, in the graph's order); ties
+/// broken by index, so the result does not depend on the thread count. `settled(v, p)` is
+/// called as each waypoint `v` settles with a parent `p` on its shortest path (so `p`
+/// settled before). Returns the distances and each waypoint's parent (`NONE` for those
+/// that kept their own label).
 fn dijkstra(
     graph: &Graph,
-    length: impl Fn(usize, usize) -> f32,
+    lengths: &[f32],
     labels: &[f32],
     mut usable: impl FnMut(u32, u32) -> bool,
     mut settled: impl FnMut(usize, u32),
@@ -472,12 +482,13 @@ fn dijkstra(
         if parent[u] != NONE {
             settled(u, parent[u]);
         }
-        for &v in graph.neighbours(u) {
+        let edges = graph.offsets[u]..graph.offsets[u + 1];
+        for (&v, &length) in graph.targets[edges.clone()].iter().zip(&lengths[edges]) {
             let v = v as usize;
             if done[v] {
                 continue;
             }
-            let candidate = dist[u] + length(u, v) as f64;
+            let candidate = dist[u] + length as f64;
             // Gains below a micrometre are rounding (a trajectory's own steps recomputed
             // from the stored f32 poses), not a shorter way.
             if candidate >= dist[v] - 1e-6 || !usable(u as u32, v as u32) {
@@ -689,7 +700,10 @@ mod tests {
             let length = |u: usize, v: usize| lengths[&(u.min(v), u.max(v))];
             let labels: Vec<f32> = labels[..n].iter().map(|&l| l as f32 * 1e-3).collect();
             let mut order = Vec::new();
-            let (dist, parent) = dijkstra(&graph, length, &labels, |_, _| true, |v, p| {
+            let directed: Vec<f32> = (0..n)
+                .flat_map(|u| graph.neighbours(u).iter().map(move |&v| length(u, v as usize)))
+                .collect();
+            let (dist, parent) = dijkstra(&graph, &directed, &labels, |_, _| true, |v, p| {
                 order.push((v, p));
             });
             let mut reference: Vec<f64> = labels.iter().map(|&l| l as f64).collect();
