@@ -1076,10 +1076,11 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
             }
             previous = Some(t);
         }
+        // Each file's first row among all and its row count.
+        rows.push((poses.len(), trajectory.len()));
         poses.extend(file_poses);
         own.extend_from_slice(&length);
         goals.extend_from_slice(&goal);
-        rows.push(trajectory.len());
     }
     if previous.is_some() {
         continues.push(false);
@@ -1087,14 +1088,7 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
     let (labels, goals, stats) =
         roadmap::shortest_labels(&poses, &continues, &own, &goals, scene, config);
     drop((poses, continues, own));
-    let starts: Vec<usize> = rows
-        .iter()
-        .scan(0, |at, &r| {
-            *at += r;
-            Some(*at - r)
-        })
-        .collect();
-    let rewrite = |((name, &rows), &at): ((&String, &usize), &usize)| -> Result<String> {
+    let rewrite = |(name, &(at, rows)): (&String, &(usize, usize))| -> Result<String> {
         let path = dir.join(name);
         let mut c = files::read_trajectories(&path)?;
         if c.trajectory.len() != rows {
@@ -1108,12 +1102,7 @@ fn relabel(dir: &Path, manifest: &mut Manifest, scene: &Scene) -> Result<()> {
         files::write_trajectories(&path, &c)?;
         files::sha256(&path)
     };
-    let sums: Vec<Result<String>> = names
-        .par_iter()
-        .zip(&rows)
-        .zip(&starts)
-        .map(rewrite)
-        .collect();
+    let sums: Vec<Result<String>> = names.par_iter().zip(&rows).map(rewrite).collect();
     for (name, sum) in names.iter().zip(sums) {
         manifest.files.get_mut(name).expect("listed").sha256 = sum?;
     }

@@ -273,15 +273,7 @@ pub(crate) fn shortest_labels(
     );
     // Edge lengths in f32, the labels' precision: each directed edge's once, in parallel,
     // in the graph's order, for both searches.
-    let lengths: Vec<f32> = (0..n)
-        .into_par_iter()
-        .flat_map_iter(|u| {
-            graph
-                .neighbours(u)
-                .iter()
-                .map(move |&v| step_length(&poses[u], &poses[v as usize]) as f32)
-        })
-        .collect();
+    let lengths = graph.per_edge(|u, v| step_length(&poses[u], &poses[v]) as f32);
     let clear =
         |u: usize, v: usize| scene.straight_is_clear(&poses[u], &poses[v], config.check_spacing);
     // Shortest paths optimistically, taking every edge to be clear; the edges of those
@@ -427,8 +419,22 @@ impl Graph {
         Graph { offsets, targets }
     }
 
+    /// Waypoint `i`'s edges as indices into `targets` (and into any per-edge array).
+    fn edges(&self, i: usize) -> std::ops::Range<usize> {
+        self.offsets[i]..self.offsets[i + 1]
+    }
+
     fn neighbours(&self, i: usize) -> &[u32] {
-        &self.targets[self.offsets[i]..self.offsets[i + 1]]
+        &self.targets[self.edges(i)]
+    }
+
+    /// `f(u, v)` for each directed edge, in parallel, in the graph's order.
+    fn per_edge(&self, f: impl Fn(usize, usize) -> f32 + Sync) -> Vec<f32> {
+        let f = &f;
+        (0..self.offsets.len() - 1)
+            .into_par_iter()
+            .flat_map_iter(|u| self.neighbours(u).iter().map(move |&v| f(u, v as usize)))
+            .collect()
     }
 }
 
@@ -482,8 +488,7 @@ fn dijkstra(
         if parent[u] != NONE {
             settled(u, parent[u]);
         }
-        let edges = graph.offsets[u]..graph.offsets[u + 1];
-        for (&v, &length) in graph.targets[edges.clone()].iter().zip(&lengths[edges]) {
+        for (&v, &length) in graph.neighbours(u).iter().zip(&lengths[graph.edges(u)]) {
             let v = v as usize;
             if done[v] {
                 continue;
@@ -700,10 +705,7 @@ mod tests {
             let length = |u: usize, v: usize| lengths[&(u.min(v), u.max(v))];
             let labels: Vec<f32> = labels[..n].iter().map(|&l| l as f32 * 1e-3).collect();
             let mut order = Vec::new();
-            let directed: Vec<f32> = (0..n)
-                .flat_map(|u| graph.neighbours(u).iter().map(move |&v| length(u, v as usize)))
-                .collect();
-            let (dist, parent) = dijkstra(&graph, &directed, &labels, |_, _| true, |v, p| {
+            let (dist, parent) = dijkstra(&graph, &graph.per_edge(length), &labels, |_, _| true, |v, p| {
                 order.push((v, p));
             });
             let mut reference: Vec<f64> = labels.iter().map(|&l| l as f64).collect();
