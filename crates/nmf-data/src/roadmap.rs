@@ -45,6 +45,12 @@ pub struct RoadmapConfig {
     /// all; 4 gives labels as consistent at a third of the k-NN, the roadmap's main cost
     /// (see BENCHMARKS.md).
     pub stride: usize,
+    /// Of the joined waypoints of each trajectory, every query_stride-th from its start,
+    /// and its last, looks for its nearest waypoints; the others are joined by those
+    /// that find them. The k-d tree queries are the roadmap's main cost: 2 makes a
+    /// third fewer at nearly the same label consistency; 1 queries from every joined
+    /// waypoint (see BENCHMARKS.md).
+    pub query_stride: usize,
 }
 
 impl Default for RoadmapConfig {
@@ -54,6 +60,7 @@ impl Default for RoadmapConfig {
             radius: 0.05,
             check_spacing: 0.01,
             stride: 4,
+            query_stride: 2,
         }
     }
 }
@@ -74,7 +81,8 @@ impl RoadmapConfig {
             |v| v > 0.0 && v <= 1.0,
             "(0, 1]",
         )?;
-        check::count("roadmap.stride", self.stride, 1, 1_000_000)
+        check::count("roadmap.stride", self.stride, 1, 1_000_000)?;
+        check::count("roadmap.query_stride", self.query_stride, 1, 1_000_000)
     }
 
     /// No roadmap: what datasets made before roadmap labels read as.
@@ -153,12 +161,16 @@ pub(crate) fn shortest_labels(
     // its last (the grasp); the others keep only their own steps, along which the labels
     // pass on.
     let stride = config.stride.max(1);
+    let query_stride = stride * config.query_stride.max(1);
     let mut nodes: Vec<u32> = Vec::new();
+    // Whether each node looks for its neighbours.
+    let mut asks: Vec<bool> = Vec::new();
     let mut position = 0usize;
     for (i, &more) in continues.iter().enumerate() {
         let last = i + 1 == n || !more;
         if position.is_multiple_of(stride) || last {
             nodes.push(i as u32);
+            asks.push(position.is_multiple_of(query_stride) || last);
         }
         position = if last { 0 } else { position + 1 };
     }
@@ -181,6 +193,20 @@ pub(crate) fn shortest_labels(
     }
     drop(by_key);
     unique.sort_unstable();
+    // A vertex looks for neighbours when any of its waypoints asks.
+    let mut vertex_asks = vec![false; unique.len()];
+    {
+        let mut vertex_of = vec![0u32; nodes.len()];
+        for (u, &a) in unique.iter().enumerate() {
+            vertex_of[a as usize] = u as u32;
+        }
+        for (a, &ask) in asks.iter().enumerate() {
+            if ask {
+                vertex_asks[vertex_of[first[a] as usize] as usize] = true;
+            }
+        }
+    }
+    drop(asks);
     let tree: ImmutableKdTree<f32, 9> = {
         let unique_keys: Vec<[f32; 9]> = unique.iter().map(|&a| keys[a as usize]).collect();
         drop(keys);
@@ -207,7 +233,11 @@ pub(crate) fn shortest_labels(
     // visit the same leaves while they are in cache; each answer is the same in any order.
     let mut leaves = tree.iter();
     loop {
-        let block: Vec<(u32, [f32; 9])> = leaves.by_ref().take(1 << 14).collect();
+        let block: Vec<(u32, [f32; 9])> = leaves
+            .by_ref()
+            .filter(|(u, _)| vertex_asks[*u as usize])
+            .take(1 << 14)
+            .collect();
         if block.is_empty() {
             break;
         }
@@ -596,6 +626,7 @@ mod tests {
             radius: 0.1,
             check_spacing: 0.01,
             stride: 1,
+            query_stride: 1,
         };
         let (out, goal, stats) =
             shortest_labels(&poses, &continues(&ids), &labels, &goals, &scene, &config);
@@ -619,17 +650,28 @@ mod tests {
         assert!(stats.rejected > 0 && stats.checked >= stats.rejected);
         assert!(stats.shortened > 0 && stats.mean_after < stats.mean_before);
         assert_eq!(stats.waypoints, poses.len() as u64);
-        // Joining every 3rd waypoint only: the same shortcut (both starts are joined; the
-        // goal index may then be either of the two at the goal's pose).
-        let sparse = RoadmapConfig {
-            stride: 3,
-            ..config
-        };
-        let (out3, _, stats3) =
-            shortest_labels(&poses, &continues(&ids), &labels, &goals, &scene, &sparse);
-        assert!((0.2..=0.241).contains(&out3[s2]), "{}", out3[s2]);
-        assert!(out3[s1] > 0.8);
-        assert!(stats3.edges < stats.edges);
+        // Joining every 3rd waypoint only, or each trajectory's first and last alone
+        // asking for neighbours (the others joined only by those that find them): the
+        // same shortcut, over fewer edges (the goal index may then be either of the two
+        // at the goal's pose).
+        let sparse = [
+            RoadmapConfig {
+                stride: 3,
+                ..config.clone()
+            },
+            RoadmapConfig {
+                query_stride: 1000,
+                ..config
+            },
+        ];
+        for sparse in &sparse {
+            let (fewer, _, few) =
+                shortest_labels(&poses, &continues(&ids), &labels, &goals, &scene, sparse);
+            assert!((0.2..=0.241).contains(&fewer[s2]), "{}", fewer[s2]);
+            assert!(fewer[s1] > 0.8);
+            assert!(fewer.iter().zip(&labels).all(|(a, b)| a <= b));
+            assert!(few.edges < stats.edges && few.edges > 0);
+        }
         // Off: the labels as they were.
         let (same, _, _) = shortest_labels(
             &poses,

@@ -634,6 +634,7 @@ mod tests {
         // An infinite far corner once passed and left `null` in the manifest.
         assert!(err("[dataset]\nbounds = [[0, 0, 0], [1, 1, inf]]\n").contains("dataset.bounds"));
         assert!(err("[roadmap]\nstride = 0\n").contains("roadmap.stride"));
+        assert!(err("[roadmap]\nquery_stride = 0\n").contains("roadmap.query_stride"));
         assert!(err("[dataset]\nchunk = 0\n").contains("dataset.chunk"));
         // A fixed-size array given too many or too few values.
         let e = err("[robot]\nbase = [0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0]\n");
