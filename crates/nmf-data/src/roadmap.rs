@@ -45,11 +45,12 @@ pub struct RoadmapConfig {
     /// all; 4 gives labels as consistent at a third of the k-NN, the roadmap's main cost
     /// (see BENCHMARKS.md).
     pub stride: usize,
-    /// Of the joined waypoints of each trajectory, every query_stride-th from its start,
-    /// and its last, looks for its nearest waypoints; the others are joined by those
-    /// that find them. The k-d tree queries are the roadmap's main cost: 2 makes a
-    /// third fewer at nearly the same label consistency; 1 queries from every joined
-    /// waypoint (see BENCHMARKS.md).
+    /// Of the joined waypoints of each trajectory, every query_stride-th counted back
+    /// from its last (the grasp, which always asks) looks for its nearest waypoints; the
+    /// others are joined by those that find them. The k-d tree queries are the roadmap's
+    /// main cost: 2 leaves a third of them (a near-goal trajectory, a few waypoints long,
+    /// then asks from its grasp alone) at nearly the same label consistency; 1 queries
+    /// from every joined waypoint (see BENCHMARKS.md).
     pub query_stride: usize,
 }
 
@@ -161,16 +162,20 @@ pub(crate) fn shortest_labels(
     // its last (the grasp); the others keep only their own steps, along which the labels
     // pass on.
     let stride = config.stride.max(1);
-    let query_stride = stride * config.query_stride.max(1);
+    let query_stride = config.query_stride.max(1);
     let mut nodes: Vec<u32> = Vec::new();
-    // Whether each node looks for its neighbours.
+    // Whether each node looks for its neighbours: every `query_stride`-th of its
+    // trajectory's nodes counted back from the grasp.
     let mut asks: Vec<bool> = Vec::new();
     let mut position = 0usize;
     for (i, &more) in continues.iter().enumerate() {
         let last = i + 1 == n || !more;
         if position.is_multiple_of(stride) || last {
             nodes.push(i as u32);
-            asks.push(position.is_multiple_of(query_stride) || last);
+        }
+        if last {
+            let m = nodes.len() - asks.len();
+            asks.extend((0..m).map(|k| (m - 1 - k).is_multiple_of(query_stride)));
         }
         position = if last { 0 } else { position + 1 };
     }
@@ -650,17 +655,16 @@ mod tests {
         assert!(stats.rejected > 0 && stats.checked >= stats.rejected);
         assert!(stats.shortened > 0 && stats.mean_after < stats.mean_before);
         assert_eq!(stats.waypoints, poses.len() as u64);
-        // Joining every 3rd waypoint only, or each trajectory's first and last alone
-        // asking for neighbours (the others joined only by those that find them): the
-        // same shortcut, over fewer edges (the goal index may then be either of the two
-        // at the goal's pose).
+        // Joining every 3rd waypoint only, or every 2nd asking for neighbours (the others
+        // joined only by those that find them): the same shortcut, over fewer edges (the
+        // goal index may then be either of the two at the goal's pose).
         let sparse = [
             RoadmapConfig {
                 stride: 3,
                 ..config.clone()
             },
             RoadmapConfig {
-                query_stride: 1000,
+                query_stride: 2,
                 ..config
             },
         ];

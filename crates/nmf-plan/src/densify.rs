@@ -120,7 +120,8 @@ pub fn goal_configuration(
 /// The gripper pose (world) at arm configuration `q`, and whether it is clear: the
 /// gripper exactly, via the scene; the rest of the arm as spheres against itself, the
 /// table and the object, but for `gripper_link`'s (`world` is the spheres' scratch
-/// space).
+/// space; the checks place only the links they come close with, [`Robot::place_all`] the
+/// rest).
 fn is_clear(
     q: &[f64],
     scene: &Scene,
@@ -128,7 +129,7 @@ fn is_clear(
     gripper_link: Option<usize>,
     world: &mut WorldSpheres,
 ) -> (Pose, bool) {
-    robot.world_spheres(q, world);
+    robot.world_frames(q, world);
     let gripper = robot.tcp_of(world) * Gripper::tcp().inverse();
     let clear = scene.is_clear(&gripper)
         && !robot.self_collides(world)
@@ -205,6 +206,7 @@ pub fn densify(
     // The arm's spheres at this waypoint and at the one before (swapped, not copied).
     let (mut world, mut last_world) = (WorldSpheres::default(), WorldSpheres::default());
     let mut between = WorldSpheres::default();
+    let mut mid = Vec::with_capacity(robot.dof());
     let mut poses = Vec::with_capacity(joints.len());
     let mut last_gripper: Option<Pose> = None;
     for (i, q) in joints.iter().enumerate() {
@@ -212,17 +214,17 @@ pub fn densify(
         if !clear {
             return Err(DensifyFailure::Collision(i));
         }
+        // Every sphere, for the largest move to the next waypoint; the motion's samples
+        // between need only the spheres their checks place.
+        robot.place_all(&mut world);
         if let Some(last) = &last_gripper {
             let moved = sweep(last, &gripper, reach)
                 .max(largest_move(last_world.centers(), world.centers()));
             let steps = (moved / config.motion_resolution).ceil() as usize;
             for s in 1..steps {
                 let t = s as f64 / steps as f64;
-                let mid: Vec<f64> = joints[i - 1]
-                    .iter()
-                    .zip(q)
-                    .map(|(a, b)| a + (b - a) * t)
-                    .collect();
+                mid.clear();
+                mid.extend(joints[i - 1].iter().zip(q).map(|(a, b)| a + (b - a) * t));
                 if !check(&mid, &mut between).1 {
                     return Err(DensifyFailure::MotionCollision(i - 1));
                 }

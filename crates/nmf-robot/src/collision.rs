@@ -190,8 +190,15 @@ impl Robot {
     /// World positions of every sphere at `q` ([`WorldSpheres::centers`]).
     pub fn world_spheres(&self, q: &[f64], out: &mut WorldSpheres) {
         self.world_frames(q, out);
+        self.place_all(out);
+    }
+
+    /// Places the spheres the checks since [`Robot::world_frames`] left unplaced, so that
+    /// [`WorldSpheres::centers`] holds them all: [`Robot::world_spheres`] in two steps, for
+    /// a caller that needs every centre only once its checks have passed.
+    pub fn place_all(&self, world: &mut WorldSpheres) {
         for l in 0..self.links.len() {
-            self.place(out, l);
+            self.place(world, l);
         }
     }
 

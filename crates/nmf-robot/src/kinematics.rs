@@ -66,7 +66,7 @@ impl Robot {
         out.clear();
         let mut f = self.base;
         for (j, &v) in self.joints.iter().zip(q) {
-            f *= j.origin * motion(j.kind, v);
+            f *= moved(&j.origin, j.kind, v);
             out.push(f);
         }
     }
@@ -88,7 +88,7 @@ impl Robot {
     pub fn tcp(&self, q: &[f64]) -> Pose {
         let mut f = self.base;
         for (j, &v) in self.joints.iter().zip(q) {
-            f *= j.origin * motion(j.kind, v);
+            f *= moved(&j.origin, j.kind, v);
         }
         f * self.tip_offset()
     }
@@ -253,9 +253,57 @@ impl LaneChain {
     }
 }
 
-fn motion(kind: JointKind, v: f64) -> Pose {
+/// `origin` followed by the joint's motion by `v` about (along) its z axis: the same bits
+/// as `origin * Pose::rotation(Vector3::z() * v)` for a revolute joint, for about half the
+/// arithmetic. nalgebra builds that rotation as the exponential of (v/2)·k and multiplies
+/// through its zero x and y parts (exact additions of zero), which this leaves out; the
+/// motion's zero translation leaves `origin`'s as it is.
+fn moved(origin: &Pose, kind: JointKind, v: f64) -> Pose {
     match kind {
-        JointKind::Revolute => Pose::rotation(Vector3::z() * v),
-        JointKind::Prismatic => Pose::translation(0.0, 0.0, v),
+        JointKind::Revolute => {
+            let h = v / 2.0;
+            let nn = h * h;
+            if nn <= f64::EPSILON * f64::EPSILON {
+                return *origin;
+            }
+            let n = nn.sqrt();
+            let (z, w) = (h * (n.sin() / n), n.cos());
+            let a = origin.rotation.coords;
+            let (ax, ay, az, aw) = (a[0], a[1], a[2], a[3]);
+            let r = nalgebra::Quaternion::new(
+                aw * w - az * z,
+                ax * w + ay * z,
+                ay * w - ax * z,
+                aw * z + az * w,
+            );
+            Pose::from_parts(
+                origin.translation,
+                nalgebra::UnitQuaternion::new_unchecked(r),
+            )
+        }
+        JointKind::Prismatic => origin * Pose::translation(0.0, 0.0, v),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The written-out joint motion gives nalgebra's bits, so datasets stay the same.
+        #[test]
+        fn a_revolute_motion_is_nalgebras_to_the_bit(
+            v in prop_oneof![-7.0..7.0f64, -1e-15..1e-15f64, Just(0.0)],
+            axis in prop::array::uniform3(-1.0..1.0f64),
+            angle in -3.2..3.2f64,
+            t in prop::array::uniform3(-1.0..1.0f64),
+        ) {
+            let origin = Pose::new(Vector3::from(t), Vector3::from(axis) * angle);
+            let expected = origin * Pose::rotation(Vector3::z() * v);
+            let got = moved(&origin, JointKind::Revolute, v);
+            prop_assert_eq!(got.rotation.coords, expected.rotation.coords);
+            prop_assert_eq!(got.translation.vector, expected.translation.vector);
+        }
     }
 }
