@@ -154,16 +154,21 @@ impl Robot {
             e.fixed_rows::<3>(0).norm() <= o.position_tolerance
                 && e.fixed_rows::<3>(3).norm() <= o.rotation_tolerance
         };
+        // The joint frames' buffer is reused across the iterations.
+        let mut frames = Vec::with_capacity(self.dof());
         for it in 0..o.max_iterations {
             // One pass of FK gives both the error and the Jacobian.
-            let (tcp, j) = self.tcp_and_jacobian(&q);
+            self.joint_frames_into(&q, &mut frames);
+            let tcp = self.tcp_at(&frames);
             let e = pose_error(target, &tcp);
             if converged(&e) {
                 return result(q, &e, it, true);
             }
-            let jjt = &j * j.transpose() + Matrix6::identity() * (o.damping * o.damping);
+            let j = self.jacobian_at(&frames, &tcp);
+            let jt = j.transpose();
+            let jjt = &j * &jt + Matrix6::identity() * (o.damping * o.damping);
             let Some(y) = jjt.lu().solve(&e) else { break };
-            let mut dq = j.transpose() * y;
+            let mut dq = &jt * y;
             let largest = dq.amax();
             if largest > o.max_step {
                 dq *= o.max_step / largest;
