@@ -302,8 +302,11 @@ mod tests {
             let origin = Pose::new(Vector3::from(t), Vector3::from(axis) * angle);
             let expected = origin * Pose::rotation(Vector3::z() * v);
             let got = moved(&origin, JointKind::Revolute, v);
-            prop_assert_eq!(got.rotation.coords, expected.rotation.coords);
-            prop_assert_eq!(got.translation.vector, expected.translation.vector);
+            let bits = |p: &Pose| {
+                let (r, t) = (p.rotation.coords, p.translation.vector);
+                [r[0], r[1], r[2], r[3], t[0], t[1], t[2]].map(f64::to_bits)
+            };
+            prop_assert_eq!(bits(&got), bits(&expected));
         }
     }
 }
