@@ -198,20 +198,13 @@ pub(crate) fn shortest_labels(
     }
     drop(by_key);
     unique.sort_unstable();
-    // A vertex looks for neighbours when any of its waypoints asks.
-    let mut vertex_asks = vec![false; unique.len()];
-    {
-        let mut vertex_of = vec![0u32; nodes.len()];
-        for (u, &a) in unique.iter().enumerate() {
-            vertex_of[a as usize] = u as u32;
-        }
-        for (a, &ask) in asks.iter().enumerate() {
-            if ask {
-                vertex_asks[vertex_of[first[a] as usize] as usize] = true;
-            }
+    // A vertex looks for neighbours when any of its waypoints asks: the ask passes to the
+    // vertex's first waypoint, which stands for it.
+    for a in 0..asks.len() {
+        if asks[a] {
+            asks[first[a] as usize] = true;
         }
     }
-    drop(asks);
     let tree: ImmutableKdTree<f32, 9> = {
         let unique_keys: Vec<[f32; 9]> = unique.iter().map(|&a| keys[a as usize]).collect();
         drop(keys);
@@ -240,7 +233,7 @@ pub(crate) fn shortest_labels(
     loop {
         let block: Vec<(u32, [f32; 9])> = leaves
             .by_ref()
-            .filter(|(u, _)| vertex_asks[*u as usize])
+            .filter(|(u, _)| asks[unique[*u as usize] as usize])
             .take(1 << 14)
             .collect();
         if block.is_empty() {
@@ -252,7 +245,7 @@ pub(crate) fn shortest_labels(
             found[at..at + list.len()].copy_from_slice(&list);
         }
     }
-    drop(tree);
+    drop((tree, asks));
     log::debug!(
         "roadmap: k-d tree over {} poses and their neighbours in {:.1?}",
         unique.len(),
