@@ -1,7 +1,7 @@
 //! Inverse kinematics by damped least squares with joint-limit clamping and seeded random
 //! restarts.
 
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::{Matrix6, Matrix6xX, Vector6};
 use nmf_core::Pose;
 use nmf_core::check::{self, OutOfRange};
 use rand::{RngExt, SeedableRng};
@@ -166,7 +166,7 @@ impl Robot {
             }
             let j = self.jacobian_at(&frames, &tcp);
             let jt = j.transpose();
-            let jjt = &j * &jt + Matrix6::identity() * (o.damping * o.damping);
+            let jjt = gram(&j) + Matrix6::identity() * (o.damping * o.damping);
             let Some(y) = jjt.lu().solve(&e) else { break };
             let mut dq = &jt * y;
             let largest = dq.amax();
@@ -184,10 +184,72 @@ impl Robot {
     }
 }
 
+/// J Jᵀ for the 6 × n Jacobian, each entry a fused multiply-add chain over the joints in
+/// order from zero: the bits of nalgebra's product, which for more than 5 joints goes
+/// through matrixmultiply's FMA kernel on a CPU with FMA, without that path's packing
+/// buffers and dispatch, which cost more than the 6 × 6 × n products themselves.
+fn gram(j: &Matrix6xX<f64>) -> Matrix6<f64> {
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    if std::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has FMA, checked just above.
+        return unsafe { gram_fma(j) };
+    }
+    gram_chain(j)
+}
+
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+#[target_feature(enable = "fma")]
+unsafe fn gram_fma(j: &Matrix6xX<f64>) -> Matrix6<f64> {
+    gram_chain(j)
+}
+
+/// `mul_add` is correctly rounded everywhere: the FMA instruction where the caller
+/// enables it, the C library's `fma` otherwise; the same bits either way.
+#[inline(always)]
+fn gram_chain(j: &Matrix6xX<f64>) -> Matrix6<f64> {
+    let mut out = Matrix6::zeros();
+    for r in 0..6 {
+        for c in 0..6 {
+            let mut acc = 0.0;
+            for k in 0..j.ncols() {
+                acc = j[(r, k)].mul_add(j[(c, k)], acc);
+            }
+            out[(r, c)] = acc;
+        }
+    }
+    out
+}
+
 /// TCP error towards `target`: translation, then the rotation vector (axis · angle)
 /// taking the current orientation to the target's, both in the world frame.
 fn pose_error(target: &Pose, tcp: &Pose) -> Vector6<f64> {
     let dp = target.translation.vector - tcp.translation.vector;
     let dr = (target.rotation * tcp.rotation.inverse()).scaled_axis();
     Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// For more than 5 joints on a CPU with FMA (nalgebra then runs matrixmultiply's FMA
+        /// kernel) the Gram matrix is nalgebra's product to the bit, so IK's answers stay
+        /// the same.
+        #[test]
+        fn the_gram_matrix_is_nalgebras_product_to_the_bit(
+            n in 6usize..10,
+            values in proptest::collection::vec(-2.0..2.0f64, 60),
+        ) {
+            let j = Matrix6xX::from_iterator(n, values.into_iter().take(6 * n));
+            let expected = &j * j.transpose();
+            let got = gram(&j);
+            if std::is_x86_feature_detected!("fma") {
+                prop_assert_eq!(got.map(f64::to_bits), expected.map(f64::to_bits));
+            } else {
+                prop_assert!((got - expected).amax() < 1e-12);
+            }
+        }
+    }
 }
