@@ -745,6 +745,9 @@ fn push_pose(cols: &mut [Vec<f32>; 9], p: &Pose) {
     }
 }
 
+/// A chunk written: its index, its files' entries and its counts.
+type Written = (u64, BTreeMap<String, FileEntry>, Counts);
+
 fn write_chunk(
     dir: &Path,
     c: u64,
@@ -895,26 +898,47 @@ pub fn generate(
     let chunks = spec.trajectories.div_ceil(spec.chunk);
     let done_slots = |m: &Manifest| m.chunks.values().map(|c| c.slots).sum::<u64>();
     progress(done_slots(&manifest));
+    let done = std::sync::atomic::AtomicU64::new(done_slots(&manifest));
+    // Each chunk's files are written while the next chunk's slots run: the writing, one
+    // task, takes one thread and the slots the rest (and all of them once it is done).
+    // A chunk enters the progress file once its files are complete, as before.
+    let written = |manifest: &mut Manifest, chunk: Option<Result<Written>>| -> Result<()> {
+        if let Some(w) = chunk {
+            let (c, entries, counts) = w?;
+            manifest.files.extend(entries);
+            manifest.chunks.insert(c, counts);
+            write_json(&progress_path, manifest)?;
+        }
+        Ok(())
+    };
+    let mut pending: Option<(u64, Vec<Slot>)> = None;
+    let write = |pending: Option<(u64, Vec<Slot>)>| {
+        pending.map(|(c, slots)| {
+            let (entries, counts) = write_chunk(dir, c, c * spec.chunk, &slots)?;
+            Ok((c, entries, counts))
+        })
+    };
     for c in (0..chunks).filter(|c| c % shard.count == shard.index) {
         if manifest.chunks.contains_key(&c) {
             continue;
         }
         let first = c * spec.chunk;
         let last = ((c + 1) * spec.chunk).min(spec.trajectories);
-        let done = std::sync::atomic::AtomicU64::new(done_slots(&manifest));
-        let slots: Vec<Slot> = (first..last)
-            .into_par_iter()
-            .map(|k| {
-                let s = run_slot(k, setup, spec, &checker);
-                progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-                s
-            })
-            .collect();
-        let (entries, counts) = write_chunk(dir, c, first, &slots)?;
-        manifest.files.extend(entries);
-        manifest.chunks.insert(c, counts);
-        write_json(&progress_path, &manifest)?;
+        let run = || -> Vec<Slot> {
+            (first..last)
+                .into_par_iter()
+                .map(|k| {
+                    let s = run_slot(k, setup, spec, &checker);
+                    progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+                    s
+                })
+                .collect()
+        };
+        let (slots, previous) = rayon::join(run, || write(pending.take()));
+        written(&mut manifest, previous)?;
+        pending = Some((c, slots));
     }
+    written(&mut manifest, write(pending))?;
     manifest.counts = Counts::default();
     for c in manifest.chunks.values() {
         manifest.counts.add(c);
