@@ -14,7 +14,7 @@
 //! label, and nearly the same for poses near one another.
 
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashSet};
+use std::collections::BinaryHeap;
 use std::num::NonZeroUsize;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -304,68 +304,29 @@ pub(crate) fn shortest_labels(
     let lengths = graph.per_edge(|u, v| step_length(&poses[u], &poses[v]) as f32);
     let clear =
         |u: usize, v: usize| scene.straight_is_clear(&poses[u], &poses[v], config.check_spacing);
-    // Shortest paths optimistically, taking every edge to be clear; the edges of those
-    // shortest-path trees are then checked in parallel — nearly all of the edges that
-    // matter, and a tenth of all. A second search uses the cleared edges freely, skips
-    // the blocked ones and checks any other edge when it would shorten a label (few):
-    // the shortest paths over the clear edges.
-    let edge = |u: u32, v: u32| (u.min(v), u.max(v));
-    let (_, parent) = dijkstra(&graph, &lengths, labels, |_, _| true, |_, _| {});
-    let mut tree_edges: Vec<(u32, u32)> = (0..n)
-        .filter(|&v| parent[v] != NONE && !own_step(parent[v] as usize, v))
-        .map(|v| edge(parent[v], v as u32))
-        .collect();
-    drop(parent);
-    tree_edges.sort_unstable();
-    tree_edges.dedup();
-    let ok: Vec<bool> = tree_edges
-        .par_iter()
-        .map(|&(u, v)| clear(u as usize, v as usize))
-        .collect();
-    stats.checked = tree_edges.len() as u64;
-    let (mut cleared, mut blocked) = (HashSet::new(), HashSet::new());
-    for (e, ok) in tree_edges.into_iter().zip(ok) {
-        if ok {
-            cleared.insert(e);
-        } else {
-            blocked.insert(e);
-        }
-    }
-    log::debug!(
-        "roadmap: {} tree edges checked, {} blocked, at {:.1?}",
-        stats.checked,
-        blocked.len(),
-        started.elapsed()
-    );
-    // Each waypoint leads to the goal of the root of its tree (a parent settles first).
+    // The shortest paths over the clear edges: the search checks an edge when it would
+    // shorten a label, the one time it asks about it (from the first of its two ends to
+    // settle; at the other the first is done). Each waypoint leads to the goal of the
+    // root of its tree (a parent settles first).
     let mut goal = goals.to_vec();
     let usable = |u: u32, v: u32| {
-        let e = edge(u, v);
-        if own_step(u as usize, v as usize) || cleared.contains(&e) {
+        if own_step(u as usize, v as usize) {
             return true;
-        }
-        if blocked.contains(&e) {
-            return false;
         }
         stats.checked += 1;
         let ok = clear(u as usize, v as usize);
-        if ok {
-            cleared.insert(e);
-        } else {
-            blocked.insert(e);
-        }
+        stats.rejected += u64::from(!ok);
         ok
     };
     let (dist, _) = dijkstra(&graph, &lengths, labels, usable, |v, p| {
         goal[v] = goal[p as usize];
     });
     log::debug!(
-        "roadmap: {} edges checked in all, {} blocked, at {:.1?}",
+        "roadmap: {} edges checked, {} blocked, at {:.1?}",
         stats.checked,
-        blocked.len(),
+        stats.rejected,
         started.elapsed()
     );
-    stats.rejected = blocked.len() as u64;
     let out: Vec<f32> = dist
         .iter()
         .zip(labels)
