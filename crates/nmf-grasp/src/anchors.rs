@@ -49,11 +49,11 @@ pub fn grasp_distance(a: &Pose, b: &Pose) -> f64 {
 /// object frame; the caller's arm and placement); the anchor's grasp is also accepted by
 /// `holds` (its pose in the object frame and `rest`; asked once per grasp, last, and only
 /// of the grasp about to be picked, as it may be a physics trial that runs on every
-/// thread itself). The first anchor is the best-scoring such grasp; the rest follow by
-/// farthest point sampling under [`grasp_distance`], a grasp that fails a check giving way
-/// to the next farthest. The grasps next in line are judged free and reachable a few at a
-/// time, one on each of rayon's threads, with the same anchors as judging them one by one.
-/// Fewer than `k` anchors come back only when fewer grasps pass.
+/// thread itself). The first anchor is the best-scoring such grasp; the rest follow
+/// by farthest point sampling under [`grasp_distance`], a grasp that fails a check giving
+/// way to the next farthest. The grasps next in line are judged free and reachable a few at a time,
+/// one on each of rayon's threads, with the same anchors as judging them one by one. Fewer than
+/// `k` anchors come back only when fewer grasps pass.
 pub fn anchor_grasps(
     set: &GraspSet,
     k: usize,
