@@ -10,33 +10,28 @@ pub fn farthest_point_sampling<T, F>(items: &[T], k: usize, first: usize, dist: 
 where
     F: Fn(&T, &T) -> f64,
 {
-    farthest_point_sampling_admitted(items, k, first, dist, 1, |_| true, |_| true)
+    farthest_point_sampling_admitted(items, k, first, dist, 1, |_| true)
 }
 
-/// [`farthest_point_sampling`] over the items that `admit` and then `confirm` accept,
-/// asked lazily — only of the items about to be picked, so an expensive test (an IK
-/// solve, a physics trial) runs about `k` times, not `n`. `admit`, a test that runs on
-/// one thread, is asked of the farthest unjudged items a few at once (up to `max_batch`,
-/// see [`first_admitted`]); `confirm`, one that keeps every thread busy by itself, is
-/// asked of one item at a time, the one each step would pick, so it never runs for an
-/// item asked beyond a pick. The picks are those of asking the two tests one item at a
-/// time (each step picks the farthest accepted item, and a verdict does not depend on
-/// when it is asked). An item is asked each test at most once; a rejected one is never
-/// picked. `first` must be accepted (it is not asked); fewer than `k` indices come back
-/// when fewer are accepted.
-pub fn farthest_point_sampling_admitted<T, F, A, C>(
+/// [`farthest_point_sampling`] over the items `admit` accepts, asked lazily — only of
+/// the items about to be picked, so an expensive test (an IK solve, a physics trial) runs
+/// about `k` times, not `n`. The farthest unjudged items are asked a few at once (up to
+/// `max_batch`, see [`first_admitted`]): the picks are those of asking one at a time
+/// (each step picks the farthest admitted item, and a verdict does not depend on when it
+/// is asked), so only the items asked beyond each step's pick are extra work. An item is asked at
+/// most once; a rejected one is never picked. `first` must be admitted (it is not asked);
+/// fewer than `k` indices come back when fewer are admitted.
+pub fn farthest_point_sampling_admitted<T, F, A>(
     items: &[T],
     k: usize,
     first: usize,
     dist: F,
     max_batch: usize,
     admit: A,
-    confirm: C,
 ) -> Vec<usize>
 where
     F: Fn(&T, &T) -> f64,
     A: Fn(usize) -> bool + Sync,
-    C: Fn(usize) -> bool,
 {
     let n = items.len();
     if n == 0 || k == 0 {
@@ -62,12 +57,7 @@ where
             break;
         }
         match verdicts[best] {
-            Some(true) => {
-                if !confirm(best) {
-                    nearest[best] = f64::NEG_INFINITY;
-                    continue;
-                }
-            }
+            Some(true) => {}
             Some(false) => {
                 nearest[best] = f64::NEG_INFINITY;
                 continue;
@@ -100,34 +90,27 @@ where
     picked
 }
 
-/// The first item of `order` that `admit` and then `confirm` accept. Unjudged items are
-/// asked `admit` a few at a time on rayon's threads — as many as the verdicts so far say
-/// one admitted item takes (asked + 1 over admitted + 1), at most `max_batch` — so a test
-/// that mostly admits runs one at a time and one that mostly rejects in parallel;
-/// `confirm` is asked of one admitted item at a time, in order. The answer is that of
-/// asking them one by one. `verdicts` holds every item's `admit` verdict once asked, so
-/// none is asked twice; a refusal by `confirm` is recorded there as a rejection.
-pub fn first_admitted<A, C>(
+/// The first item of `order` that `admit` accepts. Unjudged items are asked a few at a
+/// time on rayon's threads — as many as the verdicts so far say one admitted item takes
+/// (asked + 1 over admitted + 1), at most `max_batch` — so a test that mostly admits runs
+/// one at a time and one that mostly rejects in parallel; the answer is that of asking
+/// them one by one. `verdicts` holds every item's verdict once asked, so none is asked
+/// twice.
+pub fn first_admitted<A>(
     order: &[usize],
     max_batch: usize,
     admit: &A,
-    confirm: &C,
     verdicts: &mut [Option<bool>],
 ) -> Option<usize>
 where
     A: Fn(usize) -> bool + Sync,
-    C: Fn(usize) -> bool,
 {
     let mut at = 0;
     loop {
         // Judged items up to the first unjudged one decide without asking.
         while let Some(&i) = order.get(at) {
             match verdicts[i] {
-                Some(true) if confirm(i) => return Some(i),
-                Some(true) => {
-                    verdicts[i] = Some(false);
-                    at += 1;
-                }
+                Some(true) => return Some(i),
                 Some(false) => at += 1,
                 None => break,
             }
@@ -193,25 +176,15 @@ mod tests {
         let xs: Vec<f64> = (0..=10).map(|i| i as f64).collect();
         let d = |a: &f64, b: &f64| (a - b).abs();
         let asked = std::sync::Mutex::new(Vec::new());
-        let picked = farthest_point_sampling_admitted(
-            &xs,
-            3,
-            0,
-            d,
-            1,
-            |i| {
-                asked.lock().unwrap().push(i);
-                i != 10
-            },
-            |_| true,
-        );
+        let picked = farthest_point_sampling_admitted(&xs, 3, 0, d, 1, |i| {
+            asked.lock().unwrap().push(i);
+            i != 10
+        });
         // 10 is rejected, so 9 is the farthest admitted, then the middle of 0 and 9.
         assert_eq!(picked, vec![0, 9, 4]);
         assert_eq!(asked.into_inner().unwrap(), vec![10, 9, 4]);
-        let none = farthest_point_sampling_admitted(&xs, 5, 0, d, 1, |_| false, |_| true);
+        let none = farthest_point_sampling_admitted(&xs, 5, 0, d, 1, |_| false);
         assert_eq!(none, vec![0]);
-        let refused = farthest_point_sampling_admitted(&xs, 5, 0, d, 1, |_| true, |_| false);
-        assert_eq!(refused, vec![0]);
     }
 
     proptest! {
@@ -219,82 +192,26 @@ mod tests {
         fn asking_in_batches_picks_as_asking_one_by_one(
             pts in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 2..60),
             rejected in proptest::collection::vec(any::<bool>(), 60),
-            refused in proptest::collection::vec(any::<bool>(), 60),
             k in 1usize..12,
             batch in 2usize..9,
         ) {
             let d = |a: &(f64, f64), b: &(f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
-            let run = |batch: usize, confirming: bool| {
+            let run = |batch: usize| {
                 let asked = std::sync::Mutex::new(vec![0usize; pts.len()]);
-                let confirmed = std::cell::RefCell::new(vec![0usize; pts.len()]);
-                let picked = farthest_point_sampling_admitted(
-                    &pts,
-                    k,
-                    0,
-                    d,
-                    batch,
-                    |i| {
-                        asked.lock().unwrap()[i] += 1;
-                        !rejected[i] && (confirming || !refused[i])
-                    },
-                    |i| {
-                        confirmed.borrow_mut()[i] += 1;
-                        !confirming || !refused[i]
-                    },
-                );
-                (picked, asked.into_inner().unwrap(), confirmed.into_inner())
+                let picked = farthest_point_sampling_admitted(&pts, k, 0, d, batch, |i| {
+                    asked.lock().unwrap()[i] += 1;
+                    !rejected[i]
+                });
+                (picked, asked.into_inner().unwrap())
             };
-            // Both tests folded into one, asked one item at a time.
-            let (one, _, _) = run(1, false);
-            let (many, asked, confirmed) = run(batch, true);
-            prop_assert_eq!(&one, &many);
+            let (one, _) = run(1);
+            let (many, asked) = run(batch);
+            prop_assert_eq!(one, many.clone());
             prop_assert!(asked.iter().all(|&n| n <= 1));
-            for (i, &n) in confirmed.iter().enumerate() {
-                prop_assert!(n <= 1);
-                // Confirmed only items it admitted, and each one either picked or refused:
-                // none beyond a pick.
-                if n == 1 {
-                    prop_assert!(!rejected[i]);
-                    prop_assert!(many.contains(&i) || refused[i]);
-                }
-            }
             // A test that admits everything is asked one item at a time: no extra work.
             if rejected[..pts.len()].iter().all(|r| !r) {
-                prop_assert_eq!(asked.iter().sum::<usize>(), confirmed.iter().sum::<usize>());
+                prop_assert_eq!(asked.iter().sum::<usize>(), many.len() - 1);
             }
-        }
-
-        #[test]
-        fn first_admitted_confirms_in_order(
-            rejected in proptest::collection::vec(any::<bool>(), 1..40),
-            refused in proptest::collection::vec(any::<bool>(), 40),
-            batch in 1usize..9,
-        ) {
-            let n = rejected.len();
-            let order: Vec<usize> = (0..n).rev().collect();
-            let confirmed = std::cell::RefCell::new(Vec::new());
-            let mut verdicts = vec![None; n];
-            let found = first_admitted(
-                &order,
-                batch,
-                &|i: usize| !rejected[i],
-                &|i: usize| {
-                    confirmed.borrow_mut().push(i);
-                    !refused[i]
-                },
-                &mut verdicts,
-            );
-            let expected = order.iter().copied().find(|&i| !rejected[i] && !refused[i]);
-            prop_assert_eq!(found, expected);
-            // Confirmed: the admitted items of `order` up to the answer, in order.
-            let upto: Vec<usize> = order
-                .iter()
-                .copied()
-                .take_while(|&i| Some(i) != expected)
-                .chain(expected)
-                .filter(|&i| !rejected[i])
-                .collect();
-            prop_assert_eq!(confirmed.into_inner(), upto);
         }
 
         #[test]

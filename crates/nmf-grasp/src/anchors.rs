@@ -47,12 +47,11 @@ pub fn grasp_distance(a: &Pose, b: &Pose) -> f64 {
 /// 2k goals, every one of them free of the object and the table (exact checks; `rest` is
 /// the object's pose in the world) and accepted by `reachable` (the gripper pose in the
 /// object frame; the caller's arm and placement); the anchor's grasp is also accepted by
-/// `holds` (its pose in the object frame and `rest`; asked once per grasp, last, and only
-/// of the grasp about to be picked, as it may be a physics trial that runs on every
-/// thread itself). The first anchor is the best-scoring such grasp; the rest follow
+/// `holds` (its pose in the object frame and `rest`; asked once per grasp, last, as it may
+/// be a physics trial). The first anchor is the best-scoring such grasp; the rest follow
 /// by farthest point sampling under [`grasp_distance`], a grasp that fails a check giving
-/// way to the next farthest. The grasps next in line are judged free and reachable a few at a time,
-/// one on each of rayon's threads, with the same anchors as judging them one by one. Fewer than
+/// way to the next farthest. The grasps next in line are judged a few at a time, one on
+/// each of rayon's threads, with the same anchors as judging them one by one. Fewer than
 /// `k` anchors come back only when fewer grasps pass.
 pub fn anchor_grasps(
     set: &GraspSet,
@@ -61,7 +60,7 @@ pub fn anchor_grasps(
     rest: &Pose,
     checker: &CollisionChecker,
     reachable: impl Fn(&Pose) -> bool + Sync,
-    holds: impl Fn(&Pose, &Pose) -> bool,
+    holds: impl Fn(&Pose, &Pose) -> bool + Sync,
 ) -> Vec<Goal> {
     let collides =
         |p: &Pose| checker.collides_exact(object, p) || checker.hits_table_exact(&(rest * p));
@@ -72,18 +71,18 @@ pub fn anchor_grasps(
         *verdicts[i].get_or_init(|| {
             let pose = set.grasps[i].pose;
             let twin = flipped(&pose);
-            !collides(&pose) && !collides(&twin) && reachable(&pose) && reachable(&twin)
+            !collides(&pose)
+                && !collides(&twin)
+                && reachable(&pose)
+                && reachable(&twin)
+                && holds(&pose, rest)
         })
     };
-    // `holds`, the expensive test that may use every thread itself, only of the grasp
-    // about to be picked.
-    let held: Vec<OnceLock<bool>> = (0..set.grasps.len()).map(|_| OnceLock::new()).collect();
-    let confirm = |i: usize| *held[i].get_or_init(|| holds(&set.grasps[i].pose, rest));
     let batch = rayon::current_num_threads();
     let mut by_score: Vec<usize> = (0..set.grasps.len()).collect();
     by_score.sort_by(|&a, &b| set.grasps[b].score.total_cmp(&set.grasps[a].score));
     let mut asked = vec![None; set.grasps.len()];
-    let Some(best) = first_admitted(&by_score, batch, &admit, &confirm, &mut asked) else {
+    let Some(best) = first_admitted(&by_score, batch, &admit, &mut asked) else {
         return Vec::new();
     };
     let picked = farthest_point_sampling_admitted(
@@ -93,7 +92,6 @@ pub fn anchor_grasps(
         |a, b| grasp_distance(&a.pose, &b.pose),
         batch,
         admit,
-        confirm,
     );
     picked
         .iter()

@@ -1,7 +1,6 @@
 //! The grasps stage: grasps on an object, its stable poses, and the anchor goal set.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use std::collections::BTreeMap;
@@ -220,26 +219,15 @@ pub fn anchor_test(
         .map(|(t, axis)| trial.perturbation_move(t, axis))
         .collect();
     Ok(Box::new(move |grasp, rest| {
-        // The trials are independent, so they run on all threads, and the first to fail
-        // ends the others (`give_up`): the grasp fails whichever it was.
-        let give_up = AtomicBool::new(false);
-        let trials: Vec<nmf_core::Pose> = match &held {
-            Some(held) if !held.contains(grasp) => return false,
-            Some(_) => moves.iter().map(|m| grasp * m).collect(),
-            None => std::iter::once(*grasp)
-                .chain(moves.iter().map(|m| grasp * m))
-                .collect(),
+        let holds =
+            |g: &nmf_core::Pose| physics.straight_trial(g, rest, pregrasp, &settings).success;
+        let exact = match &held {
+            Some(held) => held.contains(grasp),
+            None => holds(grasp),
         };
-        trials.par_iter().for_each(|g| {
-            if give_up.load(Ordering::Relaxed) {
-                return;
-            }
-            let trial = physics.straight_trial_unless(g, rest, pregrasp, &settings, &give_up);
-            if trial.is_some_and(|t| !t.success) {
-                give_up.store(true, Ordering::Relaxed);
-            }
-        });
-        !give_up.into_inner()
+        // The perturbed trials are independent, so they run on all threads; `all` gives
+        // the same answer in any order.
+        exact && moves.par_iter().all(|m| holds(&(grasp * m)))
     }))
 }
 

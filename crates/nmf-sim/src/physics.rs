@@ -17,7 +17,6 @@ use nmf_core::se3::rotation_angle;
 use nmf_core::{CollisionChecker, Gripper, Object, Pose, TABLE_HEIGHT};
 use rapier3d_f64::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::{Error, Result};
 
@@ -691,24 +690,6 @@ impl PhysicsObject {
         self.trial(&approach, rest, config)
     }
 
-    /// [`PhysicsObject::straight_trial`] that gives up, with None, once `give_up` is set
-    /// (looked at every step): for a test that runs several trials at once on different
-    /// threads and ends at the first that fails.
-    pub fn straight_trial_unless(
-        &self,
-        grasp: &Pose,
-        rest: &Pose,
-        pregrasp: f64,
-        config: &PhysicsConfig,
-        give_up: &AtomicBool,
-    ) -> Option<TrialResult> {
-        let approach = Approach::straight(&(rest * grasp), pregrasp, config.approach_speed);
-        let belt = Vector3::zeros();
-        self.run(&approach, rest, &belt, config, &|| {
-            give_up.load(Ordering::Relaxed)
-        })
-    }
-
     /// [`PhysicsObject::trial`] with the object on a conveyor belt moving at `belt` (m/s,
     /// world, in the table's plane; zero: the table): the object starts at `object_pose`
     /// moving with the belt; knocked means moved against the belt's motion. From the
@@ -722,19 +703,6 @@ impl PhysicsObject {
         belt: &Vector3<f64>,
         config: &PhysicsConfig,
     ) -> TrialResult {
-        self.run(approach, object_pose, belt, config, &|| false)
-            .expect("a trial that never gives up ends")
-    }
-
-    /// [`PhysicsObject::trial_on_belt`], None once `stop` says so (asked every step).
-    fn run(
-        &self,
-        approach: &Approach,
-        object_pose: &Pose,
-        belt: &Vector3<f64>,
-        config: &PhysicsConfig,
-        stop: &dyn Fn() -> bool,
-    ) -> Option<TrialResult> {
         let grasp = *approach.grasp();
         // The belt's carry from the start to the moment the fingers start to close.
         let carried = Translation3::from(belt * approach.duration());
@@ -765,9 +733,6 @@ impl PhysicsObject {
                 }
                 scene.couple_fingers(&hand);
                 scene.world.step();
-                if stop() {
-                    return None;
-                }
                 if first_contact.is_none() {
                     first_contact = scene.touching().map(|part| Contact { seconds: t, part });
                 }
@@ -808,9 +773,6 @@ impl PhysicsObject {
         for _ in 0..steps(config.close_seconds) {
             since_close += config.dt;
             hand = move_hand(&mut scene, 0.0, since_close);
-            if stop() {
-                return None;
-            }
         }
         let palm_pose = bridge::pose(&hand);
         let xs: Vec<f64> = scene
@@ -835,16 +797,10 @@ impl PhysicsObject {
                 let s = 0.5 - 0.5 * (std::f64::consts::PI * i as f64 / lift_steps as f64).cos();
                 since_close += config.dt;
                 hand = move_hand(&mut scene, config.lift * s, since_close);
-                if stop() {
-                    return None;
-                }
             }
             for _ in 0..steps(config.hold_seconds) {
                 since_close += config.dt;
                 hand = move_hand(&mut scene, config.lift, since_close);
-                if stop() {
-                    return None;
-                }
             }
         }
         let end = scene.object_pose();
@@ -869,7 +825,7 @@ impl PhysicsObject {
         } else {
             Outcome::Slipped
         };
-        Some(TrialResult {
+        TrialResult {
             success: outcome == Outcome::Held,
             outcome,
             knocked,
@@ -882,7 +838,7 @@ impl PhysicsObject {
             lifted,
             slip,
             slip_deg,
-        })
+        }
     }
 }
 

@@ -200,19 +200,3 @@ fn on_a_belt_a_hand_that_moves_with_the_box_holds_it_and_a_still_one_knocks_it()
     );
     assert!(r.first_contact.is_some(), "{r:?}");
 }
-
-#[test]
-fn a_trial_told_to_give_up_ends_and_one_left_alone_is_the_plain_trial() {
-    let (p, rest) = upright();
-    let grasp = rest.inverse() * top_down(Vector3::new(0.5, 0.0, 0.09), 0.0);
-    let config = PhysicsConfig::default();
-    let plain = p.straight_trial(&grasp, &rest, 0.08, &config);
-    let go_on = std::sync::atomic::AtomicBool::new(false);
-    let left = p.straight_trial_unless(&grasp, &rest, 0.08, &config, &go_on);
-    assert_eq!(left, Some(plain));
-    let stop = std::sync::atomic::AtomicBool::new(true);
-    assert!(
-        p.straight_trial_unless(&grasp, &rest, 0.08, &config, &stop)
-            .is_none()
-    );
-}
