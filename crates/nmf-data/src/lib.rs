@@ -745,9 +745,6 @@ fn push_pose(cols: &mut [Vec<f32>; 9], p: &Pose) {
     }
 }
 
-/// A chunk written: its index, its files' entries and its counts.
-type Written = (u64, BTreeMap<String, FileEntry>, Counts);
-
 fn write_chunk(
     dir: &Path,
     c: u64,
@@ -902,9 +899,10 @@ pub fn generate(
     // Each chunk's files are written while the next chunk's slots run: the writing, one
     // task, takes one thread and the slots the rest (and all of them once it is done).
     // A chunk enters the progress file once its files are complete, as before.
-    let written = |manifest: &mut Manifest, chunk: Option<Result<Written>>| -> Result<()> {
-        if let Some(w) = chunk {
-            let (c, entries, counts) = w?;
+    let write = |(c, slots): (u64, Vec<Slot>)| (c, write_chunk(dir, c, c * spec.chunk, &slots));
+    let record = |manifest: &mut Manifest, written: Option<(u64, Result<_>)>| -> Result<()> {
+        if let Some((c, w)) = written {
+            let (entries, counts) = w?;
             manifest.files.extend(entries);
             manifest.chunks.insert(c, counts);
             write_json(&progress_path, manifest)?;
@@ -912,12 +910,6 @@ pub fn generate(
         Ok(())
     };
     let mut pending: Option<(u64, Vec<Slot>)> = None;
-    let write = |pending: Option<(u64, Vec<Slot>)>| {
-        pending.map(|(c, slots)| {
-            let (entries, counts) = write_chunk(dir, c, c * spec.chunk, &slots)?;
-            Ok((c, entries, counts))
-        })
-    };
     for c in (0..chunks).filter(|c| c % shard.count == shard.index) {
         if manifest.chunks.contains_key(&c) {
             continue;
@@ -934,11 +926,11 @@ pub fn generate(
                 })
                 .collect()
         };
-        let (slots, previous) = rayon::join(run, || write(pending.take()));
-        written(&mut manifest, previous)?;
+        let (slots, previous) = rayon::join(run, || pending.take().map(write));
+        record(&mut manifest, previous)?;
         pending = Some((c, slots));
     }
-    written(&mut manifest, write(pending))?;
+    record(&mut manifest, pending.map(write))?;
     manifest.counts = Counts::default();
     for c in manifest.chunks.values() {
         manifest.counts.add(c);

@@ -190,11 +190,17 @@ impl Robot {
 /// buffers and dispatch, which cost more than the 6 × 6 × n products themselves.
 fn gram(j: &Matrix6xX<f64>) -> Matrix6<f64> {
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-    if std::is_x86_feature_detected!("fma") {
+    if has_fma() {
         // SAFETY: the CPU has FMA, checked just above.
         return unsafe { gram_fma(j) };
     }
     gram_chain(j)
+}
+
+/// Whether this x86 CPU has FMA (cached by the standard library after the first ask).
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+fn has_fma() -> bool {
+    std::is_x86_feature_detected!("fma")
 }
 
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
@@ -245,11 +251,12 @@ mod tests {
             let j = Matrix6xX::from_iterator(n, values.into_iter().take(6 * n));
             let expected = &j * j.transpose();
             let got = gram(&j);
-            if std::is_x86_feature_detected!("fma") {
+            #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+            if has_fma() {
                 prop_assert_eq!(got.map(f64::to_bits), expected.map(f64::to_bits));
-            } else {
-                prop_assert!((got - expected).amax() < 1e-12);
+                return Ok(());
             }
+            prop_assert!((got - expected).amax() < 1e-12);
         }
     }
 }
