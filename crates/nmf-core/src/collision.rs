@@ -98,6 +98,63 @@ impl CollisionChecker {
         })
     }
 
+    /// How far (m) any point of the gripper at `pose` (gripper frame in the world frame)
+    /// may move with [`hits_table_exact`] still finding it clear of the table: the lowest
+    /// box corner's height above the table top (0 or less: it touches).
+    ///
+    /// [`hits_table_exact`]: CollisionChecker::hits_table_exact
+    pub fn table_clearance(&self, pose: &Pose) -> f64 {
+        let r = pose.rotation.to_rotation_matrix();
+        let row = r.matrix().row(2);
+        self.gripper
+            .boxes()
+            .iter()
+            .map(|b| {
+                let box_pose = pose * b.pose;
+                let reach: f64 = (0..3).map(|k| row[k].abs() * b.half_extents[k]).sum();
+                box_pose.translation.z - reach - TABLE_HEIGHT
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// How far (m), up to `need`, any point of the gripper at `pose` (object frame) may
+    /// move with [`collides_fast`] still clearing it by the object's bounding box alone
+    /// ([`SdfGrid::box_distance`]): its bounding sphere's gap to the box, or where that
+    /// touches it, the least over the clusters of each one's bound's gap, or where that
+    /// touches, of its spheres' gaps. 0 or less where the box alone does not clear it (the
+    /// check may still, nearer the object). Gaps of `need` or more are told by squared
+    /// distances, as the check tells its own.
+    ///
+    /// [`collides_fast`]: CollisionChecker::collides_fast
+    pub fn box_clearance(&self, grid: &SdfGrid, pose: &Pose, need: f64) -> f64 {
+        let r = pose.rotation.to_rotation_matrix();
+        let t = pose.translation.vector;
+        let centre = |s: &Sphere| Point3::from(r * Vector3::from(s.center) + t);
+        // The sphere's gap to the box, `need` if it is at least that.
+        let gap = |s: &Sphere, need: f64| {
+            let c = centre(s);
+            if grid.box_clear(&c, s.radius + need) {
+                need
+            } else {
+                need.min(grid.box_distance(&c) - s.radius)
+            }
+        };
+        let whole = self.gripper.bounding_sphere();
+        if grid.box_clear(&centre(&whole), whole.radius) {
+            return gap(&whole, need);
+        }
+        let spheres = self.gripper.spheres();
+        self.gripper.sphere_clusters().iter().fold(need, |need, c| {
+            if grid.box_clear(&centre(&c.bound), c.bound.radius) {
+                gap(&c.bound, need)
+            } else {
+                spheres[c.first..c.first + c.count]
+                    .iter()
+                    .fold(need, |need, s| gap(s, need))
+            }
+        })
+    }
+
     /// Sphere version of [`hits_table_exact`] (conservative, as the spheres cover the
     /// boxes).
     ///
@@ -175,6 +232,68 @@ mod tests {
         assert!(c.collides_exact(&o, &pose));
         let grid = SdfGrid::build(&o, 0.01, 0.05).unwrap();
         assert!(c.collides_fast(&grid, &pose));
+    }
+
+    #[test]
+    fn the_gripper_clearances_hold_for_every_move_within_them() {
+        // Poses about each object, moved rigidly (a translation and a turn about the
+        // bounding sphere's centre) by less than their clearance: the checks the clearance
+        // stands for still find the gripper clear, and the capped clearance is the
+        // uncapped one up to the cap.
+        use rand::RngExt;
+        let c = CollisionChecker::new(Gripper::default());
+        let b = c.gripper().bounding_sphere();
+        let centre = Point3::from(b.center);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for name in crate::object::BUILTIN_OBJECTS {
+            let o = Object::builtin(name).unwrap();
+            let grid = SdfGrid::build(&o, 0.004, 0.05).unwrap();
+            let (mut boxed, mut tabled) = (0, 0);
+            for _ in 0..3000 {
+                let pose = random_pose(&mut rng, [-0.25; 3], [0.25; 3]);
+                let margin = c.box_clearance(&grid, &pose, f64::INFINITY);
+                let capped = c.box_clearance(&grid, &pose, 0.01);
+                assert!(
+                    (capped - margin.min(0.01)).abs() < 1e-12,
+                    "{capped} {margin}"
+                );
+                let table = c.table_clearance(&pose);
+                // A move of at most `reach` for every point of the gripper.
+                let mut moved = |reach: f64| {
+                    let angle = rng.random_range(0.0..reach / (2.0 * b.radius)).min(0.5);
+                    let spin = 2.0 * b.radius * (angle / 2.0).sin();
+                    let axis = nalgebra::Unit::new_normalize(Vector3::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    ));
+                    let dir = Vector3::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    )
+                    .normalize();
+                    let shift = dir * (0.999 * reach - spin).max(0.0);
+                    let c_world = pose * centre;
+                    let turn = nalgebra::Isometry3::rotation_wrt_point(
+                        UnitQuaternion::from_axis_angle(&axis, angle),
+                        c_world,
+                    );
+                    nalgebra::Isometry3::translation(shift.x, shift.y, shift.z) * turn * pose
+                };
+                if margin > 0.0 {
+                    boxed += 1;
+                    assert!(!c.collides_fast(&grid, &moved(margin)), "{name}: {pose}");
+                }
+                if table > 0.0 {
+                    tabled += 1;
+                    assert!(!c.hits_table_exact(&moved(table)), "{name}: {pose}");
+                }
+            }
+            // Both clearances certify often, and not always.
+            assert!(boxed > 300 && boxed < 2900, "{name}: {boxed}");
+            assert!(tabled > 300 && tabled < 2900, "{name}: {tabled}");
+        }
     }
 
     #[test]

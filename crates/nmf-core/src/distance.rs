@@ -226,7 +226,11 @@ impl SdfGrid {
         Some(c0 + (c1 - c0) * tz)
     }
 
-    fn box_distance(&self, p: &Point3<f64>) -> f64 {
+    /// The distance from `p` (object frame) to the object's bounding box, 0 inside it:
+    /// never above the exact distance to the object, and [`SdfGrid::box_clear`]'s test
+    /// (a ball of radius r is clear of the box when this exceeds r). A non-finite point
+    /// reads as inside (−∞).
+    pub fn box_distance(&self, p: &Point3<f64>) -> f64 {
         // A non-finite point must not read as "far": report "inside" (conservative).
         if !p.iter().all(|v| v.is_finite()) {
             return f64::NEG_INFINITY;

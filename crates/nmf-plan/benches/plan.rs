@@ -1,6 +1,8 @@
 //! One trajectory end to end on one core (start sampling, planning, IK, densification,
 //! labels) for box_a and the bowl with each planner, plus planning time per query
-//! (median, p90) and validity checks per plan.
+//! (median, p90) and validity checks per plan; and densification alone, of the same
+//! 200 planned paths each iteration (IK, and the checks of every dense waypoint and of
+//! the motion between them: the motion's clearance certificates are what it measures).
 //!
 //! cargo bench -p nmf-plan --bench plan
 
@@ -32,6 +34,29 @@ fn trajectories(c: &mut Criterion) {
             let goal_q = &goal_qs[i % goal_qs.len()];
             densify(path, goal_q, &scene, &robot, &ik, &DensifyConfig::default())
         };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let paths: Vec<(usize, Vec<Pose>)> = (0..400)
+            .filter_map(|i| {
+                let goal = &goals[i % goals.len()];
+                let start = sample_start(goal, &scene, &StartConfig::default(), &mut rng)?;
+                let path = plan(&start, goal, &scene, &PlannerConfig::default(), &mut rng).ok()?;
+                Some((i, path.poses))
+            })
+            .take(200)
+            .collect();
+        let ok = paths
+            .iter()
+            .filter(|(i, p)| densify_path(*i, p).is_ok())
+            .count();
+        println!("densify/{name}: {} paths, {ok} densified", paths.len());
+        c.bench_function(&format!("densify/{name}"), |b| {
+            b.iter(|| {
+                paths
+                    .iter()
+                    .filter(|(i, p)| densify_path(*i, p).is_ok())
+                    .count()
+            })
+        });
         for kind in [PlannerKind::RrtConnect, PlannerKind::Rrt] {
             let config = match kind {
                 PlannerKind::Rrt => PlannerConfig {

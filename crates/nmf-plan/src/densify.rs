@@ -3,7 +3,7 @@
 use nmf_core::check::{self, OutOfRange};
 use nmf_core::se3::interpolate;
 use nmf_core::{Gripper, Pose, remaining_path_lengths, step_length};
-use nmf_robot::{IkOptions, Robot, WorldSpheres};
+use nmf_robot::{IkOptions, Robot, Sweep, WorldSpheres};
 use serde::{Deserialize, Serialize};
 
 use crate::Scene;
@@ -129,13 +129,62 @@ fn is_clear(
     gripper_link: Option<usize>,
     world: &mut WorldSpheres,
 ) -> (Pose, bool) {
+    let gripper = gripper_at(q, robot, world);
+    (
+        gripper,
+        clear_at(&gripper, scene, robot, gripper_link, world),
+    )
+}
+
+/// The joint frames at `q` in `world`, and the gripper pose (world) there.
+fn gripper_at(q: &[f64], robot: &Robot, world: &mut WorldSpheres) -> Pose {
     robot.world_frames(q, world);
-    let gripper = robot.tcp_of(world) * Gripper::tcp().inverse();
-    let clear = scene.is_clear(&gripper)
+    robot.tcp_of(world) * Gripper::tcp().inverse()
+}
+
+/// [`is_clear`]'s verdict on the configuration of `world`, with the gripper at `gripper`.
+fn clear_at(
+    gripper: &Pose,
+    scene: &Scene,
+    robot: &Robot,
+    gripper_link: Option<usize>,
+    world: &mut WorldSpheres,
+) -> bool {
+    scene.is_clear(gripper)
         && !robot.self_collides(world)
         && !robot.hits_table(world, nmf_core::TABLE_HEIGHT, gripper_link)
-        && !robot.hits_object(world, scene.object_pose(), scene.grid(), gripper_link);
-    (gripper, clear)
+        && !robot.hits_object(world, scene.object_pose(), scene.grid(), gripper_link)
+}
+
+/// The share of the joint-space segment of `sweep`, up to `cap` — from the
+/// configuration of `world`, which lies on it, with the gripper at `gripper` — over
+/// which [`is_clear`] certainly clears every configuration (`gripper_rate`: how far the
+/// gripper's bounding ball moves over the segment); 0 for none. A configuration it
+/// covers needs no check: the motion's verdict is the same without it.
+#[allow(clippy::too_many_arguments)]
+fn clear_share(
+    gripper: &Pose,
+    scene: &Scene,
+    robot: &Robot,
+    gripper_link: Option<usize>,
+    world: &mut WorldSpheres,
+    sweep: &Sweep,
+    gripper_rate: f64,
+    cap: f64,
+) -> f64 {
+    let hand = Sweep::share(scene.clearance(gripper, cap * gripper_rate), gripper_rate);
+    if hand <= 0.0 {
+        return 0.0;
+    }
+    robot.clearance(
+        world,
+        nmf_core::TABLE_HEIGHT,
+        scene.object_pose(),
+        scene.grid(),
+        gripper_link,
+        sweep,
+        hand.min(cap),
+    )
 }
 
 /// IK along `path` (world frame, start first) from the goal backwards — the goal's
@@ -203,6 +252,27 @@ pub fn densify(
     let gripper_link = robot.link_index("nmf_gripper");
     let check =
         |q: &[f64], world: &mut WorldSpheres| is_clear(q, scene, robot, gripper_link, world);
+    // The gripper's bounding ball in the TCP frame, for how far it moves.
+    let ball = {
+        let b = scene.checker().gripper().bounding_sphere();
+        (
+            Gripper::tcp().inverse() * nalgebra::Point3::from(b.center),
+            b.radius,
+        )
+    };
+    let mut bounds = Sweep::default();
+    let share = |gripper: &Pose, world: &mut WorldSpheres, bounds: &Sweep, rate: f64, cap: f64| {
+        clear_share(
+            gripper,
+            scene,
+            robot,
+            gripper_link,
+            world,
+            bounds,
+            rate,
+            cap,
+        )
+    };
     // The arm's spheres at this waypoint and at the one before (swapped, not copied).
     let (mut world, mut last_world) = (WorldSpheres::default(), WorldSpheres::default());
     let mut between = WorldSpheres::default();
@@ -218,15 +288,56 @@ pub fn densify(
         // between need only the spheres their checks place.
         robot.place_all(&mut world);
         if let Some(last) = &last_gripper {
-            let moved = sweep(last, &gripper, reach)
-                .max(largest_move(last_world.centers(), world.centers()));
+            let gripper_moved = sweep(last, &gripper, reach);
+            let moved = gripper_moved.max(largest_move(last_world.centers(), world.centers()));
             let steps = (moved / config.motion_resolution).ceil() as usize;
-            for s in 1..steps {
-                let t = s as f64 / steps as f64;
-                mid.clear();
-                mid.extend(joints[i - 1].iter().zip(q).map(|(a, b)| a + (b - a) * t));
-                if !check(&mid, &mut between).1 {
-                    return Err(DensifyFailure::MotionCollision(i - 1));
+            // The samples at s / steps of the motion, but those a clearance covers: the
+            // waypoints' at its ends, and each checked sample's ahead of it.
+            if steps > 1 {
+                robot.sweep(&joints[i - 1], q, &last_world, &world, &mut bounds);
+                let rate = robot.tip_rate(&bounds, &ball.0, ball.1, gripper_moved);
+                let from_start = share(last, &mut last_world, &bounds, rate, 1.0);
+                let mut from_end = None;
+                let at = |s: usize| s as f64 / steps as f64;
+                let sample = |t: f64, mid: &mut Vec<f64>| {
+                    mid.clear();
+                    mid.extend(joints[i - 1].iter().zip(q).map(|(a, b)| a + (b - a) * t));
+                };
+                // Tests run with debug assertions: there every sample a clearance covers
+                // is checked as well, and must be clear.
+                let covered = |s: usize, mid: &mut Vec<f64>, between: &mut WorldSpheres| {
+                    if cfg!(debug_assertions) {
+                        sample(at(s), mid);
+                        assert!(check(mid, between).1, "a covered sample collides");
+                    }
+                };
+                let mut s = 1;
+                while s < steps {
+                    let t = at(s);
+                    let ahead = if t < from_start {
+                        covered(s, &mut mid, &mut between);
+                        from_start - t
+                    } else {
+                        let end = *from_end
+                            .get_or_insert_with(|| share(&gripper, &mut world, &bounds, rate, 1.0));
+                        if 1.0 - t < end {
+                            (s..steps).for_each(|s| covered(s, &mut mid, &mut between));
+                            break;
+                        }
+                        sample(t, &mut mid);
+                        let g = gripper_at(&mid, robot, &mut between);
+                        let ahead = share(&g, &mut between, &bounds, rate, 1.0 - t);
+                        if ahead <= 0.0 && !clear_at(&g, scene, robot, gripper_link, &mut between) {
+                            return Err(DensifyFailure::MotionCollision(i - 1));
+                        }
+                        ahead
+                    };
+                    // The next sample past what this one covers.
+                    s += 1;
+                    while s < steps && at(s) - t < ahead {
+                        covered(s, &mut mid, &mut between);
+                        s += 1;
+                    }
                 }
             }
         }

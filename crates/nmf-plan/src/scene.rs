@@ -109,6 +109,15 @@ impl Scene {
                 .collides(&self.object, &self.grid, &(self.world_to_object * pose))
     }
 
+    /// How far (m), up to `need`, any point of the open gripper at `pose` (world frame)
+    /// may move with [`Scene::is_clear`] still clearing it (by the table's exact test,
+    /// and by the object's bounding box alone); 0 or less where that does not show it.
+    pub fn clearance(&self, pose: &Pose, need: f64) -> f64 {
+        let table = self.checker.table_clearance(pose).min(need);
+        self.checker
+            .box_clearance(&self.grid, &(self.world_to_object * pose), table)
+    }
+
     /// The largest keypoint distance between two poses of the space: the diagonal of the
     /// TCP bounds plus twice the farthest keypoint's distance from the TCP (a half turn).
     pub fn extent(&self) -> f64 {

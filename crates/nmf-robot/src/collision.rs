@@ -7,7 +7,7 @@ use nmf_core::spheres::Sphere;
 use nmf_core::{Pose, SdfGrid};
 
 use crate::Robot;
-use crate::model::Link;
+use crate::model::{JointKind, Link};
 
 /// Spheres of every link, expressed in the frame of the joint that moves the link, and
 /// the link pairs checked for self-collision.
@@ -25,6 +25,9 @@ pub struct SphereModel {
     /// that a self-collision pair far apart costs one test.
     bound_center: Vec<Vector3<f64>>,
     bound_radius: Vec<f64>,
+    /// Per link, the farthest any point of its spheres can be from its joint frame's
+    /// origin: the lever of [`Sweep::rate`].
+    lever: Vec<f64>,
     pairs: Vec<(usize, usize)>,
 }
 
@@ -54,6 +57,59 @@ impl WorldSpheres {
     }
 }
 
+/// Bounds on how far the arm's balls (its links' bounding spheres and spheres) move along
+/// a straight joint-space segment, from [`Robot::sweep`]; any part of the segment moves
+/// them at most its share of that.
+///
+/// A point riding on joint k's frame no farther than ρ from its origin gets the lesser of
+/// two bounds. The chain's: each revolute joint j ≤ k turns it about an axis through j's
+/// origin, no farther from it than the chain's offsets (and prismatic travels) laid end
+/// to end out to joint k, plus ρ; each prismatic joint moves it by its own travel. And
+/// the path's: its speed along the segment differs from its mean (its displacement end
+/// to end, measured) by at most half the bound K on its acceleration, which for joint
+/// changes Δq is Σ over revolute j of |Δq_j| L_j (3 W_j + |Δq_j|) plus Σ over prismatic
+/// j of 2 |Δq_j| W_j, with L_j the chain's arm from j and W_j the revolute turns before
+/// j: the turns change the axes' directions and the arms they act on.
+#[derive(Clone, Debug, Default)]
+pub struct Sweep {
+    /// Per joint k, the chain's bound is reach[k] + turn[k] · ρ ...
+    reach: Vec<f64>,
+    turn: Vec<f64>,
+    /// ... and K is bend_reach[k] + bend_turn[k] · ρ.
+    bend_reach: Vec<f64>,
+    bend_turn: Vec<f64>,
+    /// Per link, the bound of its bounding sphere's centre and of any point within it.
+    bound: Vec<f64>,
+    sphere: Vec<f64>,
+}
+
+impl Sweep {
+    /// The share of a segment that a margin (m) covers at `rate` (m over the segment):
+    /// 0 for none.
+    pub fn share(margin: f64, rate: f64) -> f64 {
+        if margin > CLEARANCE_EPS {
+            (margin - CLEARANCE_EPS) / rate
+        } else {
+            0.0
+        }
+    }
+
+    /// The farthest (m) a point on joint `k`'s frame (none: the base), within `lever` of
+    /// its origin and `end_move` from where it starts to where it ends, moves over the
+    /// segment: rounded up, so that rounding never leaves it below the true bound.
+    pub fn rate(&self, k: Option<usize>, lever: f64, end_move: f64) -> f64 {
+        k.map_or(0.0, |k| {
+            let chain = self.reach[k] + self.turn[k] * lever;
+            let path = end_move + 0.5 * (self.bend_reach[k] + self.bend_turn[k] * lever);
+            chain.min(path) * (1.0 + 1e-12)
+        })
+    }
+}
+
+/// A margin (m) below which a clearance certifies nothing: far above the rounding of the
+/// transforms, so that a configuration a clearance covers is one the checks clear.
+const CLEARANCE_EPS: f64 = 1e-9;
+
 /// How much closer than its bounding sphere says a link must come to a surface before
 /// its own spheres are placed and tested (m): far above the rounding of the transforms,
 /// so a link skipped is one whose every sphere the test would find clear.
@@ -69,6 +125,7 @@ impl SphereModel {
             local,
             bound_center: Vec::new(),
             bound_radius: Vec::new(),
+            lever: Vec::new(),
             pairs: Vec::new(),
         };
         for (l, spheres) in links.iter().zip(&m.local) {
@@ -83,6 +140,8 @@ impl SphereModel {
             m.bound_center
                 .push((l.offset * Point3::from(bound.center)).coords);
             m.bound_radius.push(bound.radius);
+            m.lever
+                .push(m.bound_center[m.bound_center.len() - 1].norm() + bound.radius);
         }
         // Links moved by the same joint or by neighbouring joints are never checked
         // against each other: they touch at the joint by construction.
@@ -288,6 +347,180 @@ impl Robot {
         })
     }
 
+    /// The bounds of [`Sweep`] for the straight joint-space segment from `qa` to `qb`,
+    /// whose spheres `wa` and `wb` hold, every link's placed.
+    pub fn sweep(
+        &self,
+        qa: &[f64],
+        qb: &[f64],
+        wa: &WorldSpheres,
+        wb: &WorldSpheres,
+        out: &mut Sweep,
+    ) {
+        for v in [
+            &mut out.reach,
+            &mut out.turn,
+            &mut out.bend_reach,
+            &mut out.bend_turn,
+            &mut out.bound,
+            &mut out.sphere,
+        ] {
+            v.clear();
+        }
+        let (mut reach, mut turn, mut bend_reach, mut bend_turn) = (0.0, 0.0, 0.0, 0.0);
+        for (k, j) in self.joints.iter().enumerate() {
+            // Out to joint k's origin every revolute joint before it gains this arm (a
+            // prismatic joint's own travel on the segment included).
+            let travel = match j.kind {
+                JointKind::Revolute => 0.0,
+                JointKind::Prismatic => qa[k].abs().max(qb[k].abs()),
+            };
+            let arm = j.origin.translation.vector.norm() + travel;
+            reach += turn * arm;
+            bend_reach += bend_turn * arm;
+            let dq = (qb[k] - qa[k]).abs();
+            match j.kind {
+                JointKind::Revolute => {
+                    bend_turn += dq * (3.0 * turn + dq);
+                    turn += dq;
+                }
+                JointKind::Prismatic => {
+                    reach += dq;
+                    bend_reach += 2.0 * dq * turn;
+                }
+            }
+            out.reach.push(reach);
+            out.turn.push(turn);
+            out.bend_reach.push(bend_reach);
+            out.bend_turn.push(bend_turn);
+        }
+        let m = &self.spheres;
+        for (l, link) in self.links.iter().enumerate() {
+            let moved = (wb.bounds[l] - wa.bounds[l]).norm();
+            // Any point within the bounding sphere: its centre's move plus the chord the
+            // link's turn sweeps at that radius.
+            // (2 sin(θ/2) of the turn θ is twice the norm of the relative quaternion's
+            // vector part.)
+            let chord = link.joint.map_or(0.0, |k| {
+                let turn = wa.frames[k].rotation.inverse() * wb.frames[k].rotation;
+                2.0 * m.bound_radius[l] * turn.quaternion().vector().norm()
+            });
+            out.bound.push(out.rate(link.joint, m.lever[l], moved));
+            out.sphere
+                .push(out.rate(link.joint, m.lever[l], moved + chord));
+        }
+    }
+
+    /// The farthest (m) a point of the ball (`centre` in the TCP frame, `radius`) that
+    /// moves `end_move` from one end of the segment of `sweep` to the other (at most)
+    /// moves over it.
+    pub fn tip_rate(&self, sweep: &Sweep, centre: &Point3<f64>, radius: f64, end_move: f64) -> f64 {
+        let tip = &self.links[self.links.len() - 1];
+        sweep.rate(
+            tip.joint,
+            (tip.offset * centre).coords.norm() + radius,
+            end_move,
+        )
+    }
+
+    /// The share of the segment of `sweep` — from the configuration of `world`, which
+    /// lies on it — over which [`Robot::self_collides`], [`Robot::hits_table`] and
+    /// [`Robot::hits_object`] (the same arguments) certainly find nothing, up to `cap`:
+    /// the least, over the self-collision pairs, the links and the table, and the links
+    /// and the object's bounding box ([`SdfGrid::box_distance`]), of the margin between
+    /// them over how far the segment can close it. 0 where some margin is not positive,
+    /// which certifies nothing (the checks may still pass). Margins that cover `cap` are
+    /// told by squared distances, as the checks tell theirs.
+    #[allow(clippy::too_many_arguments)]
+    pub fn clearance(
+        &self,
+        world: &mut WorldSpheres,
+        table_height: f64,
+        object_pose: &Pose,
+        grid: &SdfGrid,
+        skip_link: Option<usize>,
+        sweep: &Sweep,
+        cap: f64,
+    ) -> f64 {
+        let m = &self.spheres;
+        let mut share = cap;
+        // Balls `reach` apart (centre to centre `d2` squared) that close at `rate`.
+        let apart = |d2: f64, reach: f64, rate: f64, share: f64| {
+            let need = reach + share * rate + CLEARANCE_EPS;
+            if d2 >= need * need {
+                share
+            } else {
+                share.min(Sweep::share(d2.sqrt() - reach, rate))
+            }
+        };
+        for &(a, b) in &m.pairs {
+            let reach = m.bound_radius[a] + m.bound_radius[b];
+            let d2 = (world.bounds[a] - world.bounds[b]).norm_squared();
+            share = if d2 > reach * reach {
+                apart(d2, reach, sweep.bound[a] + sweep.bound[b], share)
+            } else {
+                self.place(world, a);
+                self.place(world, b);
+                let rate = sweep.sphere[a] + sweep.sphere[b];
+                let mut s = share;
+                for i in m.range(a) {
+                    for k in m.range(b) {
+                        let d2 = (world.centers[i] - world.centers[k]).norm_squared();
+                        s = apart(d2, m.radius[i] + m.radius[k], rate, s);
+                    }
+                }
+                s
+            };
+            if share <= 0.0 {
+                return 0.0;
+            }
+        }
+        let to_object = object_pose.inverse();
+        // A ball's margin over the table and its share.
+        let above = |z: f64, r: f64, rate: f64, share: f64| {
+            share.min(Sweep::share(z - r - table_height, rate))
+        };
+        // A ball (object frame) clear of the object's box by its share, else its margin.
+        let off = |p: &Point3<f64>, r: f64, rate: f64, share: f64| {
+            if grid.box_clear(p, r + share * rate + CLEARANCE_EPS) {
+                share
+            } else {
+                share.min(Sweep::share(grid.box_distance(p) - r, rate))
+            }
+        };
+        for l in self.checked(skip_link) {
+            let (rb, bound) = (m.bound_radius[l], world.bounds[l]);
+            if self.links[l].joint.is_some() {
+                share = if bound.z - rb > table_height + BOUND_MARGIN {
+                    above(bound.z, rb + BOUND_MARGIN, sweep.bound[l], share)
+                } else {
+                    self.place(world, l);
+                    m.range(l).fold(share, |s, i| {
+                        above(world.centers[i].z, m.radius[i], sweep.sphere[l], s)
+                    })
+                };
+            }
+            let b = to_object * bound;
+            share = if grid.box_clear(&b, rb + BOUND_MARGIN) {
+                off(&b, rb + BOUND_MARGIN, sweep.bound[l], share)
+            } else {
+                self.place(world, l);
+                m.range(l).fold(share, |s, i| {
+                    off(
+                        &(to_object * world.centers[i]),
+                        m.radius[i],
+                        sweep.sphere[l],
+                        s,
+                    )
+                })
+            };
+            if share <= 0.0 {
+                return 0.0;
+            }
+        }
+        share
+    }
+
     /// Indices of all links but `skip_link`.
     fn checked(&self, skip_link: Option<usize>) -> impl Iterator<Item = usize> + use<> {
         (0..self.links.len()).filter(move |&l| Some(l) != skip_link)
@@ -303,5 +536,81 @@ impl Robot {
             .filter(|&&(a, b)| m.overlap(&world, a, b))
             .map(|&(a, b)| (self.links[a].name.clone(), self.links[b].name.clone()))
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn a_sweep_bounds_every_ball_and_a_clearance_certifies_the_checks() {
+        // Random segments of the Panda's joint space as long as densification's dense
+        // steps (up to 0.03 rad a joint), the table from below the base to above it and the object about a
+        // random sphere, as in the checks' own test but farther off: every ball moves
+        // at most its share of its bound, and every configuration within a clearance's
+        // share is clear by all three checks.
+        let robot = Robot::panda();
+        let object = nmf_core::Object::builtin("box_a").unwrap();
+        let grid = SdfGrid::build(&object, 0.004, 0.05).unwrap();
+        let m = robot.spheres();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut wa, mut wb, mut wt) = Default::default();
+        let mut sweep = Sweep::default();
+        let (mut certified, mut samples) = (0, 0);
+        for n in 0..2000 {
+            let qa = robot.random_configuration(&mut rng);
+            let qb: Vec<f64> = qa
+                .iter()
+                .map(|a| a + rng.random_range(-0.03..0.03))
+                .collect();
+            robot.world_spheres(&qa, &mut wa);
+            robot.world_spheres(&qb, &mut wb);
+            robot.sweep(&qa, &qb, &wa, &wb, &mut sweep);
+            let table = rng.random_range(-0.2..0.4);
+            let c = wa.centers();
+            let near = c[rng.random_range(0..c.len())].coords;
+            let offset = Vector3::new(
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
+            );
+            let pose = Pose::from_parts(
+                (near + offset).into(),
+                UnitQuaternion::from_euler_angles(rng.random(), rng.random(), rng.random()),
+            );
+            let skip = (n % 2 == 0).then_some(robot.links.len() - 1);
+            let share = robot.clearance(&mut wa, table, &pose, &grid, skip, &sweep, 1.0);
+            assert!((0.0..=1.0).contains(&share));
+            for k in 1..=10 {
+                let t = k as f64 / 10.0;
+                let q: Vec<f64> = qa.iter().zip(&qb).map(|(a, b)| a + (b - a) * t).collect();
+                robot.world_spheres(&q, &mut wt);
+                for l in 0..robot.links.len() {
+                    let moved = (wt.bounds[l] - wa.bounds[l]).norm();
+                    assert!(moved <= sweep.bound[l] * t + 1e-12, "{l}: {moved} {t}");
+                    for i in m.range(l) {
+                        let moved = (wt.centers[i] - wa.centers[i]).norm();
+                        assert!(moved <= sweep.sphere[l] * t + 1e-12, "{l}: {moved} {t}");
+                    }
+                }
+                samples += 1;
+                if t < share {
+                    certified += 1;
+                    robot.world_frames(&q, &mut wt);
+                    assert!(!robot.self_collides(&mut wt), "{q:?}");
+                    assert!(!robot.hits_table(&mut wt, table, skip), "{q:?}");
+                    assert!(!robot.hits_object(&mut wt, &pose, &grid, skip), "{q:?}");
+                }
+            }
+        }
+        // The clearance certifies a good part of the samples, not all of them.
+        assert!(
+            certified > samples / 10 && certified < samples * 9 / 10,
+            "{certified} of {samples}"
+        );
     }
 }

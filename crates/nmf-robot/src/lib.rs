@@ -14,7 +14,7 @@ mod kinematics;
 mod model;
 mod sincos;
 
-pub use collision::{SphereModel, WorldSpheres};
+pub use collision::{SphereModel, Sweep, WorldSpheres};
 pub use error::{Error, Result};
 pub use ik::{IkOptions, IkResult};
 pub use kinematics::TcpBatch;
