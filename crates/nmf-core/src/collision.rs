@@ -14,6 +14,21 @@ use crate::{Gripper, Object, Pose, SdfGrid, bridge};
 /// Height of the table top in the world frame (m); the table fills z ≤ 0.
 pub const TABLE_HEIGHT: f64 = 0.0;
 
+/// A margin (m) at or below which a clearance certifies nothing: far above the rounding
+/// of the transforms, so that a pose a clearance covers is one the checks clear.
+pub const CLEARANCE_MARGIN: f64 = 1e-9;
+
+/// The share of a motion that a clearance `margin` (m) covers when the bodies it is
+/// measured for move at most `rate` (m over the whole motion, each part of it in
+/// proportion): 0 for none. The checks clear every pose within that share.
+pub fn share(margin: f64, rate: f64) -> f64 {
+    if margin > CLEARANCE_MARGIN {
+        (margin - CLEARANCE_MARGIN) / rate
+    } else {
+        0.0
+    }
+}
+
 /// Collision checks of one gripper; the object and the grid are passed per call so one
 /// checker serves many objects.
 #[derive(Clone, Debug)]

@@ -172,7 +172,8 @@ fn clear_share(
     gripper_rate: f64,
     cap: f64,
 ) -> f64 {
-    let hand = Sweep::share(scene.clearance(gripper, cap * gripper_rate), gripper_rate);
+    let hand =
+        nmf_core::collision::share(scene.clearance(gripper, cap * gripper_rate), gripper_rate);
     if hand <= 0.0 {
         return 0.0;
     }

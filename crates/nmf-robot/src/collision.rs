@@ -3,6 +3,7 @@
 //! itself, the table plane and an object's signed-distance grid.
 
 use nalgebra::{Matrix6xX, Point3, Vector3};
+use nmf_core::collision::{self, CLEARANCE_MARGIN};
 use nmf_core::spheres::Sphere;
 use nmf_core::{Pose, SdfGrid};
 
@@ -84,16 +85,6 @@ pub struct Sweep {
 }
 
 impl Sweep {
-    /// The share of a segment that a margin (m) covers at `rate` (m over the segment):
-    /// 0 for none.
-    pub fn share(margin: f64, rate: f64) -> f64 {
-        if margin > CLEARANCE_EPS {
-            (margin - CLEARANCE_EPS) / rate
-        } else {
-            0.0
-        }
-    }
-
     /// The farthest (m) a point on joint `k`'s frame (none: the base), within `lever` of
     /// its origin and `end_move` from where it starts to where it ends, moves over the
     /// segment: rounded up, so that rounding never leaves it below the true bound.
@@ -105,10 +96,6 @@ impl Sweep {
         })
     }
 }
-
-/// A margin (m) below which a clearance certifies nothing: far above the rounding of the
-/// transforms, so that a configuration a clearance covers is one the checks clear.
-const CLEARANCE_EPS: f64 = 1e-9;
 
 /// How much closer than its bounding sphere says a link must come to a surface before
 /// its own spheres are placed and tested (m): far above the rounding of the transforms,
@@ -446,11 +433,11 @@ impl Robot {
         let mut share = cap;
         // Balls `reach` apart (centre to centre `d2` squared) that close at `rate`.
         let apart = |d2: f64, reach: f64, rate: f64, share: f64| {
-            let need = reach + share * rate + CLEARANCE_EPS;
+            let need = reach + share * rate + CLEARANCE_MARGIN;
             if d2 >= need * need {
                 share
             } else {
-                share.min(Sweep::share(d2.sqrt() - reach, rate))
+                share.min(collision::share(d2.sqrt() - reach, rate))
             }
         };
         for &(a, b) in &m.pairs {
@@ -478,14 +465,14 @@ impl Robot {
         let to_object = object_pose.inverse();
         // A ball's margin over the table and its share.
         let above = |z: f64, r: f64, rate: f64, share: f64| {
-            share.min(Sweep::share(z - r - table_height, rate))
+            share.min(collision::share(z - r - table_height, rate))
         };
         // A ball (object frame) clear of the object's box by its share, else its margin.
         let off = |p: &Point3<f64>, r: f64, rate: f64, share: f64| {
-            if grid.box_clear(p, r + share * rate + CLEARANCE_EPS) {
+            if grid.box_clear(p, r + share * rate + CLEARANCE_MARGIN) {
                 share
             } else {
-                share.min(Sweep::share(grid.box_distance(p) - r, rate))
+                share.min(collision::share(grid.box_distance(p) - r, rate))
             }
         };
         for l in self.checked(skip_link) {
