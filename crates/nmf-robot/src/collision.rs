@@ -385,9 +385,8 @@ impl Robot {
         for (l, link) in self.links.iter().enumerate() {
             let moved = (wb.bounds[l] - wa.bounds[l]).norm();
             // Any point within the bounding sphere: its centre's move plus the chord the
-            // link's turn sweeps at that radius.
-            // (2 sin(θ/2) of the turn θ is twice the norm of the relative quaternion's
-            // vector part.)
+            // link's turn θ sweeps at that radius (2 sin(θ/2) is twice the norm of the
+            // relative quaternion's vector part).
             let chord = link.joint.map_or(0.0, |k| {
                 let turn = wa.frames[k].rotation.inverse() * wb.frames[k].rotation;
                 2.0 * m.bound_radius[l] * turn.quaternion().vector().norm()
