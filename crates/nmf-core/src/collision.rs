@@ -5,8 +5,10 @@
 //! Touching counts as a collision in both.
 
 use nalgebra::{Point3, Vector3};
+use parry3d_f64::bounding_volume::BoundingVolume;
 use parry3d_f64::math::Pose3;
 use parry3d_f64::query;
+use parry3d_f64::shape::{Cuboid, Shape, TriMesh};
 
 use crate::gripper::Sphere;
 use crate::{Gripper, Object, Pose, SdfGrid, bridge};
@@ -27,6 +29,37 @@ pub fn share(margin: f64, rate: f64) -> f64 {
     } else {
         0.0
     }
+}
+
+/// A separation (m) past which a box's own face planes settle a triangle as apart: far
+/// above the rounding of the two computations, so the answer is parry's.
+const APART: f64 = 1e-9;
+
+/// parry's `intersection_test` of the cuboid at `box_pose` (mesh frame) with `mesh`, the
+/// same candidates (the mesh's triangles whose bounding boxes meet the box's) asked the
+/// same per-triangle test with the same poses, so the same answer; but a triangle wholly
+/// beyond one of the box's face planes is settled apart before parry's test, whose first
+/// stage looks for that very separation through a support map for each face (most of
+/// the exact check's time against a fine mesh).
+fn box_meets_mesh(box_pose: &Pose3, cuboid: &Cuboid, mesh: &TriMesh) -> bool {
+    // The poses parry's dispatch derives: the box in the mesh's frame as
+    // `intersection_test` forms it, inverted as the composite-shape test inverts it.
+    let box_to_mesh = box_pose.inv_mul(&Pose3::IDENTITY).inverse();
+    let mesh_to_box = box_pose.inverse();
+    let aabb = cuboid.compute_aabb(&box_to_mesh);
+    let h = cuboid.half_extents;
+    mesh.bvh()
+        .leaves(|node| node.aabb().intersects(&aabb))
+        .any(|leaf| {
+            let tri = mesh.triangle(leaf);
+            let [a, b, c] = [tri.a, tri.b, tri.c].map(|v| mesh_to_box.transform_point(v));
+            let apart = (0..3).any(|k| {
+                let lo = a[k].min(b[k]).min(c[k]);
+                let hi = a[k].max(b[k]).max(c[k]);
+                lo > h[k] + APART || hi < -h[k] - APART
+            });
+            !apart && query::details::intersection_test_triangle_cuboid(&box_to_mesh, &tri, cuboid)
+        })
 }
 
 /// Collision checks of one gripper; the object and the grid are passed per call so one
@@ -57,16 +90,8 @@ impl CollisionChecker {
             .zip(self.gripper.cuboids())
             .any(|(b, cuboid)| {
                 let box_pose = pose * b.pose;
-                let hit = query::intersection_test(
-                    &bridge::pose(&box_pose),
-                    cuboid,
-                    &Pose3::IDENTITY,
-                    mesh,
-                )
-                // Cuboid–mesh is supported; should it ever not be, say "collides".
-                .ok()
-                .is_none_or(|r| r.intersecting);
-                hit || object.contains(&Point3::from(box_pose.translation.vector))
+                box_meets_mesh(&bridge::pose(&box_pose), cuboid, mesh)
+                    || object.contains(&Point3::from(box_pose.translation.vector))
             })
     }
 
@@ -308,6 +333,32 @@ mod tests {
             // Both clearances certify often, and not always.
             assert!(boxed > 300 && boxed < 2900, "{name}: {boxed}");
             assert!(tabled > 300 && tabled < 2900, "{name}: {tabled}");
+        }
+    }
+
+    #[test]
+    fn the_filtered_box_test_answers_as_parrys() {
+        // The gripper's boxes at random poses in and about each object: the face-plane
+        // filter never changes parry's answer, and both answers come up often.
+        let c = CollisionChecker::new(Gripper::default());
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for name in crate::object::BUILTIN_OBJECTS {
+            let o = Object::builtin(name).unwrap();
+            let mesh = o.trimesh();
+            let mut hits = 0;
+            for n in 0..4000 {
+                let tcp = random_pose(&mut rng, [-0.12; 3], [0.12; 3]);
+                let pose = tcp * Gripper::tcp().inverse();
+                for (b, cuboid) in c.gripper().boxes().iter().zip(c.gripper().cuboids()) {
+                    let box_pose = bridge::pose(&(pose * b.pose));
+                    let parry = query::intersection_test(&box_pose, cuboid, &Pose3::IDENTITY, mesh)
+                        .unwrap()
+                        .intersecting;
+                    assert_eq!(box_meets_mesh(&box_pose, cuboid, mesh), parry, "{name} {n}");
+                    hits += usize::from(parry);
+                }
+            }
+            assert!(hits > 1000 && hits < 11000, "{name}: {hits}");
         }
     }
 
