@@ -599,4 +599,61 @@ mod tests {
             "{certified} of {samples}"
         );
     }
+
+    /// A turn, a slide and two more turns, with spheres past each joint.
+    const SLIDER: &str = r#"<robot name="slider">
+      <link name="base"/>
+      <link name="l1"><collision><origin xyz="0.1 0 0"/><geometry><sphere radius="0.03"/></geometry></collision></link>
+      <link name="l2"><collision><origin xyz="0 0.1 0"/><geometry><sphere radius="0.02"/></geometry></collision></link>
+      <link name="l3"><collision><origin xyz="0.2 0 0.05"/><geometry><sphere radius="0.04"/></geometry></collision></link>
+      <link name="l4"><collision><origin xyz="0 0 0.15"/><geometry><sphere radius="0.02"/></geometry></collision></link>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+        <origin xyz="0 0 0.2"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+      <joint name="j2" type="prismatic"><parent link="l1"/><child link="l2"/>
+        <origin xyz="0.3 0 0" rpy="0 1.5707963267948966 0"/><axis xyz="1 0 0"/><limit lower="-0.4" upper="0.4" velocity="1" effort="1"/></joint>
+      <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+        <origin xyz="0 0.2 0" rpy="0.3 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+      <joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/>
+        <origin xyz="0.25 0 0"/><axis xyz="1 0 0"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+    </robot>"#;
+
+    #[test]
+    fn a_sweep_bounds_every_ball_of_an_arm_with_a_slide() {
+        // Segments long and short, the slide among the turns: every ball moves at most its
+        // share of its bound, and the path's bound is the tighter one on short segments.
+        let robot = Robot::from_urdf_str(SLIDER, "slider.urdf", None).unwrap();
+        let m = robot.spheres();
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let (mut wa, mut wb, mut wt) = Default::default();
+        let mut sweep = Sweep::default();
+        let mut tighter = 0;
+        for n in 0..3000 {
+            let qa = robot.random_configuration(&mut rng);
+            let step = if n % 2 == 0 { 0.03 } else { 0.5 };
+            let qb: Vec<f64> = qa
+                .iter()
+                .map(|a| a + rng.random_range(-step..step))
+                .collect();
+            robot.world_spheres(&qa, &mut wa);
+            robot.world_spheres(&qb, &mut wb);
+            robot.sweep(&qa, &qb, &wa, &wb, &mut sweep);
+            for k in 1..=20 {
+                let t = k as f64 / 20.0;
+                let q: Vec<f64> = qa.iter().zip(&qb).map(|(a, b)| a + (b - a) * t).collect();
+                robot.world_spheres(&q, &mut wt);
+                for l in 0..robot.links.len() {
+                    let moved = (wt.bounds[l] - wa.bounds[l]).norm();
+                    assert!(moved <= sweep.bound[l] * t + 1e-12, "{l}: {moved} {t}");
+                    for i in m.range(l) {
+                        let moved = (wt.centers[i] - wa.centers[i]).norm();
+                        assert!(moved <= sweep.sphere[l] * t + 1e-12, "{l}: {moved} {t}");
+                    }
+                }
+            }
+            let l = robot.links.len() - 1;
+            let chain = sweep.reach[3] + sweep.turn[3] * m.lever[l];
+            tighter += usize::from(sweep.bound[l] < chain * 0.999);
+        }
+        assert!(tighter > 1000, "{tighter}");
+    }
 }
