@@ -46,13 +46,18 @@ fn box_meets_mesh(box_pose: &Pose3, cuboid: &Cuboid, mesh: &TriMesh) -> bool {
     // `intersection_test` forms it, inverted as the composite-shape test inverts it.
     let box_to_mesh = box_pose.inv_mul(&Pose3::IDENTITY).inverse();
     let mesh_to_box = box_pose.inverse();
+    // The rotation as a matrix: three dot products a vertex instead of two cross products.
+    let (turn, shift) = (
+        parry3d_f64::math::Mat3::from_quat(mesh_to_box.rotation),
+        mesh_to_box.translation,
+    );
     let aabb = cuboid.compute_aabb(&box_to_mesh);
     let h = cuboid.half_extents;
     mesh.bvh()
         .leaves(|node| node.aabb().intersects(&aabb))
         .any(|leaf| {
             let tri = mesh.triangle(leaf);
-            let [a, b, c] = [tri.a, tri.b, tri.c].map(|v| mesh_to_box.transform_point(v));
+            let [a, b, c] = [tri.a, tri.b, tri.c].map(|v| turn * v + shift);
             let apart = (0..3).any(|k| {
                 let lo = a[k].min(b[k]).min(c[k]);
                 let hi = a[k].max(b[k]).max(c[k]);
