@@ -532,6 +532,27 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// Every ball of `robot` at `q`, a share `t` along the segment of `sweep` from the
+    /// configuration of `wa`, has moved at most `t` of its bound.
+    fn within_bounds(
+        robot: &Robot,
+        q: &[f64],
+        wa: &WorldSpheres,
+        sweep: &Sweep,
+        t: f64,
+        wt: &mut WorldSpheres,
+    ) {
+        robot.world_spheres(q, wt);
+        for l in 0..robot.links.len() {
+            let moved = (wt.bounds[l] - wa.bounds[l]).norm();
+            assert!(moved <= sweep.bound[l] * t + 1e-12, "{l}: {moved} {t}");
+            for i in robot.spheres.range(l) {
+                let moved = (wt.centers[i] - wa.centers[i]).norm();
+                assert!(moved <= sweep.sphere[l] * t + 1e-12, "{l}: {moved} {t}");
+            }
+        }
+    }
+
     #[test]
     fn a_sweep_bounds_every_ball_and_a_clearance_certifies_the_checks() {
         // Random segments of the Panda's joint space as long as densification's dense
@@ -542,7 +563,6 @@ mod tests {
         let robot = Robot::panda();
         let object = nmf_core::Object::builtin("box_a").unwrap();
         let grid = SdfGrid::build(&object, 0.004, 0.05).unwrap();
-        let m = robot.spheres();
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let (mut wa, mut wb, mut wt) = Default::default();
         let mut sweep = Sweep::default();
@@ -574,15 +594,7 @@ mod tests {
             for k in 1..=10 {
                 let t = k as f64 / 10.0;
                 let q: Vec<f64> = qa.iter().zip(&qb).map(|(a, b)| a + (b - a) * t).collect();
-                robot.world_spheres(&q, &mut wt);
-                for l in 0..robot.links.len() {
-                    let moved = (wt.bounds[l] - wa.bounds[l]).norm();
-                    assert!(moved <= sweep.bound[l] * t + 1e-12, "{l}: {moved} {t}");
-                    for i in m.range(l) {
-                        let moved = (wt.centers[i] - wa.centers[i]).norm();
-                        assert!(moved <= sweep.sphere[l] * t + 1e-12, "{l}: {moved} {t}");
-                    }
-                }
+                within_bounds(&robot, &q, &wa, &sweep, t, &mut wt);
                 samples += 1;
                 if t < share {
                     certified += 1;
@@ -640,15 +652,7 @@ mod tests {
             for k in 1..=20 {
                 let t = k as f64 / 20.0;
                 let q: Vec<f64> = qa.iter().zip(&qb).map(|(a, b)| a + (b - a) * t).collect();
-                robot.world_spheres(&q, &mut wt);
-                for l in 0..robot.links.len() {
-                    let moved = (wt.bounds[l] - wa.bounds[l]).norm();
-                    assert!(moved <= sweep.bound[l] * t + 1e-12, "{l}: {moved} {t}");
-                    for i in m.range(l) {
-                        let moved = (wt.centers[i] - wa.centers[i]).norm();
-                        assert!(moved <= sweep.sphere[l] * t + 1e-12, "{l}: {moved} {t}");
-                    }
-                }
+                within_bounds(&robot, &q, &wa, &sweep, t, &mut wt);
             }
             let l = robot.links.len() - 1;
             let chain = sweep.reach[3] + sweep.turn[3] * m.lever[l];
