@@ -134,13 +134,7 @@ impl CollisionChecker {
     /// Whether the gripper at `pose` (gripper frame in the world frame) reaches into the
     /// table: the lowest corner of some box is at or below the table top.
     pub fn hits_table_exact(&self, pose: &Pose) -> bool {
-        let r = pose.rotation.to_rotation_matrix();
-        let row = r.matrix().row(2);
-        self.gripper.boxes().iter().any(|b| {
-            let box_pose = pose * b.pose;
-            let reach: f64 = (0..3).map(|k| row[k].abs() * b.half_extents[k]).sum();
-            box_pose.translation.z - reach <= TABLE_HEIGHT
-        })
+        self.table_clearance(pose) <= 0.0
     }
 
     /// How far (m) any point of the gripper at `pose` (gripper frame in the world frame)

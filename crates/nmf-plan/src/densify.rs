@@ -156,38 +156,6 @@ fn clear_at(
         && !robot.hits_object(world, scene.object_pose(), scene.grid(), gripper_link)
 }
 
-/// The share of the joint-space segment of `sweep`, up to `cap` — from the
-/// configuration of `world`, which lies on it, with the gripper at `gripper` — over
-/// which [`is_clear`] certainly clears every configuration (`gripper_rate`: how far the
-/// gripper's bounding ball moves over the segment); 0 for none. A configuration it
-/// covers needs no check: the motion's verdict is the same without it.
-#[allow(clippy::too_many_arguments)]
-fn clear_share(
-    gripper: &Pose,
-    scene: &Scene,
-    robot: &Robot,
-    gripper_link: Option<usize>,
-    world: &mut WorldSpheres,
-    sweep: &Sweep,
-    gripper_rate: f64,
-    cap: f64,
-) -> f64 {
-    let hand =
-        nmf_core::collision::share(scene.clearance(gripper, cap * gripper_rate), gripper_rate);
-    if hand <= 0.0 {
-        return 0.0;
-    }
-    robot.clearance(
-        world,
-        nmf_core::TABLE_HEIGHT,
-        scene.object_pose(),
-        scene.grid(),
-        gripper_link,
-        sweep,
-        hand.min(cap),
-    )
-}
-
 /// IK along `path` (world frame, start first) from the goal backwards — the goal's
 /// waypoint seeded with `goal_q` (see [`goal_configuration`]), each earlier one with the
 /// solution after it, without restarts so that the arm moves continuously — then joint
@@ -262,16 +230,26 @@ pub fn densify(
         )
     };
     let mut bounds = Sweep::default();
+    // The share of the motion of `bounds`, up to `cap` — from the configuration of
+    // `world`, which lies on it, with the gripper at `gripper` — over which [`is_clear`]
+    // certainly clears every configuration (`rate`: how far the gripper's bounding ball
+    // moves over the motion); 0 for none. A configuration it covers needs no check: the
+    // motion's verdict is the same without it.
     let share = |gripper: &Pose, world: &mut WorldSpheres, bounds: &Sweep, rate: f64, cap: f64| {
-        clear_share(
-            gripper,
-            scene,
-            robot,
-            gripper_link,
+        let hand = nmf_core::collision::share(scene.clearance(gripper, cap * rate), rate);
+        if hand <= 0.0 {
+            return 0.0;
+        }
+        let (object, grid) = (scene.object_pose(), scene.grid());
+        let table = nmf_core::TABLE_HEIGHT;
+        robot.clearance(
             world,
+            table,
+            object,
+            grid,
+            gripper_link,
             bounds,
-            rate,
-            cap,
+            hand.min(cap),
         )
     };
     // The arm's spheres at this waypoint and at the one before (swapped, not copied).

@@ -26,9 +26,6 @@ pub struct SphereModel {
     /// that a self-collision pair far apart costs one test.
     bound_center: Vec<Vector3<f64>>,
     bound_radius: Vec<f64>,
-    /// Per link, the farthest any point of its spheres can be from its joint frame's
-    /// origin: the lever of [`Sweep::rate`].
-    lever: Vec<f64>,
     pairs: Vec<(usize, usize)>,
 }
 
@@ -112,7 +109,6 @@ impl SphereModel {
             local,
             bound_center: Vec::new(),
             bound_radius: Vec::new(),
-            lever: Vec::new(),
             pairs: Vec::new(),
         };
         for (l, spheres) in links.iter().zip(&m.local) {
@@ -127,8 +123,6 @@ impl SphereModel {
             m.bound_center
                 .push((l.offset * Point3::from(bound.center)).coords);
             m.bound_radius.push(bound.radius);
-            m.lever
-                .push(m.bound_center[m.bound_center.len() - 1].norm() + bound.radius);
         }
         // Links moved by the same joint or by neighbouring joints are never checked
         // against each other: they touch at the joint by construction.
@@ -157,6 +151,12 @@ impl SphereModel {
 
     pub(crate) fn per_link_local(&self) -> Vec<Vec<Sphere>> {
         self.local.clone()
+    }
+
+    /// The farthest any point of link `l`'s spheres can be from its joint frame's origin:
+    /// the lever of [`Sweep::rate`].
+    fn lever(&self, l: usize) -> f64 {
+        self.bound_center[l].norm() + self.bound_radius[l]
     }
 
     /// Spheres of link `l` in its own frame.
@@ -391,9 +391,9 @@ impl Robot {
                 let turn = wa.frames[k].rotation.inverse() * wb.frames[k].rotation;
                 2.0 * m.bound_radius[l] * turn.quaternion().vector().norm()
             });
-            out.bound.push(out.rate(link.joint, m.lever[l], moved));
+            out.bound.push(out.rate(link.joint, m.lever(l), moved));
             out.sphere
-                .push(out.rate(link.joint, m.lever[l], moved + chord));
+                .push(out.rate(link.joint, m.lever(l), moved + chord));
         }
     }
 
@@ -655,7 +655,7 @@ mod tests {
                 within_bounds(&robot, &q, &wa, &sweep, t, &mut wt);
             }
             let l = robot.links.len() - 1;
-            let chain = sweep.reach[3] + sweep.turn[3] * m.lever[l];
+            let chain = sweep.reach[3] + sweep.turn[3] * m.lever(l);
             tighter += usize::from(sweep.bound[l] < chain * 0.999);
         }
         assert!(tighter > 1000, "{tighter}");
