@@ -30,6 +30,7 @@ use parquet::file::properties::WriterProperties;
 use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::parser::parse_message_type;
+use parquet::schema::types::ColumnPath;
 use sha2::{Digest, Sha256};
 
 use crate::{Error, Result};
@@ -65,10 +66,17 @@ fn pose_schema() -> String {
         .join(" ")
 }
 
+/// Snappy pages; no dictionary for the columns whose values rarely repeat (the poses and
+/// the remaining path lengths): their dictionary would hold nearly every value once more,
+/// beside the indices, at the cost of hashing each one.
 fn props() -> Arc<WriterProperties> {
+    let unique = POSE_COLUMNS.iter().chain(&["path_length"]);
     Arc::new(
-        WriterProperties::builder()
-            .set_compression(Compression::SNAPPY)
+        unique
+            .fold(
+                WriterProperties::builder().set_compression(Compression::SNAPPY),
+                |b, c| b.set_column_dictionary_enabled(ColumnPath::from(*c), false),
+            )
             .build(),
     )
 }
@@ -309,4 +317,47 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 
 fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The poses and remaining path lengths (nearly all distinct) go without a
+    /// dictionary, the columns that repeat (ids, goals, a trajectory's length) with one,
+    /// and every column reads back as written.
+    #[test]
+    fn only_the_repeating_columns_get_a_dictionary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("trajectories.parquet");
+        let n = 5000;
+        let c = TrajectoryColumns {
+            trajectory: (0..n).map(|i| i / 50).collect(),
+            waypoint: (0..n).map(|i| (i % 50) as i32).collect(),
+            goal: (0..n).map(|i| (i / 50 % 4) as i32).collect(),
+            pose: std::array::from_fn(|k| {
+                (0..n).map(|i| (i as f32 * 0.37 + k as f32).sin()).collect()
+            }),
+            path_length: (0..n).map(|i| (50 - i % 50) as f32 * 0.013).collect(),
+            trajectory_length: (0..n).map(|i| (i / 50) as f32 * 0.1).collect(),
+        };
+        write_trajectories(&path, &c).unwrap();
+        let back = read_trajectories(&path).unwrap();
+        assert_eq!(back.trajectory, c.trajectory);
+        assert_eq!(back.waypoint, c.waypoint);
+        assert_eq!(back.goal, c.goal);
+        assert_eq!(back.pose, c.pose);
+        assert_eq!(back.path_length, c.path_length);
+        assert_eq!(back.trajectory_length, c.trajectory_length);
+        let reader = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+        for column in reader.metadata().row_group(0).columns() {
+            let name = column.column_descr().name();
+            let unique = POSE_COLUMNS.contains(&name) || name == "path_length";
+            assert_eq!(
+                column.dictionary_page_offset().is_some(),
+                !unique,
+                "column {name}"
+            );
+        }
+    }
 }
