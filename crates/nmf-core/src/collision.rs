@@ -158,7 +158,7 @@ impl CollisionChecker {
 
     /// How far (m), up to `need`, any point of the gripper at `pose` (object frame) may
     /// move with [`collides_fast`] still clearing it by the object's bounding box alone
-    /// ([`SdfGrid::box_distance`]): its bounding sphere's gap to the box, or where that
+    /// ([`SdfGrid::box_gap_within`]): its bounding sphere's gap to the box, or where that
     /// touches it, the least over the clusters of each one's bound's gap, or where that
     /// touches, of its spheres' gaps. 0 or less where the box alone does not clear it (the
     /// check may still, nearer the object). Gaps of `need` or more are told by squared
@@ -169,27 +169,26 @@ impl CollisionChecker {
         let r = pose.rotation.to_rotation_matrix();
         let t = pose.translation.vector;
         let centre = |s: &Sphere| Point3::from(r * Vector3::from(s.center) + t);
-        // The sphere's gap to the box, `need` if it is at least that.
-        let gap = |s: &Sphere, need: f64| {
-            let c = centre(s);
-            if grid.box_clear(&c, s.radius + need) {
-                need
-            } else {
-                need.min(grid.box_distance(&c) - s.radius)
-            }
+        // The gap to the box of the sphere of `radius` about `c`, `need` if it is at
+        // least that.
+        let gap = |c: &Point3<f64>, radius: f64, need: f64| {
+            grid.box_gap_within(c, radius, radius + need)
+                .map_or(need, |g| need.min(g))
         };
         let whole = self.gripper.bounding_sphere();
-        if grid.box_clear(&centre(&whole), whole.radius) {
-            return gap(&whole, need);
+        let at = centre(&whole);
+        if grid.box_clear(&at, whole.radius) {
+            return gap(&at, whole.radius, need);
         }
         let spheres = self.gripper.spheres();
         self.gripper.sphere_clusters().iter().fold(need, |need, c| {
-            if grid.box_clear(&centre(&c.bound), c.bound.radius) {
-                gap(&c.bound, need)
+            let at = centre(&c.bound);
+            if grid.box_clear(&at, c.bound.radius) {
+                gap(&at, c.bound.radius, need)
             } else {
                 spheres[c.first..c.first + c.count]
                     .iter()
-                    .fold(need, |need, s| gap(s, need))
+                    .fold(need, |need, s| gap(&centre(s), s.radius, need))
             }
         })
     }

@@ -178,13 +178,20 @@ impl SdfGrid {
         self.box_clear(p, radius) || self.lower_bound(p) > radius
     }
 
+    /// How far `p` (object frame) lies outside the object's bounding box along each axis
+    /// (0 within its extent there): its distance to the box is this vector's norm.
+    #[inline]
+    fn box_offset(&self, p: &Point3<f64>) -> Vector3<f64> {
+        (self.object_lo - p)
+            .sup(&(p - self.object_hi))
+            .sup(&Vector3::zeros())
+    }
+
     /// Whether a ball of `radius` about `p` (object frame) stays outside the object's
     /// bounding box: the first, cheap half of [`SdfGrid::is_clear`].
     #[inline]
     pub fn box_clear(&self, p: &Point3<f64>, radius: f64) -> bool {
-        let d = (self.object_lo - p)
-            .sup(&(p - self.object_hi))
-            .sup(&Vector3::zeros());
+        let d = self.box_offset(p);
         d.norm_squared() > radius * radius
     }
 
@@ -226,19 +233,33 @@ impl SdfGrid {
         Some(c0 + (c1 - c0) * tz)
     }
 
+    /// `None` where a ball of radius `clear` about `p` (object frame) stays outside the
+    /// object's bounding box ([`SdfGrid::box_clear`]), else the gap to the box of the
+    /// ball of `radius` there (less than 0 inside it): the two tests of a clearance
+    /// capped at `clear - radius`, the box's offset computed once for both.
+    #[inline]
+    pub fn box_gap_within(&self, p: &Point3<f64>, radius: f64, clear: f64) -> Option<f64> {
+        let d = self.box_offset(p);
+        // Written as box_clear's test negated, so that a NaN offset is not clear.
+        let outside = d.norm_squared() > clear * clear;
+        (!outside).then(|| offset_distance(p, &d) - radius)
+    }
+
     /// The distance from `p` (object frame) to the object's bounding box, 0 inside it:
     /// never above the exact distance to the object, and [`SdfGrid::box_clear`]'s test
-    /// (a ball of radius r is clear of the box when this exceeds r). A non-finite point
-    /// reads as inside (−∞).
-    pub fn box_distance(&self, p: &Point3<f64>) -> f64 {
-        // A non-finite point must not read as "far": report "inside" (conservative).
-        if !p.iter().all(|v| v.is_finite()) {
-            return f64::NEG_INFINITY;
-        }
-        let d = (self.object_lo - p)
-            .sup(&(p - self.object_hi))
-            .sup(&Vector3::zeros());
+    /// (a ball of radius r is clear of the box when this exceeds r).
+    fn box_distance(&self, p: &Point3<f64>) -> f64 {
+        offset_distance(p, &self.box_offset(p))
+    }
+}
+
+/// The norm of `p`'s offset `d` from the bounding box; a non-finite point must not read
+/// as "far", so it reads as inside (−∞, conservative).
+fn offset_distance(p: &Point3<f64>, d: &Vector3<f64>) -> f64 {
+    if p.iter().all(|v| v.is_finite()) {
         d.norm()
+    } else {
+        f64::NEG_INFINITY
     }
 }
 

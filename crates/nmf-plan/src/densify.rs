@@ -240,13 +240,11 @@ pub fn densify(
         if hand <= 0.0 {
             return 0.0;
         }
-        let (object, grid) = (scene.object_pose(), scene.grid());
-        let table = nmf_core::TABLE_HEIGHT;
         robot.clearance(
             world,
-            table,
-            object,
-            grid,
+            nmf_core::TABLE_HEIGHT,
+            scene.object_pose(),
+            scene.grid(),
             gripper_link,
             bounds,
             hand.min(cap),

@@ -413,7 +413,7 @@ impl Robot {
     /// lies on it — over which [`Robot::self_collides`], [`Robot::hits_table`] and
     /// [`Robot::hits_object`] (the same arguments) certainly find nothing, up to `cap`:
     /// the least, over the self-collision pairs, the links and the table, and the links
-    /// and the object's bounding box ([`SdfGrid::box_distance`]), of the margin between
+    /// and the object's bounding box ([`SdfGrid::box_gap_within`]), of the margin between
     /// them over how far the segment can close it. 0 where some margin is not positive,
     /// which certifies nothing (the checks may still pass). Margins that cover `cap` are
     /// told by squared distances, as the checks tell theirs.
@@ -468,11 +468,8 @@ impl Robot {
         };
         // A ball (object frame) clear of the object's box by its share, else its margin.
         let off = |p: &Point3<f64>, r: f64, rate: f64, share: f64| {
-            if grid.box_clear(p, r + share * rate + CLEARANCE_MARGIN) {
-                share
-            } else {
-                share.min(collision::share(grid.box_distance(p) - r, rate))
-            }
+            grid.box_gap_within(p, r, r + share * rate + CLEARANCE_MARGIN)
+                .map_or(share, |g| share.min(collision::share(g, rate)))
         };
         for l in self.checked(skip_link) {
             let (rb, bound) = (m.bound_radius[l], world.bounds[l]);

@@ -13,10 +13,11 @@ use nalgebra::Point3;
 use super::RawMesh;
 use crate::{Error, Result};
 
-/// The mesh formats [`read_mesh`] reads, by file extension (any case).
+/// The mesh formats [`Object::load`](crate::Object::load) reads, by file extension (any case).
 pub const MESH_EXTENSIONS: [&str; 3] = ["obj", "stl", "dae"];
 
-/// Whether `path` names a file of a format [`read_mesh`] reads (by its extension).
+/// Whether `path` names a file of a format [`Object::load`](crate::Object::load) reads (by its
+/// extension).
 pub fn is_mesh_file(path: &Path) -> bool {
     path.is_file()
         && path
